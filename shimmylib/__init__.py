@@ -1,0 +1,26 @@
+"""shimmylib: nonlinear landing-gear shimmy after Gordon (2002), J. Aircraft 39(2).
+
+Modules follow the paper: :mod:`units`, :mod:`parameters` (Appendix B), :mod:`model`
+(Appendix A), :mod:`linear` (Sec. III.A), :mod:`multiple_scales` (Secs. II-IV),
+:mod:`closed_forms` (Sec. V), :mod:`integration`, :mod:`orbits`, :mod:`claims`,
+:mod:`figures`, :mod:`report`, :mod:`cli`.
+"""
+
+from .errors import ShimmyInputError
+from .model import ShimmyModel
+from .parameters import GearParameters, Nonlinearities, appendix_b, load_gear, nonlinearities_from
+from .units import Q_, ureg
+
+__all__ = [
+    "ShimmyInputError",
+    "ShimmyModel",
+    "GearParameters",
+    "Nonlinearities",
+    "appendix_b",
+    "load_gear",
+    "nonlinearities_from",
+    "ureg",
+    "Q_",
+]
+
+__version__ = "0.1.0"

@@ -1,0 +1,187 @@
+"""Linear shimmy analysis (Sec. III.A): critical speeds, the shimmy frequency, eigenvectors.
+
+This is the general method, valid for any model with a mass matrix ``M``, a speed
+dependent stiffness ``K(V)`` and its derivative ``dK/dV`` (the protocol of
+:class:`shimmylib.model.ShimmyModel`). The paper's closed forms for the Appendix A
+model are in :mod:`shimmylib.closed_forms`; tests hold the two against each other.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .errors import ShimmyInputError
+from .model import ANGLE
+from .units import Q_
+
+__all__ = [
+    "CriticalSpeed",
+    "eigenvalues",
+    "critical_speeds",
+    "linear_shimmy_speed",
+    "characteristic_matrix",
+    "eigenvectors",
+    "DEFAULT_SPEED_RANGE",
+]
+
+#: Ground speeds (m/s) scanned for critical speeds unless told otherwise.
+DEFAULT_SPEED_RANGE = (0.01, 500.0)
+
+
+@dataclass(frozen=True)
+class CriticalSpeed:
+    """A ground speed at which a pair of eigenvalues crosses the imaginary axis.
+
+    Attributes
+    ----------
+    speed : float
+        V (m/s).
+    omega : float
+        The frequency of the crossing pair, omega_0 (rad/s).
+    crossing : str
+        ``"destabilizing"`` if the pair moves into the right half-plane as V
+        increases, ``"stabilizing"`` if it moves out.
+    """
+
+    speed: float
+    omega: float
+    crossing: str
+
+    @property
+    def frequency_hz(self):
+        return self.omega / (2 * np.pi)
+
+    def as_dict(self):
+        """The JSON form of the command-line contract."""
+        return {
+            "speed_m_s": self.speed,
+            "speed_in_s": Q_(self.speed, "m/s").to("in/s").magnitude,
+            "omega_rad_s": self.omega,
+            "frequency_hz": self.frequency_hz,
+            "crossing": self.crossing,
+        }
+
+
+def eigenvalues(model, speed):
+    """Eigenvalues s of the linear system, det(s M + K(V)) = 0 (Eqs. 15, 23 with s = i omega)."""
+    return np.linalg.eigvals(model.state_matrix(speed))
+
+
+def _unstable_oscillatory(model, speed):
+    lam = eigenvalues(model, speed)
+    return int(np.sum((lam.real > 0) & (lam.imag > 0)))
+
+
+def _critical_pair_real_part(model, speed, omega_guess):
+    lam = eigenvalues(model, speed)
+    lam = lam[lam.imag > 0]
+    return lam[np.argmin(abs(lam.imag - omega_guess))].real
+
+
+def critical_speeds(model, speed_range=DEFAULT_SPEED_RANGE, samples=600):
+    """Every critical speed of the linear system in ``speed_range``, from the eigenvalues.
+
+    A critical speed is a root in V of the real part of a complex pair of eigenvalues
+    of ``-M^-1 K(V)`` (the condition det L0 = 0 of Eq. 23). The speeds are bracketed by a
+    change in the number of oscillatory eigenvalues in the right half-plane on a
+    logarithmic grid, bisected on that count, and polished by Brent's method on the
+    real part of the crossing pair.
+
+    Parameters
+    ----------
+    model : ShimmyModel
+    speed_range : (float, float)
+        Lowest and highest ground speed scanned, m/s.
+    samples : int
+        Grid points of the scan.
+
+    Returns
+    -------
+    list of CriticalSpeed
+        Sorted by speed.
+    """
+    lo, hi = speed_range
+    if not (0 < lo < hi):
+        raise ShimmyInputError(f"speed_range: got {speed_range!r}; expected 0 < low < high (m/s)")
+    grid = np.geomspace(lo, hi, samples)
+    counts = [_unstable_oscillatory(model, v) for v in grid]
+    found = []
+    for a, b, ca, cb in zip(grid[:-1], grid[1:], counts[:-1], counts[1:]):
+        if ca == cb:
+            continue
+        for _ in range(60):  # bisect on the count to isolate the crossing
+            mid = 0.5 * (a + b)
+            if _unstable_oscillatory(model, mid) == ca:
+                a = mid
+            else:
+                b = mid
+            if b - a < 1e-9 * b:
+                break
+        v_mid = 0.5 * (a + b)
+        lam = eigenvalues(model, v_mid)
+        lam = lam[lam.imag > 0]
+        omega_guess = lam[np.argmin(abs(lam.real))].imag
+        fa = _critical_pair_real_part(model, a, omega_guess)
+        fb = _critical_pair_real_part(model, b, omega_guess)
+        v = (
+            brentq(lambda s: _critical_pair_real_part(model, s, omega_guess), a, b, xtol=1e-14, rtol=1e-15)
+            if fa * fb < 0
+            else v_mid
+        )
+        lam = eigenvalues(model, v)
+        lam = lam[lam.imag > 0]
+        omega = float(lam[np.argmin(abs(lam.real))].imag)
+        found.append(CriticalSpeed(float(v), omega, "destabilizing" if cb > ca else "stabilizing"))
+    return found
+
+
+def linear_shimmy_speed(model, speed_range=DEFAULT_SPEED_RANGE):
+    """The paper's V0: the lowest destabilizing critical speed (Sec. II).
+
+    Raises
+    ------
+    ShimmyInputError
+        If the gear has no destabilizing critical speed in ``speed_range``.
+    """
+    for c in critical_speeds(model, speed_range):
+        if c.crossing == "destabilizing":
+            return c
+    raise ShimmyInputError(
+        f"params: this gear has no destabilizing critical speed between {speed_range[0]:g} and "
+        f"{speed_range[1]:g} m/s; expected one for a limit-cycle analysis"
+    )
+
+
+def characteristic_matrix(model, speed, omega):
+    """L0 = i omega M + K(V), Eq. (22)."""
+    return 1j * omega * model.mass_matrix() + model.stiffness_matrix(speed)
+
+
+def eigenvectors(model, speed, omega, normalization="sin", reference=ANGLE):
+    """Right and left eigenvectors u, v of L0 (Eqs. 21 and 36), normalised as the paper does.
+
+    Parameters
+    ----------
+    model : ShimmyModel
+    speed, omega : float
+        V0 (m/s) and omega0 (rad/s) of a critical speed.
+    normalization : {"sin", "cos"}
+        ``"cos"``: u[reference] = 1, so that q_ref0 = 2A cos(psi) (Eq. 62, friction only);
+        ``"sin"``: u[reference] = -i, so that q_ref0 = 2A sin(psi) (Eqs. 82, 107).
+    reference : int
+        The coordinate whose peak is the amplitude (theta, index 1, in the paper).
+
+    Returns
+    -------
+    u, v : numpy.ndarray (complex)
+        L0 u = 0 and L0^T v = 0, with v[0] = 1 (Eqs. 63, 83, 108).
+    """
+    if normalization not in ("sin", "cos"):
+        raise ShimmyInputError(f"normalization: got {normalization!r}; expected 'sin' or 'cos'")
+    L0 = characteristic_matrix(model, speed, omega)
+    u = np.linalg.svd(L0)[2][-1].conj()
+    v = np.linalg.svd(L0.T)[2][-1].conj()
+    u = u / u[reference] * (1.0 if normalization == "cos" else -1j)
+    v = v / v[0]
+    return u, v
