@@ -17,15 +17,10 @@ import numpy as np
 
 from .parameters import GearParameters, Nonlinearities
 
-__all__ = ["ShimmyModel", "RATE", "ANGLE", "TYRE", "sgn"]
+__all__ = ["ShimmyModel", "RATE", "ANGLE", "TYRE"]
 
 #: Zero-based positions of theta_dot (q1), theta (q2) and y (q3) in the state vector.
 RATE, ANGLE, TYRE = 0, 1, 2
-
-
-def sgn(x):
-    """The sign function of Eqs. (2), (56), (A17): +1, 0 at exactly zero, -1."""
-    return float(np.sign(x))
 
 
 @dataclass(frozen=True)
@@ -109,28 +104,51 @@ class ShimmyModel:
         return np.array([-self.nonlinear.coulomb_friction, 0.0, 0.0])
 
     def freeplay_moment(self, theta):
-        """F_hat_fp(theta), Eqs. (3), (77), (A22): -k_theta * clip(theta, -theta_fp, theta_fp)."""
-        fp = self.nonlinear.freeplay
-        return -self.gear.torsional_stiffness * float(np.clip(theta, -fp, fp))
+        """F_hat_fp(theta), Eqs. (3), (77), (A22): -k_theta * clip(theta, -theta_fp, theta_fp).
 
-    def freeplay_force_vector(self, theta):
-        """F_fp = -{F_hat_fp, 0, 0}^T, Eqs. (76), (A27)."""
-        return np.array([-self.freeplay_moment(theta), 0.0, 0.0])
+        Vectorised over ``theta``.
+        """
+        fp = self.nonlinear.freeplay
+        return -self.gear.torsional_stiffness * np.clip(theta, -fp, fp)
 
     def friction_active(self, theta):
-        """False inside the freeplay band when the Eq. (99) gating applies, else True."""
+        """False inside the freeplay band when the Eq. (99) gating applies, else True.
+
+        Vectorised over ``theta``.
+        """
         nl = self.nonlinear
-        return not (nl.friction_gated_by_freeplay and nl.has_freeplay and abs(theta) < nl.freeplay)
+        if not (nl.friction_gated_by_freeplay and nl.has_freeplay):
+            return np.ones_like(np.asarray(theta, dtype=float), dtype=bool)
+        return np.abs(theta) >= nl.freeplay
+
+    def friction_force(self, q):
+        """The Coulomb friction term F_cf sgn(q1) of Eq. (A30), gated as in Eq. (99).
+
+        Parameters
+        ----------
+        q : array_like, shape (..., 3)
+            States (theta_dot, theta, y); vectorised over the leading axes.
+
+        Returns
+        -------
+        numpy.ndarray, shape (..., 3)
+            ``sgn(0) = 0`` as printed (Eq. A17); the time integration treats sticking at
+            q1 = 0 by Filippov's convention (see :mod:`shimmylib.integration`).
+        """
+        q = np.asarray(q, dtype=float)
+        s = np.sign(q[..., RATE]) * self.friction_active(q[..., ANGLE])
+        return s[..., None] * self.coulomb_force_vector
+
+    def freeplay_force(self, q):
+        """The freeplay term F_fp = -{F_hat_fp(theta), 0, 0}^T of Eqs. (76), (A27), shape (..., 3)."""
+        q = np.asarray(q, dtype=float)
+        out = np.zeros(q.shape)
+        out[..., RATE] = -self.freeplay_moment(q[..., ANGLE])
+        return out
 
     def nonlinear_force(self, q):
-        """Right-hand side of Eq. (A30)/(95): F_cf sgn(q1) + F_fp(q2), with Eq. (99) gating.
-
-        ``sgn(0) = 0`` here, as printed; the time integration treats the sticking at
-        q1 = 0 by Filippov's convention (see :mod:`shimmylib.integration`).
-        """
-        theta_dot, theta = q[RATE], q[ANGLE]
-        s = sgn(theta_dot) if self.friction_active(theta) else 0.0
-        return self.coulomb_force_vector * s + self.freeplay_force_vector(theta)
+        """Right-hand side of Eq. (A30)/(95): F_cf sgn(q1) + F_fp(q2), with the Eq. (99) gating."""
+        return self.friction_force(q) + self.freeplay_force(q)
 
     def switching_surfaces(self):
         """The affine surfaces c.q = d across which the nonlinear force switches.
