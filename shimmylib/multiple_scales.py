@@ -1,0 +1,424 @@
+"""The method of multiple time scales (Secs. II-IV), for any linear system and odd nonlinearity.
+
+The general method works from a system's matrices alone: ``M``, ``K(V)`` and ``dK/dV``
+(the protocol of :class:`shimmylib.model.ShimmyModel`), and from nonlinear force terms,
+each a vectorised function of the state with the affine surfaces ``c . q = d`` across
+which it switches. The paper's closed forms for the Appendix A model are kept apart in
+:mod:`shimmylib.closed_forms`, and tests hold the two against each other.
+
+Conventions
+-----------
+* The small parameter is taken as ``epsilon = 1`` with ``V = V0 + V1`` (the alternative the
+  paper states after Eq. 41), so ``V1 = V - V0``, ``K^(1) = (V - V0) dK/dV`` and the
+  amplitude equation reads, in physical time,
+
+      dA/dt = -G(A),        G(A) = beta_R A + gamma_R + delta_R        (Eqs. 37, 39)
+
+  A cycle is stable when G'(A_LC) > 0. This form is regular at V = V0, where the paper's
+  epsilon = |V - V0| vanishes (Fig. 3 has a finite cycle there).
+* Sign of gamma and delta (erratum E2, ``data/errata.toml``): Eq. (17) puts the forces on
+  the right-hand side with a plus sign and K^(1), M on it with a minus sign, so the
+  solvability condition is v^T [f^(+1) - K^(1) u A - (A' + i A psi') M u] = 0 and
+
+      gamma = -v^T f_j^(+1) / alpha,   delta = -v^T f_k^(+1) / alpha    (Eqs. 33-34, corrected)
+
+  which is what the paper's closed forms (Eqs. 68, 89, 113) use.
+* Amplitude: the peak of the reference coordinate (theta) is 2A, because u is normalised
+  with |u[reference]| = 1 (Eqs. 62, 82).
+"""
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from scipy.optimize import brentq, minimize_scalar
+
+from .cycles import Branch, LimitCycle, TurningPoint
+from .errors import ShimmyInputError
+from .linear import eigenvectors, linear_shimmy_speed
+from .model import ANGLE
+
+__all__ = [
+    "NonlinearTerm",
+    "MultipleScales",
+    "model_terms",
+    "fourier_coefficient",
+    "multiple_scales",
+    "limit_cycles",
+    "perturbation_branch",
+    "DEFAULT_AMPLITUDE_RANGE",
+]
+
+#: Peak amplitudes (rad) searched for limit cycles unless told otherwise.
+DEFAULT_AMPLITUDE_RANGE = (1e-9, 1.0)
+
+_GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(24)
+
+
+@dataclass(frozen=True)
+class NonlinearTerm:
+    """One nonlinear force vector of Eq. (1).
+
+    Attributes
+    ----------
+    name : str
+    force : callable
+        ``force(Q) -> F`` for states ``Q`` of shape (N, n); smooth between switchings.
+    surfaces : tuple of (numpy.ndarray, float)
+        The affine surfaces ``c . q = d`` across which ``force`` switches.
+    """
+
+    name: str
+    force: object
+    surfaces: tuple = ()
+
+
+def model_terms(model):
+    """The Coulomb-friction term (gamma) and the freeplay term (delta) of a ShimmyModel.
+
+    Both carry all the model's switching surfaces: the friction term switches at the
+    freeplay band edges through the Eq. (99) gating.
+    """
+    surfaces = tuple(model.switching_surfaces())
+    terms = []
+    if model.nonlinear.has_friction:
+        terms.append(NonlinearTerm("coulomb friction", model.friction_force, surfaces))
+    if model.nonlinear.has_freeplay:
+        terms.append(NonlinearTerm("freeplay", model.freeplay_force, surfaces))
+    return terms
+
+
+def _switching_angles(u, amplitude, surfaces):
+    """Phases psi in [0, 2 pi) where c . q0(psi) = d, with q0 = 2A Re[u e^{i psi}] (Eq. 18)."""
+    angles = []
+    for c, d in surfaces:
+        cu = complex(np.dot(c, u))
+        radius = 2.0 * amplitude * abs(cu)
+        if radius == 0.0 or abs(d) > radius:
+            continue
+        phi = np.angle(cu)
+        half = np.arccos(np.clip(d / radius, -1.0, 1.0))
+        angles += [(-phi + half) % (2 * np.pi), (-phi - half) % (2 * np.pi)]
+    return angles
+
+
+def fourier_coefficient(force, u, amplitude, surfaces=(), n=1):
+    """The complex Fourier coefficient f^(n) of a nonlinear force along q0, Eqs. (24)-(25).
+
+    ``f^(n) = (1/2 pi) int_0^{2 pi} F(q0(psi)) e^{-i n psi} d psi`` with
+    ``q0(psi) = 2A Re[u e^{i psi}]`` (Eqs. 18, 26). The switching phases of every surface
+    are found in closed form and the integral is split there, each smooth piece by
+    24-point Gauss-Legendre quadrature, so the discontinuities of sgn and of the freeplay
+    band are integrated exactly rather than smeared over a grid.
+
+    Parameters
+    ----------
+    force : callable
+        Vectorised force, ``force(Q)`` for ``Q`` of shape (N, n) returns shape (N, n).
+    u : numpy.ndarray
+        Right eigenvector.
+    amplitude : float
+        A (the peak of the reference coordinate is 2A).
+    surfaces : sequence of (c, d)
+    n : int
+        Harmonic.
+
+    Returns
+    -------
+    numpy.ndarray (complex), shape (n_states,)
+    """
+    breaks = np.unique(np.r_[0.0, _switching_angles(u, amplitude, surfaces), 2 * np.pi])
+    a, b = breaks[:-1], breaks[1:]
+    keep = b - a > 1e-15
+    a, b = a[keep], b[keep]
+    half = 0.5 * (b - a)
+    psi = (0.5 * (a + b))[:, None] + half[:, None] * _GAUSS_NODES[None, :]
+    weights = (half[:, None] * _GAUSS_WEIGHTS[None, :]).ravel()
+    psi = psi.ravel()
+    q0 = 2.0 * amplitude * np.real(np.outer(np.exp(1j * psi), u))
+    F = force(q0)
+    return (weights * np.exp(-1j * n * psi)) @ F / (2 * np.pi)
+
+
+@dataclass(frozen=True)
+class MultipleScales:
+    """The O(epsilon) multiple-scales solution about one critical speed (Secs. III-IV).
+
+    Parameters
+    ----------
+    system : object
+        Provides ``mass_matrix()``, ``stiffness_matrix(V)`` and ``stiffness_derivative(V)``.
+    terms : sequence of NonlinearTerm
+        The nonlinear force vectors; a term named ``"coulomb friction"`` contributes to
+        gamma (Eq. 33), any other to delta (Eq. 34).
+    critical : shimmylib.linear.CriticalSpeed
+        V0 and omega0.
+    normalization : {"sin", "cos"}
+        How u is normalised (Eq. 62: ``"cos"``; Eqs. 82, 107: ``"sin"``). The cycles do not
+        depend on it; alpha, gamma, delta do, as in the paper.
+    reference : int
+        The coordinate whose peak is the amplitude (theta).
+    """
+
+    system: object
+    terms: tuple
+    critical: object
+    normalization: str = "sin"
+    reference: int = ANGLE
+
+    @cached_property
+    def eigenvectors(self):
+        """(u, v), Eqs. (21), (36)."""
+        return eigenvectors(self.system, self.critical.speed, self.critical.omega, self.normalization, self.reference)
+
+    @property
+    def V0(self):
+        return self.critical.speed
+
+    @property
+    def omega0(self):
+        return self.critical.omega
+
+    @cached_property
+    def alpha(self):
+        """alpha = v^T M u, Eq. (31)."""
+        u, v = self.eigenvectors
+        return complex(v @ self.system.mass_matrix() @ u)
+
+    @cached_property
+    def beta_per_speed(self):
+        """v^T (dK/dV) u / alpha: beta of Eq. (32) per unit V1 (s^-1 per m/s)."""
+        u, v = self.eigenvectors
+        return complex(v @ self.system.stiffness_derivative(self.V0) @ u) / self.alpha
+
+    def beta(self, speed):
+        """beta = v^T K^(1) u / alpha, Eq. (32), with K^(1) = (V - V0) dK/dV."""
+        return (speed - self.V0) * self.beta_per_speed
+
+    def _coefficient(self, amplitude, friction):
+        u, v = self.eigenvectors
+        total = 0j
+        for term in self.terms:
+            if (term.name == "coulomb friction") == friction:
+                total += complex(v @ fourier_coefficient(term.force, u, amplitude, term.surfaces))
+        return -total / self.alpha
+
+    def gamma(self, amplitude):
+        """gamma = -v^T f_j^(+1) / alpha, Eqs. (24), (33) (sign corrected, erratum E2)."""
+        return self._coefficient(amplitude, friction=True)
+
+    def delta(self, amplitude):
+        """delta = -v^T f_k^(+1) / alpha, Eqs. (25), (34) (sign corrected, erratum E2)."""
+        return self._coefficient(amplitude, friction=False)
+
+    def nonlinear_coefficient(self, amplitude):
+        """gamma + delta."""
+        u, v = self.eigenvectors
+        total = sum(complex(v @ fourier_coefficient(t.force, u, amplitude, t.surfaces)) for t in self.terms)
+        return -total / self.alpha
+
+    def amplitude_function(self, amplitude, speed):
+        """G(A) = beta_R A + gamma_R + delta_R, Eq. (39); dA/dt = -G(A) (Eq. 37)."""
+        return self.beta(speed).real * amplitude + self.nonlinear_coefficient(amplitude).real
+
+    def amplitude_slope(self, amplitude, speed, rel_step=1e-6):
+        """G'(A) = dG/dA (central difference); the cycle is stable when G'(A_LC) > 0 (Sec. IV.B)."""
+        h = rel_step * amplitude
+        return (self.amplitude_function(amplitude + h, speed) - self.amplitude_function(amplitude - h, speed)) / (2 * h)
+
+    def frequency(self, amplitude, speed):
+        """omega = omega0 - [beta_I + (gamma_I + delta_I)/A_LC], Eq. (41) with epsilon = 1 (rad/s)."""
+        return self.omega0 - (self.beta(speed).imag + self.nonlinear_coefficient(amplitude).imag / amplitude)
+
+    def kink_amplitudes(self):
+        """Amplitudes A at which q0 first touches a switching surface with d != 0 (e.g. 2A = theta_fp)."""
+        u, _ = self.eigenvectors
+        kinks = set()
+        for term in self.terms:
+            for c, d in term.surfaces:
+                cu = abs(complex(np.dot(c, u)))
+                if d != 0 and cu > 0:
+                    kinks.add(abs(d) / (2 * cu))
+        return sorted(kinks)
+
+    def _amplitude_grid(self, amplitude_range, points_per_decade):
+        lo, hi = amplitude_range[0] / 2, amplitude_range[1] / 2  # peak 2A -> A
+        n = max(int(np.ceil(np.log10(hi / lo) * points_per_decade)), 8)
+        grid = np.geomspace(lo, hi, n)
+        for k in self.kink_amplitudes():  # the function has a kink there: put points on both sides
+            if lo < k < hi:
+                grid = np.r_[grid, k * (1 - 1e-12), k * (1 + 1e-12)]
+        return np.unique(grid)
+
+    def amplitude_roots(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60):
+        """All roots A_LC > 0 of G(A) = 0 (Eq. 39) at ``speed``, each once.
+
+        The roots are bracketed by sign changes of G on a logarithmic grid of A (with points
+        on both sides of every kink), and by the extrema of G between grid points where G
+        keeps its sign but may dip through zero (two close roots); each bracket is refined
+        by Brent's method. Roots closer than 1e-10 relative are reported once.
+
+        Parameters
+        ----------
+        speed : float
+            V, m/s.
+        amplitude_range : (float, float)
+            Range of peak amplitude 2A searched, rad.
+        points_per_decade : int
+
+        Returns
+        -------
+        numpy.ndarray
+            The roots A (not 2A), ascending.
+        """
+        grid = self._amplitude_grid(amplitude_range, points_per_decade)
+        g = np.array([self.amplitude_function(a, speed) for a in grid])
+        brackets = []
+        for i in range(len(grid) - 1):
+            if g[i] == 0.0:
+                brackets.append((grid[i], grid[i]))
+            elif g[i] * g[i + 1] < 0:
+                brackets.append((grid[i], grid[i + 1]))
+        for i in range(1, len(grid) - 1):  # an extremum that keeps the grid sign may hide two roots
+            lower, upper = g[i] <= min(g[i - 1], g[i + 1]), g[i] >= max(g[i - 1], g[i + 1])
+            if not ((lower and g[i] > 0) or (upper and g[i] < 0)):
+                continue
+            sign = 1.0 if lower else -1.0
+            res = minimize_scalar(
+                lambda a: sign * self.amplitude_function(a, speed),
+                bounds=(grid[i - 1], grid[i + 1]),
+                method="bounded",
+                options={"xatol": 1e-14 * grid[i]},
+            )
+            if sign * res.fun * g[i] < 0:  # G changes sign twice between grid[i-1] and grid[i+1]
+                brackets += [(grid[i - 1], res.x), (res.x, grid[i + 1])]
+        roots = []
+        for a, b in brackets:
+            if a == b:
+                r = a
+            else:
+                r = brentq(lambda x: self.amplitude_function(x, speed), a, b, xtol=1e-15 * a, rtol=1e-14, maxiter=200)
+            if not any(abs(r - s) <= 1e-10 * s for s in roots):
+                roots.append(r)
+        return np.array(sorted(roots))
+
+    def limit_cycles(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
+        """The perturbation limit cycles at ``speed``: amplitude 2A_LC, Eq. (41) frequency, stability.
+
+        Returns
+        -------
+        list of LimitCycle
+            Sorted by amplitude; ``method="perturbation"``.
+        """
+        return [
+            LimitCycle(
+                speed=float(speed),
+                amplitude=float(2 * a),
+                omega=float(self.frequency(a, speed)),
+                stable=bool(self.amplitude_slope(a, speed) > 0),
+                method="perturbation",
+            )
+            for a in self.amplitude_roots(speed, amplitude_range)
+        ]
+
+    def branch_speed(self, amplitude):
+        """The speed V at which A is a root of G: V = V0 - (gamma_R + delta_R)/(beta'_R A), Eq. (39).
+
+        G is affine in V, so the perturbation branch is the graph of this function of A.
+        """
+        return self.V0 - self.nonlinear_coefficient(amplitude).real / (self.beta_per_speed.real * amplitude)
+
+    def branch(self, speed_from, speed_to, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60):
+        """The perturbation branch between two speeds, with its turning points.
+
+        The branch V(A) of :meth:`branch_speed` is sampled on a logarithmic grid of A above
+        the largest kink (below it, 2A < theta_fp, the motion stays in the freeplay band
+        and the equations are linear); turning points are the extrema of V(A), located by
+        Brent's method to 1e-12 in A, hence far better than 1e-4 in V/V0.
+
+        Returns
+        -------
+        Branch
+        """
+        lo_speed, hi_speed = sorted((speed_from, speed_to))
+        kinks = self.kink_amplitudes()
+        lo = max(amplitude_range[0] / 2, kinks[-1] * (1 + 1e-9)) if kinks else amplitude_range[0] / 2
+        hi = amplitude_range[1] / 2
+        grid = np.geomspace(lo, hi, max(int(np.log10(hi / lo) * points_per_decade), 16))
+        speeds = np.array([self.branch_speed(a) for a in grid])
+        turning = []
+        for i in range(1, len(grid) - 1):
+            d1, d2 = speeds[i] - speeds[i - 1], speeds[i + 1] - speeds[i]
+            if d1 * d2 < 0:
+                sign = 1.0 if d1 < 0 else -1.0  # minimum or maximum of V(A)
+                res = minimize_scalar(
+                    lambda a: sign * self.branch_speed(a),
+                    bounds=(grid[i - 1], grid[i + 1]),
+                    method="bounded",
+                    options={"xatol": 1e-13 * grid[i]},
+                )
+                v = sign * res.fun
+                if lo_speed <= v <= hi_speed:
+                    turning.append(TurningPoint(speed=float(v), amplitude=float(2 * res.x)))
+        points = [
+            LimitCycle(
+                speed=float(v),
+                amplitude=float(2 * a),
+                omega=float(self.frequency(a, v)),
+                stable=bool(self.amplitude_slope(a, v) > 0),
+                method="perturbation",
+            )
+            for a, v in zip(grid, speeds)
+            if lo_speed <= v <= hi_speed
+        ]
+        return Branch(
+            points=points,
+            turning_points=turning,
+            end_reason="perturbation branch sampled over 2A in "
+            f"[{2 * lo:.3g}, {2 * hi:.3g}] rad and clipped to the speed range asked for",
+            reference_speed=self.V0,
+        )
+
+
+def multiple_scales(model, normalization=None, critical=None):
+    """The :class:`MultipleScales` solution of a ShimmyModel about its V0.
+
+    Parameters
+    ----------
+    model : ShimmyModel
+    normalization : {"sin", "cos"}, optional
+        Default: the paper's choice, ``"cos"`` for friction only (Eq. 62), ``"sin"`` when
+        freeplay acts (Eqs. 82, 107).
+    critical : CriticalSpeed, optional
+        Default: the lowest destabilizing critical speed (the paper's V0).
+    """
+    if normalization is None:
+        normalization = "sin" if model.nonlinear.has_freeplay else "cos"
+    if critical is None:
+        critical = linear_shimmy_speed(model)
+    return MultipleScales(model, tuple(model_terms(model)), critical, normalization)
+
+
+def limit_cycles(model, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
+    """All perturbation limit cycles of a ShimmyModel at ground speed ``speed`` (m/s).
+
+    Returns
+    -------
+    list of LimitCycle
+        Sorted by amplitude (peak theta, rad); empty if there is none.
+    """
+    if not speed > 0:
+        raise ShimmyInputError(f"speed: got {speed!r} m/s; expected a ground speed greater than zero")
+    if not model.nonlinear.has_friction and not model.nonlinear.has_freeplay:
+        return []  # the linear gear: no isolated cycle
+    return multiple_scales(model).limit_cycles(speed, amplitude_range)
+
+
+def perturbation_branch(model, speed_from, speed_to, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
+    """The perturbation branch of a ShimmyModel between two speeds (m/s), with turning points."""
+    for name, v in (("from", speed_from), ("to", speed_to)):
+        if not v > 0:
+            raise ShimmyInputError(f"{name}: got {v!r} m/s; expected a ground speed greater than zero")
+    if not model.nonlinear.has_friction and not model.nonlinear.has_freeplay:
+        raise ShimmyInputError("coulomb/freeplay: both are zero; a branch needs at least one nonlinearity")
+    return multiple_scales(model).branch(speed_from, speed_to, amplitude_range)
