@@ -65,7 +65,7 @@ class CriticalSpeed:
 
 def eigenvalues(model, speed):
     """Eigenvalues s of the linear system, det(s M + K(V)) = 0 (Eqs. 15, 23 with s = i omega)."""
-    return np.linalg.eigvals(model.state_matrix(speed))
+    return np.linalg.eigvals(-np.linalg.solve(model.mass_matrix(), model.stiffness_matrix(speed)))
 
 
 def _unstable_oscillatory(model, speed):

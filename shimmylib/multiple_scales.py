@@ -28,7 +28,7 @@ Conventions
 """
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from scipy.optimize import brentq, minimize_scalar
@@ -380,6 +380,11 @@ class MultipleScales:
         )
 
 
+@lru_cache(maxsize=128)
+def _cached_multiple_scales(model, normalization):
+    return MultipleScales(model, tuple(model_terms(model)), linear_shimmy_speed(model), normalization)
+
+
 def multiple_scales(model, normalization=None, critical=None):
     """The :class:`MultipleScales` solution of a ShimmyModel about its V0.
 
@@ -394,8 +399,8 @@ def multiple_scales(model, normalization=None, critical=None):
     """
     if normalization is None:
         normalization = "sin" if model.nonlinear.has_freeplay else "cos"
-    if critical is None:
-        critical = linear_shimmy_speed(model)
+    if critical is None:  # the same model (frozen, hashable) gives the same solution: compute it once
+        return _cached_multiple_scales(model, normalization)
     return MultipleScales(model, tuple(model_terms(model)), critical, normalization)
 
 
