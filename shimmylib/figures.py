@@ -1,0 +1,265 @@
+"""The paper's figures: limit-cycle amplitude theta against V/V0, with a frequency panel.
+
+Figs. 1-5 of Gordon (2002) plot the limit-cycle amplitude (peak torsional angle theta,
+rad) against the ground-speed ratio V/V0. Here each figure shows the perturbation
+solution and the exact numerics together, stable cycles solid and unstable ones dashed,
+and a second panel with the frequency (Hz) of the same cycles, which the paper gives in
+its text. The amplitude axis is logarithmic by default, because the amplitudes of one
+figure span several decades (Fig. 3: 1e-4 rad stable, 1e-2 rad unstable near V0).
+
+Matplotlib runs with the Agg backend (no display needed); figures are saved as PNG and
+SVG by :func:`save_figure`.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+    matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .cycles import Branch  # noqa: E402
+
+__all__ = [
+    "Curve",
+    "stability_segments",
+    "plot_curve",
+    "limit_cycle_figure",
+    "variation_figure",
+    "save_figure",
+    "METHOD_STYLE",
+]
+
+#: Colour and marker of each method: the perturbation solution and the exact numerics.
+METHOD_STYLE = {
+    "perturbation": {"color": "tab:blue", "marker": None, "linewidth": 1.8},
+    "exact": {"color": "tab:red", "marker": ".", "linewidth": 1.0},
+}
+
+
+@dataclass
+class Curve:
+    """Limit cycles to draw as one curve.
+
+    Attributes
+    ----------
+    cycles : Branch or list of LimitCycle
+        A :class:`~shimmylib.cycles.Branch` is drawn in its own order (through its turning
+        points); a plain list is grouped by stability and each group sorted by speed.
+    label : str
+    color : str
+    marker : str or None
+    linewidth : float
+    """
+
+    cycles: object
+    label: str
+    color: str = "tab:blue"
+    marker: str = None
+    linewidth: float = 1.5
+
+
+def stability_segments(cycles):
+    """Split limit cycles into runs of equal stability, for solid and dashed lines.
+
+    Parameters
+    ----------
+    cycles : Branch or list of LimitCycle
+        A Branch keeps its order, and adjacent runs share their end point so that the
+        curve is continuous through a change of stability (a turning point). A list is
+        grouped into its stable and its unstable cycles, each sorted by speed.
+
+    Returns
+    -------
+    list of (bool, list of LimitCycle)
+        ``(stable, points)`` for each run.
+    """
+    if isinstance(cycles, Branch):
+        points = list(cycles.points)
+        segments = []
+        for p in points:
+            if segments and bool(segments[-1][0]) == bool(p.stable):
+                segments[-1][1].append(p)
+            else:
+                if segments:
+                    segments[-1][1].append(p)  # join the runs at the change of stability
+                segments.append((bool(p.stable), [p]))
+        return segments
+    points = list(cycles)
+    out = []
+    for stable in (True, False):
+        group = sorted((p for p in points if bool(p.stable) == stable), key=lambda p: p.speed)
+        if group:
+            out.append((stable, group))
+    return out
+
+
+def plot_curve(curve, v0, ax_amplitude, ax_frequency=None):
+    """Draw one :class:`Curve` on the amplitude (and frequency) axes; stable solid, unstable dashed."""
+    labelled = False
+    for stable, pts in stability_segments(curve.cycles):
+        if not pts:
+            continue
+        r = np.array([p.speed for p in pts]) / v0
+        a = np.array([p.amplitude for p in pts])
+        f = np.array([p.frequency_hz for p in pts])
+        style = dict(
+            color=curve.color,
+            linestyle="-" if stable else "--",
+            marker=curve.marker,
+            markersize=3,
+            linewidth=curve.linewidth,
+        )
+        label = None if labelled else curve.label
+        labelled = True
+        ax_amplitude.plot(r, a, label=label, **style)
+        if ax_frequency is not None:
+            ax_frequency.plot(r, f, **style)
+
+
+def _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range):
+    ax_a.axvline(1.0, color="0.6", linewidth=0.8, linestyle=":")
+    ax_a.set_ylabel(r"limit-cycle amplitude $\theta$ (rad)")
+    if log_amplitude:
+        ax_a.set_yscale("log")
+    ax_a.grid(True, which="both", alpha=0.3)
+    handles, labels = ax_a.get_legend_handles_labels()
+    from matplotlib.lines import Line2D
+
+    handles += [Line2D([], [], color="k", linestyle="-"), Line2D([], [], color="k", linestyle="--")]
+    labels += ["stable", "unstable"]
+    ax_a.legend(handles, labels, fontsize=8, loc="best")
+    if title:
+        ax_a.set_title(title, fontsize=10)
+    if ax_f is not None:
+        ax_f.axvline(1.0, color="0.6", linewidth=0.8, linestyle=":")
+        if f0 is not None:
+            ax_f.axhline(f0, color="0.6", linewidth=0.8, linestyle=":")
+            ax_f.annotate(r"$\omega_0/2\pi$", (ax_f.get_xlim()[0], f0), fontsize=8, va="bottom", color="0.4")
+        ax_f.set_ylabel("frequency (Hz)")
+        ax_f.grid(True, alpha=0.3)
+        ax_f.set_xlabel(r"ground-speed ratio $V/V_0$")
+    else:
+        ax_a.set_xlabel(r"ground-speed ratio $V/V_0$")
+    if speed_range is not None:
+        ax_a.set_xlim(*speed_range)
+    fig.tight_layout()
+
+
+def _axes(frequency_panel):
+    if frequency_panel:
+        fig, (ax_a, ax_f) = plt.subplots(
+            2, 1, figsize=(7, 7), sharex=True, gridspec_kw={"height_ratios": [3, 2]}
+        )
+        return fig, ax_a, ax_f
+    fig, ax_a = plt.subplots(figsize=(7, 4.5))
+    return fig, ax_a, None
+
+
+def limit_cycle_figure(
+    perturbation,
+    exact,
+    v0,
+    *,
+    title="",
+    f0=None,
+    frequency_panel=True,
+    log_amplitude=True,
+    speed_range=None,
+    marks=(),
+):
+    """One of Figs. 1-3: amplitude theta against V/V0 by both methods, and a frequency panel.
+
+    Parameters
+    ----------
+    perturbation, exact : Branch, list of LimitCycle, or None
+        The perturbation solution and the exact numerics (either may be None or empty).
+    v0 : float
+        The linear shimmy speed V0 (m/s) the speed ratios refer to.
+    title : str
+    f0 : float, optional
+        The linear shimmy frequency omega0/2pi (Hz), drawn in the frequency panel.
+    frequency_panel : bool
+    log_amplitude : bool
+    speed_range : (float, float), optional
+        V/V0 limits of the horizontal axis.
+    marks : sequence of float
+        Speed ratios at which the paper states a value, marked on the axis.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax_a, ax_f = _axes(frequency_panel)
+    for cycles, method, label in (
+        (perturbation, "perturbation", "perturbation (multiple scales)"),
+        (exact, "exact", "exact numerics (shooting)"),
+    ):
+        if cycles is None:
+            continue
+        plot_curve(Curve(cycles, label, **METHOD_STYLE[method]), v0, ax_a, ax_f)
+    for r in marks:
+        ax_a.axvline(r, color="0.85", linewidth=0.6, zorder=0)
+        if ax_f is not None:
+            ax_f.axvline(r, color="0.85", linewidth=0.6, zorder=0)
+    _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range)
+    return fig
+
+
+def variation_figure(
+    settings,
+    v0,
+    *,
+    title="",
+    f0=None,
+    frequency_panel=True,
+    log_amplitude=True,
+    speed_range=None,
+):
+    """Figs. 4-5: limit cycles of several settings (friction or freeplay levels) together.
+
+    Parameters
+    ----------
+    settings : sequence of (label, perturbation, exact)
+        For each setting a label (``"Ccf = 25 lbf*in"``) and its two solutions (Branch,
+        list of LimitCycle, or None). The perturbation solution is drawn as a line, the
+        exact numerics as a thin line with dots, in the setting's colour.
+    v0 : float
+        V0 (m/s); the settings share the gear, hence V0.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, ax_a, ax_f = _axes(frequency_panel)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, (label, pert, exact) in enumerate(settings):
+        colour = colours[i % len(colours)]
+        if pert is not None:
+            plot_curve(Curve(pert, f"{label}, perturbation", colour, None, 1.8), v0, ax_a, ax_f)
+        if exact is not None:
+            plot_curve(Curve(exact, f"{label}, exact", colour, ".", 0.8), v0, ax_a, ax_f)
+    _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range)
+    return fig
+
+
+def save_figure(fig, path, formats=("png", "svg"), dpi=150):
+    """Save ``fig`` as ``path.png`` and ``path.svg`` (any suffix of ``path`` is replaced).
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    written = []
+    for fmt in formats:
+        target = path.with_suffix("." + fmt)
+        fig.savefig(target, dpi=dpi, format=fmt)
+        written.append(target)
+    return written
