@@ -32,3 +32,24 @@ def V0(linear_model):
 def case_model(gear):
     """``case_model("friction" | "freeplay" | "both")``: the Appendix B gear with that case's terms."""
     return lambda name: ShimmyModel(gear, nonlinearities_from(*CASES[name]))
+
+
+#: Appendix B written in SI units (the same gear as data/appendix_b.toml).
+SI_GEAR = """
+[gear]
+moment_of_inertia   = "21.354132686219558 kg*m**2"
+torsional_damping   = "256.2495922346347 N*m*s/rad"
+torsional_stiffness = "279535.7654972265 N*m/rad"
+lateral_stiffness   = "1201.6152673601734 kN/m"
+mechanical_trail    = "76.2 mm"
+pneumatic_trail     = "0.14605 m"
+contact_half_length = "17.0688 cm"
+relaxation_length   = "0.260096 m"
+"""
+
+
+@pytest.fixture
+def si_gear_file(tmp_path):
+    path = tmp_path / "si_gear.toml"
+    path.write_text(SI_GEAR)
+    return path

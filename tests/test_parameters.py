@@ -41,23 +41,10 @@ def test_appendix_b_loads_with_friction():
     assert load_nonlinearities().coulomb_friction == pytest.approx(11.2984829, rel=1e-7)
 
 
-SI_GEAR = """
-[gear]
-moment_of_inertia   = "21.354132686219558 kg*m**2"
-torsional_damping   = "256.2495922346347 N*m*s/rad"
-torsional_stiffness = "279535.7654972265 N*m/rad"
-lateral_stiffness   = "1201.6152673601734 kN/m"
-mechanical_trail    = "76.2 mm"
-pneumatic_trail     = "0.14605 m"
-contact_half_length = "17.0688 cm"
-relaxation_length   = "0.260096 m"
-"""
 
 
-def test_gear_in_si_equals_gear_in_lb_in(tmp_path):
-    path = tmp_path / "si.toml"
-    path.write_text(SI_GEAR)
-    a, b = appendix_b(), load_gear(path)
+def test_gear_in_si_equals_gear_in_lb_in(si_gear_file):
+    a, b = appendix_b(), load_gear(si_gear_file)
     for field in a.__dataclass_fields__:
         assert getattr(b, field) == pytest.approx(getattr(a, field), rel=1e-12), field
 
@@ -75,8 +62,8 @@ def test_gear_in_si_equals_gear_in_lb_in(tmp_path):
         ("pneumatic_trail", "1 parsecz", "unknown unit"),
     ],
 )
-def test_bad_gear_file_names_the_parameter(tmp_path, name, value, fragment):
-    lines = [line if not line.startswith(name) else f'{name} = "{value}"' for line in SI_GEAR.splitlines()]
+def test_bad_gear_file_names_the_parameter(tmp_path, si_gear_file, name, value, fragment):
+    lines = [line if not line.startswith(name) else f'{name} = "{value}"' for line in si_gear_file.read_text().splitlines()]
     path = tmp_path / "bad.toml"
     path.write_text("\n".join(lines))
     with pytest.raises(ShimmyInputError) as err:
@@ -84,9 +71,9 @@ def test_bad_gear_file_names_the_parameter(tmp_path, name, value, fragment):
     assert fragment in str(err.value) and "\n" not in str(err.value)
 
 
-def test_missing_and_unknown_parameters(tmp_path):
+def test_missing_and_unknown_parameters(tmp_path, si_gear_file):
     path = tmp_path / "g.toml"
-    path.write_text(SI_GEAR.replace('relaxation_length   = "0.260096 m"', 'relaxation_lenght = "0.26 m"'))
+    path.write_text(si_gear_file.read_text().replace('relaxation_length   = "0.260096 m"', 'relaxation_lenght = "0.26 m"'))
     with pytest.raises(ShimmyInputError, match="unknown parameter 'relaxation_lenght'"):
         load_gear(path)
     with pytest.raises(ShimmyInputError, match="no gear file"):
