@@ -1,0 +1,722 @@
+"""Exact periodic orbits of Eq. (95): shooting, Floquet stability, all cycles at a speed,
+and pseudo-arclength continuation in ground speed.
+
+Everything here is built on the piecewise-exact flow of :mod:`shimmylib.integration`
+(matrix exponentials between located switchings, saltation matrices at each switching),
+so residuals and monodromy matrices are exact to rounding.
+
+Section and unknowns
+--------------------
+A cycle is represented by its upward crossing of theta = 0, ``q0 = (w, 0, y0)`` with
+``w = theta_dot > 0``, and its period T. The phase condition is theta(0) = 0 (built in).
+
+* Full-period map: ``R = phi_T(q0) - q0 = 0`` (3 equations in w, y0, T).
+* Half-period map, for cycles with the symmetry of Eq. (95) under q -> -q (the
+  nonlinear terms are odd): ``R = phi_{T/2}(q0) + q0 = 0``.
+
+The Jacobian is exact: ``dR/dq0 = Phi(tau) +- I`` with ``Phi`` the state transition matrix
+including the saltation matrices ``S = I + (f+ - f-) n^T / (n^T f-)`` at every switching,
+and ``dR/dtau = f(phi_tau(q0))``.
+
+Floquet multipliers are the eigenvalues of the monodromy matrix ``Phi(T)`` of the full
+period (computed by integrating the full period even when the half map is used for the
+solve). One of them is 1 (the direction of the flow); the cycle is stable when the
+others lie inside the unit circle. A cycle with a stick phase has a zero multiplier
+(the sliding phase collapses theta_dot and theta).
+
+Residuals are reported relative: the largest component of ``|R|`` divided by the
+amplitude of that component over the cycle.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .cycles import Branch, LimitCycle, TurningPoint
+from .errors import ShimmyInputError
+from .integration import PEAK_KINDS, ConvergenceError, _Flow, _oscillatory_eigenvector, amplitude_scale
+from .linear import linear_shimmy_speed
+from .model import ANGLE, RATE, TYRE
+
+__all__ = [
+    "periodic_orbit",
+    "limit_cycles",
+    "continue_branch",
+    "floquet_multipliers",
+    "scan_section_map",
+    "END_RANGE",
+    "END_GRAZING",
+    "END_AMPLITUDE_ZERO",
+    "END_AMPLITUDE_UNBOUNDED",
+    "END_MAX_POINTS",
+    "END_FAILED",
+]
+
+#: Reasons a branch ends (:attr:`shimmylib.cycles.Branch.end_reason` starts with one).
+END_RANGE = "range asked for"
+END_GRAZING = "grazing the freeplay band"
+END_AMPLITUDE_ZERO = "amplitude to zero"
+END_AMPLITUDE_UNBOUNDED = "amplitude without bound"
+END_MAX_POINTS = "max_points reached"
+END_FAILED = "continuation failed"
+
+
+# ======================================================================================
+# residual of the shooting problem
+# ======================================================================================
+class _Problem:
+    """Shooting residual at one speed, with component scales for relative norms."""
+
+    def __init__(self, model, speed, half=True):
+        self.model = model
+        self.speed = float(speed)
+        self.flow = _Flow(model, speed)
+        self.half = half
+        lam, u = _oscillatory_eigenvector(model, speed)
+        self.omega_lin = float(abs(lam.imag))
+        self.u = u
+        # |component| per unit theta amplitude on the linear mode
+        self.shape = np.abs(u)
+
+    def section_state(self, amplitude, omega=None):
+        """q0 on the section theta = 0, theta_dot > 0 of the linear mode of peak theta = amplitude."""
+        q = (amplitude * self.u).imag  # Re(-i a u): the phase where theta = 0 going up
+        if omega is not None and omega > 0:
+            q[RATE] = amplitude * omega
+        q[ANGLE] = 0.0
+        return q
+
+    def residual(self, x, jacobian=True):
+        """R(x) and dR/dx for x = (w, y0, tau), tau = T or T/2."""
+        w, y0, tau = x
+        q0 = np.array([w, 0.0, y0])
+        res = self.flow.propagate(q0, tau, jacobian=jacobian, record=False)
+        sign = 1.0 if self.half else -1.0
+        R = res["q"] + sign * q0
+        if not jacobian:
+            return R, None, res
+        Phi = res["Phi"]
+        J = np.column_stack([Phi[:, RATE] + sign * np.eye(3)[:, RATE], Phi[:, TYRE] + sign * np.eye(3)[:, TYRE], res["f"]])
+        return R, J, res
+
+    def scales(self, w):
+        a = w / self.omega_lin
+        return np.maximum(a * self.shape, 1e-300)
+
+
+def _newton(problem, x, tol=1e-12, max_iter=40):
+    """Damped Newton iteration on the shooting residual; returns (x, relative residual)."""
+    x = np.array(x, dtype=float)
+    R, J, _ = problem.residual(x)
+    c = problem.scales(x[0])
+    rn = float(np.max(np.abs(R) / c))
+    for _ in range(max_iter):
+        if rn <= tol:
+            return x, rn
+        D = np.array([abs(x[0]), max(abs(x[0]) * problem.shape[TYRE] / problem.shape[RATE], 1e-300), abs(x[2])])
+        try:
+            dz = np.linalg.solve((J / c[:, None]) * D[None, :], -R / c)
+        except np.linalg.LinAlgError:
+            break
+        dz *= min(1.0, 0.5 / max(np.max(np.abs(dz)), 1e-300))  # at most 50 % change per step
+        lam = 1.0
+        for _ in range(12):
+            xn = x + lam * dz * D
+            if xn[0] > 0 and xn[2] > 0:
+                Rn, Jn, _ = problem.residual(xn)
+                cn = problem.scales(xn[0])
+                rnn = float(np.max(np.abs(Rn) / cn))
+                if rnn < rn or rnn <= tol:
+                    break
+            lam *= 0.5
+        else:
+            break
+        x, R, J, c, rn = xn, Rn, Jn, cn, rnn
+    if rn <= tol:
+        return x, rn
+    raise ConvergenceError(f"periodic_orbit: Newton did not converge (relative residual {rn:.3g}) at V = {problem.speed:g} m/s")
+
+
+def floquet_multipliers(monodromy):
+    """Eigenvalues of the monodromy matrix, ordered by distance from 1 (the trivial one first)."""
+    mu = np.linalg.eigvals(monodromy)
+    return tuple(complex(m) for m in sorted(mu, key=lambda m: abs(m - 1.0)))
+
+
+def _finish(problem, x, residual):
+    """Integrate the full period at the solution: amplitude, monodromy, multipliers."""
+    w, y0, tau = x
+    T = 2 * tau if problem.half else tau
+    q0 = np.array([w, 0.0, y0])
+    res = problem.flow.propagate(q0, T, jacobian=True, record=False)
+    peaks = [abs(e.state[ANGLE]) for e in res["events"] if e.kind in PEAK_KINDS]
+    amp = max(peaks) if peaks else float("nan")
+    mult = floquet_multipliers(res["Phi"])
+    stable = bool(max((abs(m) for m in mult[1:]), default=0.0) < 1.0)
+    lc = LimitCycle(speed=problem.speed, amplitude=float(amp), omega=float(2 * np.pi / T), stable=stable,
+                    method="shooting", multipliers=mult, state=tuple(float(v) for v in q0))
+    info = {"x": np.array(x), "residual": residual, "monodromy": res["Phi"], "events": res["events"],
+            "period": T, "half": problem.half}
+    return lc, info
+
+
+def _guess_to_x(problem, guess):
+    """Turn a guess (LimitCycle, (amplitude, omega), or a state) into x = (w, y0, tau)."""
+    flow = problem.flow
+    period_lin = 2 * np.pi / problem.omega_lin
+    state = None
+    omega = None
+    amp = None
+    if isinstance(guess, LimitCycle):
+        amp, omega = guess.amplitude, guess.omega
+        if len(guess.state) == 3:
+            state = np.array(guess.state, dtype=float)
+    else:
+        g = np.asarray(guess, dtype=float).ravel()
+        if g.shape == (2,):
+            amp, omega = float(g[0]), float(g[1])
+        elif g.shape == (3,):
+            state = g
+        else:
+            raise ShimmyInputError(f"guess: got {guess!r}; expected a LimitCycle, (amplitude, omega) or a state")
+    if state is not None and not (state[ANGLE] == 0.0 and state[RATE] > 0):
+        # move the state to the section: next upward crossing of theta = 0
+        res = flow.propagate(state, 20 * period_lin, observe_zero=True, stop_on=("zero_up", "rest"), record=False)
+        if res["stopped"] != "zero_up":
+            raise ConvergenceError("periodic_orbit: the guessed state does not cross theta = 0 upwards")
+        state = res["q"].copy()
+        state[ANGLE] = 0.0
+    if state is not None and omega is None:
+        res = flow.propagate(state, 20 * period_lin, observe_zero=True, stop_on=("zero_up", "rest"), record=False)
+        if res["stopped"] != "zero_up":
+            raise ConvergenceError("periodic_orbit: the guessed state does not return to theta = 0")
+        omega = 2 * np.pi / res["t"]
+    if state is None:
+        if not (amp is not None and amp > 0 and math.isfinite(amp)):
+            raise ShimmyInputError(f"guess: amplitude {amp!r}; expected an angle above 0 rad")
+        if not (omega is not None and omega > 0 and math.isfinite(omega)):
+            omega = problem.omega_lin
+        state = problem.section_state(amp, omega)
+    T = 2 * np.pi / omega
+    return np.array([state[RATE], state[TYRE], T / 2 if problem.half else T])
+
+
+def periodic_orbit(model, speed, guess, *, half_period=True, tol=1e-12, max_iter=40, full_output=False):
+    """A periodic orbit of Eq. (95) by Newton shooting from a guess, with Floquet multipliers.
+
+    Parameters
+    ----------
+    model : ShimmyModel
+    speed : float
+        Ground speed V, m/s.
+    guess : LimitCycle or (amplitude, omega) or array_like of 3
+        A LimitCycle (its ``state`` is used when present, else amplitude and omega, as
+        from :func:`shimmylib.multiple_scales.limit_cycles`); a pair (peak theta in rad,
+        angular frequency in rad/s), placed on the linear oscillatory mode; or a state
+        (theta_dot, theta, y) on or near the cycle.
+    half_period : bool
+        Solve the half-period map with the q -> -q symmetry (``phi_{T/2}(q0) = -q0``);
+        False solves the full-period map ``phi_T(q0) = q0``.
+    tol : float
+        Relative residual to reach (module docstring).
+    full_output : bool
+        Also return a dict with the residual, the monodromy matrix and the events.
+
+    Returns
+    -------
+    LimitCycle
+        ``method="shooting"``, multipliers of the full-period monodromy matrix (the trivial
+        one first), ``state`` the point (theta_dot, 0, y) where theta crosses 0 upwards.
+
+    Raises
+    ------
+    ConvergenceError
+        If Newton's method does not converge.
+    """
+    speed = _check_speed(speed)
+    problem = _Problem(model, speed, half=half_period)
+    x0 = _guess_to_x(problem, guess)
+    x, rn = _newton(problem, x0, tol=tol, max_iter=max_iter)
+    lc, info = _finish(problem, x, rn)
+    return (lc, info) if full_output else lc
+
+
+def _check_speed(speed):
+    if not (isinstance(speed, (int, float, np.floating)) and math.isfinite(speed) and speed > 0):
+        raise ShimmyInputError(f"speed: got {speed!r}; expected a finite ground speed above 0 m/s")
+    return float(speed)
+
+
+# ======================================================================================
+# all cycles at one speed: a scan of the half-period Poincare map
+# ======================================================================================
+def _section_return(problem, w, y, jacobian=True):
+    """Half return to the section: P(w, y) = -q at the next downward crossing of theta = 0.
+
+    Returns (P_w, P_y, DP (2x2), tau) or None when the gear comes to rest first.
+    """
+    flow = problem.flow
+    q0 = np.array([w, 0.0, y])
+    res = flow.propagate(q0, 40 * np.pi / problem.omega_lin, jacobian=jacobian, observe_zero=True,
+                         stop_on=("zero_down", "rest"), record=False)
+    if res["stopped"] != "zero_down":
+        return None
+    q = res["q"]
+    DP = None
+    if jacobian:
+        f = res["f"]
+        Pj = (np.eye(3) - np.outer(f, np.eye(3)[ANGLE]) / f[ANGLE]) @ res["Phi"]
+        DP = -Pj[np.ix_([RATE, TYRE], [RATE, TYRE])]
+    return -q[RATE], -q[TYRE], DP, res["t"]
+
+
+def _reduced_map(problem, w, y_guess, max_iter=30):
+    """G(w) = P_w(w, y*(w)) - w where P_y(w, y*) = y*; returns (G, y*, tau) or None."""
+    y = y_guess
+    for _ in range(max_iter):
+        r = _section_return(problem, w, y)
+        if r is None:
+            return None
+        Pw, Py, DP, tau = r
+        F = Py - y
+        if abs(F) <= 1e-12 * max(abs(y), 1e-300) + 1e-300:
+            return Pw - w, y, tau
+        d = DP[1, 1] - 1.0
+        if d == 0:
+            return None
+        step = -F / d
+        y = y + step
+        if abs(step) <= 1e-13 * abs(y):
+            r = _section_return(problem, w, y, jacobian=False)
+            if r is None:
+                return None
+            return r[0] - w, y, r[3]
+    return None
+
+
+def scan_section_map(model, speed, amplitudes):
+    """The reduced half-period Poincare map on an amplitude grid.
+
+    For each trial amplitude ``a`` the section point ``w = a omega_lin`` is fixed, the tyre
+    coordinate y* is solved so that the half return map P (theta = 0 upwards ->
+    downwards, then q -> -q) fixes it, and ``G = P_w - w`` is the growth of theta_dot over
+    half a period. A sign change of G brackets a symmetric cycle: from - to + going up
+    in amplitude an unstable one, from + to - a stable one.
+
+    Returns
+    -------
+    list of (w, G or None, y*, tau)
+        G is None where the gear comes to rest within the half period.
+    """
+    problem = _Problem(model, speed, half=True)
+    out = []
+    for a in amplitudes:
+        w = a * problem.omega_lin
+        y0 = problem.section_state(a)[TYRE]
+        r = _reduced_map(problem, w, y0)
+        out.append((w, None, y0, None) if r is None else (w, r[0], r[1], r[2]))
+    return out
+
+
+def _bracket_refine(problem, w_lo, g_lo, w_hi, g_hi, y_guess, iters=40):
+    """Bisection-secant (Illinois) in log w on G between a sign change; returns (w, y, tau)."""
+    a, b = math.log(w_lo), math.log(w_hi)
+    fa, fb = g_lo / w_lo, g_hi / w_hi
+    y = y_guess
+    best = None
+    side = 0
+    for _ in range(iters):
+        c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not (min(a, b) < c < max(a, b)):
+            c = 0.5 * (a + b)
+        w = math.exp(c)
+        r = _reduced_map(problem, w, y * w / math.exp(b))
+        if r is None:
+            fc = -1.0
+        else:
+            fc = r[0] / w
+            y = r[1]
+            best = (w, r[1], r[2])
+        if (fc > 0) == (fb > 0):
+            b, fb = c, fc
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        else:
+            a, fa = c, fc
+            if side == 1:
+                fb *= 0.5
+            side = 1
+        if abs(b - a) < 1e-7 or abs(fc) < 1e-9:
+            break
+    return best
+
+
+def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None, n_scan=72,
+                 use_perturbation=True, tol=1e-12):
+    """Every limit cycle at one speed, stable and unstable, by shooting.
+
+    Cycles are found two ways, and each is polished by :func:`periodic_orbit`:
+
+    1. a scan of the reduced half-period Poincare map over a logarithmic amplitude grid
+       (:func:`scan_section_map`), whose sign changes bracket the symmetric cycles,
+       refined by an Illinois iteration; this stands on its own, outside the range of
+       validity of the perturbation method;
+    2. the guesses given, or else the perturbation method's cycles
+       (:func:`shimmylib.multiple_scales.limit_cycles`) when that module is available.
+
+    Parameters
+    ----------
+    model : ShimmyModel
+    speed : float
+        m/s.
+    guesses : list, optional
+        Guesses as accepted by :func:`periodic_orbit`.
+    scan : bool
+        Do the scan (1).
+    amplitude_range : (float, float), optional
+        Peak theta range of the scan, rad. Default: from theta_fp (or 1e-2 of the
+        amplitude scale C_cf/k_theta) to 1e4 times :func:`amplitude_scale`, capped at 1 rad.
+    n_scan : int
+        Grid points of the scan.
+    use_perturbation : bool
+        Add the perturbation cycles as guesses when ``guesses`` is None.
+
+    Returns
+    -------
+    list of LimitCycle
+        Sorted by amplitude, none twice (cycles closer than 1e-6 relative in amplitude
+        and frequency are the same).
+    """
+    speed = _check_speed(speed)
+    nl = model.nonlinear
+    if not (nl.has_friction or nl.has_freeplay):
+        return []  # the linear gear has no isolated cycle
+    scale = amplitude_scale(model)
+    if amplitude_range is None:
+        lo = nl.freeplay * 1.0001 if nl.has_freeplay else 1e-2 * scale
+        amplitude_range = (lo, min(1.0, 1e4 * scale))
+    lo, hi = amplitude_range
+    if not (0 < lo < hi):
+        raise ShimmyInputError(f"amplitude_range: got {amplitude_range!r}; expected 0 < low < high (rad)")
+    trial = []
+    if guesses is None and use_perturbation:
+        try:
+            from . import multiple_scales
+
+            guesses = multiple_scales.limit_cycles(model, speed)
+        except Exception:  # the perturbation method is only a source of guesses here
+            guesses = []
+    for g in guesses or []:
+        trial.append(("guess", g))
+    problem = _Problem(model, speed, half=True)
+    if scan:
+        # the grid is in w = theta_dot at theta = 0, as a peak on the linear mode; relaxation
+        # cycles cross theta = 0 much slower than that, so the grid starts 100x lower
+        grid = np.geomspace(1e-2 * lo, hi, n_scan)
+        table = scan_section_map(model, speed, grid)
+        for (w1, g1, y1, t1), (w2, g2, y2, t2) in zip(table[:-1], table[1:]):
+            s1 = -1.0 if g1 is None else np.sign(g1)
+            s2 = -1.0 if g2 is None else np.sign(g2)
+            if s1 == s2 or s1 == 0 or s2 == 0:
+                continue
+            gl = g1 if g1 is not None else -w1
+            gh = g2 if g2 is not None else -w2
+            y_start = y2 if g2 is not None else y1
+            best = _bracket_refine(problem, w1, gl, w2, gh, y_start)
+            if best is not None:
+                w, y, tau = best
+                trial.append(("scan", np.array([w, 0.0, y]), 2 * tau))
+    found = []
+    for item in trial:
+        try:
+            if item[0] == "scan":
+                _, q0, T = item
+                x0 = np.array([q0[RATE], q0[TYRE], T / 2])
+                x, rn = _newton(problem, x0, tol=tol)
+                lc, _ = _finish(problem, x, rn)
+            else:
+                lc = periodic_orbit(model, speed, item[1], tol=tol)
+        except (ConvergenceError, ShimmyInputError, np.linalg.LinAlgError, FloatingPointError):
+            continue
+        if not (math.isfinite(lc.amplitude) and lc.amplitude > 0):
+            continue
+        if any(abs(lc.amplitude - o.amplitude) <= 1e-6 * o.amplitude and abs(lc.omega - o.omega) <= 1e-6 * o.omega
+               for o in found):
+            continue
+        found.append(lc)
+    return sorted(found, key=lambda c: c.amplitude)
+
+
+# ======================================================================================
+# pseudo-arclength continuation in ground speed
+# ======================================================================================
+class _Continuation:
+    """Scaled unknowns z = (ln w, y0 / (w ys), tau omega0 / pi, V / V0) and residual R(z)."""
+
+    def __init__(self, model, v0, omega0, ys, fd_rel=1e-7):
+        self.model = model
+        self.v0 = v0
+        self.omega0 = omega0
+        self.ys = ys
+        self.fd = fd_rel
+        self._problems = {}
+
+    def problem(self, v):
+        p = self._problems.get(v)
+        if p is None:
+            if len(self._problems) > 64:
+                self._problems.clear()
+            p = _Problem(self.model, v * self.v0, half=True)
+            self._problems[v] = p
+        return p
+
+    def x_of(self, z):
+        w = math.exp(z[0])
+        return np.array([w, z[1] * w * self.ys, z[2] * math.pi / self.omega0])
+
+    def z_of(self, x, speed):
+        w = x[0]
+        return np.array([math.log(w), x[1] / (w * self.ys), x[2] * self.omega0 / math.pi, speed / self.v0])
+
+    def rscale(self, w):
+        return w * np.array([1.0, 1.0 / self.omega0, self.ys])
+
+    def residual(self, z, jacobian=True):
+        """R(z) (3,) and dR/dz (3, 4)."""
+        x = self.x_of(z)
+        w = x[0]
+        p = self.problem(z[3])
+        R, J, res = p.residual(x, jacobian=jacobian)
+        c = self.rscale(w)
+        Rs = R / c
+        if not jacobian:
+            return Rs, None, res
+        dx_dz = np.array([[w, 0.0, 0.0], [x[1], w * self.ys, 0.0], [0.0, 0.0, math.pi / self.omega0]])
+        Jz = (J @ dx_dz) / c[:, None]
+        Jz[:, 0] -= Rs  # d(1/w)/d ln w
+        h = self.fd * max(abs(z[3]), 1.0)
+        zp, zm = z.copy(), z.copy()
+        zp[3] += h
+        zm[3] -= h
+        Rp = self.problem(zp[3]).residual(x, jacobian=False)[0] / c
+        Rm = self.problem(zm[3]).residual(x, jacobian=False)[0] / c
+        Jv = (Rp - Rm) / (2 * h)
+        return Rs, np.column_stack([Jz, Jv]), res
+
+    def tangent(self, Jfull, t_prev=None):
+        _, _, vt = np.linalg.svd(Jfull)
+        t = vt[-1]
+        if t_prev is not None and t @ t_prev < 0:
+            t = -t
+        return t / np.linalg.norm(t)
+
+    def correct(self, z_pred, t, tol=1e-11, max_iter=10, fixed_v=None):
+        """Newton on [R(z); t.(z - z_pred)] = 0 (or on R with V fixed)."""
+        z = z_pred.copy()
+        last = math.inf
+        for k in range(max_iter):
+            R, J, res = self.residual(z)
+            rn = float(np.max(np.abs(R)))
+            if fixed_v is None:
+                F = np.append(R, t @ (z - z_pred))
+                A = np.vstack([J, t])
+            else:
+                F = np.append(R, z[3] - fixed_v)
+                A = np.vstack([J, np.eye(4)[3]])
+            if rn <= tol and abs(F[3]) <= 1e-12:
+                return z, J, k
+            if k >= 3 and rn > 0.5 * last:
+                return None, None, k
+            last = rn
+            try:
+                dz = np.linalg.solve(A, -F)
+            except np.linalg.LinAlgError:
+                return None, None, k
+            if np.max(np.abs(dz[:3])) > 0.5:
+                return None, None, k
+            z = z + dz
+        R, J, res = self.residual(z)
+        if float(np.max(np.abs(R))) <= tol:
+            return z, J, max_iter
+        return None, None, max_iter
+
+    def cycle(self, z, J=None):
+        p = self.problem(z[3])
+        x = self.x_of(z)
+        R, _, _ = p.residual(x, jacobian=False)
+        rn = float(np.max(np.abs(R) / p.scales(x[0])))
+        lc, info = _finish(p, x, rn)
+        return lc, info
+
+
+def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, ds=0.05, ds_min=1e-6,
+                    ds_max=0.25, amplitude_max=None, amplitude_min=None, tol=1e-11):
+    """Pseudo-arclength continuation of a branch of limit cycles in ground speed.
+
+    The branch is continued in the scaled unknowns ``z = (ln w, y0/(w ys), tau omega0/pi,
+    V/V0)`` of the half-period shooting problem (module docstring): a tangent predictor
+    (the null vector of ``[dR/dz]``, ``dR/dV`` by central differences of the exact flow),
+    a Newton corrector on the hyperplane normal to the tangent, and step-size control.
+    Stability along the branch comes from the Floquet multipliers of each point.
+    A turning point (fold) is a sign change of the speed component of the tangent; it is
+    located by a secant iteration on the arclength for the zero of that component, to
+    ``|dV/ds| < 1e-9`` (far better than 1e-4 in V/V0, since V is stationary there).
+
+    Parameters
+    ----------
+    model : ShimmyModel
+    speed_from, speed_to : float
+        Ground speeds, m/s. The branch starts at ``speed_from`` and moves toward ``speed_to``.
+    start : LimitCycle or (amplitude, omega) or int, optional
+        The cycle to start from (refined by shooting at ``speed_from``); an int picks that
+        index of :func:`limit_cycles` at ``speed_from``; default the smallest-amplitude cycle.
+    max_points : int
+    ds, ds_min, ds_max : float
+        Initial, smallest and largest arclength step in the scaled unknowns.
+    amplitude_max : float, optional
+        Amplitude counted as "without bound", rad; default min(1, 1e4 x amplitude scale).
+    amplitude_min : float, optional
+        Amplitude counted as "to zero", rad; default 1e-3 x amplitude scale.
+
+    Returns
+    -------
+    Branch
+        ``points`` in branch order, ``turning_points``, ``end_reason`` (starting with one of
+        :data:`END_RANGE`, :data:`END_GRAZING`, :data:`END_AMPLITUDE_ZERO`,
+        :data:`END_AMPLITUDE_UNBOUNDED`, :data:`END_MAX_POINTS`, :data:`END_FAILED`, with
+        details), ``reference_speed`` V0.
+
+    Raises
+    ------
+    ShimmyInputError
+        For a bad speed, or no limit cycle to continue at ``speed_from``.
+    """
+    speed_from = _check_speed(speed_from)
+    speed_to = _check_speed(speed_to)
+    if speed_from == speed_to:
+        raise ShimmyInputError("speed_ratio: the branch needs two different speeds (from and to)")
+    nl = model.nonlinear
+    crit = linear_shimmy_speed(model)
+    v0, omega0 = crit.speed, crit.omega
+    if not (nl.has_friction or nl.has_freeplay):
+        raise ShimmyInputError("coulomb/freeplay: both are zero; a branch needs at least one nonlinearity")
+    scale = amplitude_scale(model)
+    amp_max = amplitude_max if amplitude_max is not None else min(1.0, 1e4 * scale)
+    amp_min = amplitude_min if amplitude_min is not None else 1e-3 * scale
+    # ---- the starting cycle -----------------------------------------------------------
+    lc0 = None
+    if isinstance(start, (int, np.integer)) and not isinstance(start, bool) or start is None:
+        cycles = limit_cycles(model, speed_from)
+        idx = 0 if start is None else int(start)
+        if not cycles or not (-len(cycles) <= idx < len(cycles)):
+            raise ShimmyInputError(f"speed_ratio: no limit cycle to continue at V/V0 = {speed_from / v0:.6g}")
+        lc0 = cycles[idx]
+    else:
+        try:
+            lc0 = periodic_orbit(model, speed_from, start)
+        except ConvergenceError:
+            raise ShimmyInputError(
+                f"speed_ratio: no limit cycle to continue at V/V0 = {speed_from / v0:.6g} from the start given"
+            ) from None
+    p0 = _Problem(model, v0, half=True)
+    ys = p0.shape[TYRE] / p0.shape[RATE]
+    cont = _Continuation(model, v0, omega0, ys)
+    q0 = np.array(lc0.state)
+    z = cont.z_of(np.array([q0[RATE], q0[TYRE], lc0.period / 2]), speed_from)
+    zc, J, _ = cont.correct(z, None, tol=tol, fixed_v=z[3])
+    if zc is None:
+        raise ShimmyInputError(f"speed_ratio: no limit cycle to continue at V/V0 = {speed_from / v0:.6g}")
+    z = zc
+    t = cont.tangent(J)
+    direction = 1.0 if speed_to > speed_from else -1.0
+    if t[3] * direction < 0:
+        t = -t
+    v_lo, v_hi = sorted((speed_from / v0, speed_to / v0))
+    v_target = speed_to / v0
+    lc, _ = cont.cycle(z)
+    points = [lc]
+    turning = []
+    end_reason = ""
+    h = ds
+    while True:
+        if len(points) >= max_points:
+            end_reason = f"{END_MAX_POINTS} ({max_points})"
+            break
+        zn, Jn, its = cont.correct(z + h * t, t, tol=tol)
+        if zn is None:
+            h *= 0.5
+            if h < ds_min:
+                end_reason = f"{END_FAILED} (no convergence at V/V0 = {z[3]:.6g}, step {h:.3g})"
+                break
+            continue
+        tn = cont.tangent(Jn, t)
+        # ---- leaving the speed range: land exactly on its end ------------------------
+        if zn[3] > v_hi or zn[3] < v_lo:
+            edge = v_hi if zn[3] > v_hi else v_lo
+            zt, _, _ = cont.correct(z + (zn - z) * (edge - z[3]) / (zn[3] - z[3]), t, tol=tol, fixed_v=edge)
+            if zt is not None:
+                lc, _ = cont.cycle(zt)
+                points.append(lc)
+            where = "reached" if edge == v_target else "left the range at"
+            end_reason = f"{END_RANGE} ({where} V/V0 = {edge:.6g})"
+            break
+        # ---- a fold between z and zn --------------------------------------------------
+        if t[3] * tn[3] < 0:
+            zf = _locate_fold(cont, z, t, h, tol)
+            if zf is not None:
+                lcf, _ = cont.cycle(zf)
+                turning.append(TurningPoint(speed=lcf.speed, amplitude=lcf.amplitude))
+        lc, _ = cont.cycle(zn)
+        z, t = zn, tn
+        points.append(lc)
+        if nl.has_freeplay and lc.amplitude <= nl.freeplay * (1 + 1e-3):
+            end_reason = f"{END_GRAZING} (amplitude {lc.amplitude:.6g} rad at V/V0 = {z[3]:.6g})"
+            break
+        if lc.amplitude >= amp_max:
+            end_reason = f"{END_AMPLITUDE_UNBOUNDED} (amplitude {lc.amplitude:.4g} rad at V/V0 = {z[3]:.6g})"
+            break
+        if lc.amplitude <= amp_min:
+            end_reason = f"{END_AMPLITUDE_ZERO} (amplitude {lc.amplitude:.4g} rad at V/V0 = {z[3]:.6g})"
+            break
+        if its <= 3:
+            h = min(ds_max, h * 1.5)
+        elif its >= 6:
+            h = max(ds_min, h * 0.5)
+    return Branch(points=points, turning_points=turning, end_reason=end_reason, reference_speed=v0)
+
+
+def _locate_fold(cont, z, t, h, tol, max_iter=30):
+    """Secant iteration on the arclength s in (0, h) from z for the zero of dV/ds."""
+
+    def tv(s):
+        zs, Js, _ = cont.correct(z + s * t, t, tol=tol)
+        if zs is None:
+            return None, None
+        return cont.tangent(Js, t)[3], zs
+
+    a, fa = 0.0, t[3]
+    b = h
+    fb, zb = tv(b)
+    if fb is None:
+        return None
+    best = zb
+    for _ in range(max_iter):
+        s = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not (min(a, b) < s < max(a, b)):
+            s = 0.5 * (a + b)
+        fs, zs = tv(s)
+        if fs is None:
+            return best
+        best = zs
+        if abs(fs) < 1e-9:
+            return zs
+        if (fs > 0) == (fb > 0):
+            b, fb = s, fs
+            fa *= 0.5
+        else:
+            a, fa = b, fb
+            b, fb = s, fs
+    return best
