@@ -32,6 +32,8 @@ __all__ = [
     "variation_figure",
     "save_figure",
     "METHOD_STYLE",
+    "CURVE_COLUMNS",
+    "write_curves_csv",
 ]
 
 #: Colour and marker of each method: the perturbation solution and the exact numerics.
@@ -263,3 +265,38 @@ def save_figure(fig, path, formats=("png", "svg"), dpi=150):
         fig.savefig(target, dpi=dpi, format=fmt)
         written.append(target)
     return written
+
+
+#: Columns of the CSV table of a figure's curves (:func:`write_curves_csv`).
+CURVE_COLUMNS = ("curve", "method", "speed_ratio", "amplitude_rad", "frequency_hz", "stable")
+
+
+def write_curves_csv(path, curves, v0):
+    """Write the data of a figure as CSV: one row per limit cycle of each curve.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+    curves : sequence of (name, method, cycles)
+        ``cycles`` a Branch or a list of LimitCycle (None or empty: no rows).
+    v0 : float
+        V0 (m/s) for the speed ratios.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    import csv
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(CURVE_COLUMNS)
+        for name, method, cycles in curves:
+            if cycles is None:
+                continue
+            points = cycles.points if isinstance(cycles, Branch) else cycles
+            for p in points:
+                w.writerow([name, method, repr(p.speed / v0), repr(p.amplitude), repr(p.frequency_hz), bool(p.stable)])
+    return path

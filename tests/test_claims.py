@@ -1,0 +1,356 @@
+"""The claims file (schema, completeness) and the verdict rules of shimmylib.claims.
+
+Numbers of the paper are never written here: the tests read them from data/claims.toml,
+and the completeness test reads them from the paper's own text when it is available.
+"""
+
+import dataclasses
+import math
+import re
+from pathlib import Path
+
+import pytest
+
+from shimmylib import claims
+from shimmylib.cycles import Branch, LimitCycle, TurningPoint
+
+PAPER = Path(__file__).resolve().parents[2] / "shared" / "paper" / "gordon-perturbation-analysis-of-nonlinear-wheel-shimmy.md"
+
+
+@pytest.fixture(scope="module")
+def C():
+    return claims.load_claims()
+
+
+# ---------------------------------------------------------------------------------------
+# schema
+# ---------------------------------------------------------------------------------------
+def test_file_loads_and_ids_are_unique(C):
+    ids = [c.id for c in C]
+    assert len(ids) == len(set(ids))
+    assert len(C) >= 40
+
+
+def test_every_claim_has_its_fields(C):
+    for c in C:
+        assert c.figure in {"Fig. 1", "Fig. 2", "Fig. 3", "Fig. 4", "Fig. 5"}, c.id
+        assert c.quote and c.section, c.id
+        for name in c.setting_names:
+            assert C.settings[name].figure == c.figure, c.id
+        if c.kind != "qualitative":
+            assert c.tolerance >= 0 and c.tolerance_reason, c.id
+            assert isinstance(c.paper_value, (int, float)), c.id
+            if c.quantity == "turning_point":
+                assert len(c.speed_range) == 2, c.id
+            else:
+                assert c.speed_ratio is not None and f"{c.speed_ratio:g}" in c.id, c.id
+        else:
+            assert c.check in claims.CHECKS and c.methods, c.id
+        if c.kind in ("difference", "bound"):
+            assert c.unit == "%" and c.direction in ("lower", "higher", "unstated"), c.id
+        if c.expected_verdict == "not_reproduced":
+            assert c.explanation, c.id
+
+
+def test_bounds_are_not_widened(C):
+    """A bound ("less than X %") is checked as printed: its tolerance is zero."""
+    for c in C:
+        if c.kind == "bound":
+            assert c.tolerance == 0, c.id
+
+
+def test_about_tolerance_policy(C):
+    """'About X %' claims carry max(1 pp, X/10), the policy stated in the file's header."""
+    for c in C:
+        if c.kind == "difference":
+            assert c.tolerance == pytest.approx(max(1.0, c.paper_value / 10)), c.id
+
+
+def _write(tmp_path, text):
+    p = tmp_path / "claims.toml"
+    p.write_text(text)
+    return p
+
+
+_SETTING = """schema_version = 1
+[settings.s]
+figure = "Fig. 1"
+gear = "appendix_b"
+coulomb_friction = "1 lbf*in"
+freeplay = "0 rad"
+"""
+_GOOD = """[[claim]]
+id = "a"
+figure = "Fig. 1"
+section = "V.A"
+setting = "s"
+quantity = "amplitude"
+cycle = "unstable"
+speed_ratio = 1.5
+kind = "difference"
+paper_value = 10.0
+unit = "%"
+direction = "lower"
+tolerance = 1.0
+tolerance_reason = "r"
+quote = "q"
+"""
+
+
+def test_a_valid_minimal_file(tmp_path):
+    c = claims.load_claims(_write(tmp_path, _SETTING + _GOOD))
+    assert c.by_id("a").paper_value == 10.0
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda s: s.replace('kind = "difference"', 'kind = "guess"'), "kind"),
+        (lambda s: s.replace('tolerance = 1.0', 'tolerance = -1.0'), "tolerance"),
+        (lambda s: s.replace('setting = "s"', 'setting = "nowhere"'), "unknown setting"),
+        (lambda s: s.replace('direction = "lower"', 'direction = "down"'), "direction"),
+        (lambda s: s.replace('quote = "q"\n', ''), "quote"),
+        (lambda s: s + 'colour = "red"\n', "unknown field"),
+        (lambda s: s + 'expected_verdict = "not_reproduced"\n', "explanation"),
+        (lambda s: s + 'expected_verdict = "maybe"\n', "expected_verdict"),
+        (lambda s: s + s, "duplicate"),
+    ],
+)
+def test_schema_violations_are_named(tmp_path, edit, message):
+    with pytest.raises(claims.ClaimsFileError, match=message):
+        claims.load_claims(_write(tmp_path, _SETTING + edit(_GOOD)))
+
+
+@pytest.mark.skipif(not PAPER.is_file(), reason="the paper's text is not beside the repository")
+def test_every_number_of_section_v_is_a_claim(C):
+    """Completeness: each per cent and Hz figure in the prose of Sec. V is some claim's paper value."""
+    text = PAPER.read_text()
+    sec5 = text[text.index("V. Numerical Examples") : text.index("VI. Summary")]
+    prose = "\n".join(line for line in sec5.splitlines() if "$$" not in line)
+    numbers = {float(x) for x in re.findall(r"(\d+(?:\.\d+)?)\s*(?:\\?%|\\,?\s*\\mathrm\{Hz\}|\s*Hz)", prose)}
+    values = {float(c.paper_value) for c in C if c.paper_value is not None}
+    assert numbers, "no numbers found in Sec. V"
+    assert numbers <= values, sorted(numbers - values)
+    ratios = {float(x) for x in re.findall(r"V/V_0\s*=\s*(\d\.\d+)", prose)}
+    stated = {c.speed_ratio for c in C if c.speed_ratio is not None} | {
+        float(c.paper_value) for c in C if c.quantity == "turning_point" and c.unit == "V/V0"
+    }
+    # "about V/V0 = 0.8 / 1.8" and the range "0.9-1.8" are approximate descriptions, not stated points
+    approximate = {r for r in ratios if re.search(rf"about\s*\$?\s*V/V_0\s*=\s*{r}", prose)}
+    approximate |= {float(x) for x in re.findall(r"range\s*\$?V/V_0\s*=\s*(\d\.\d+)-", prose)}
+    assert ratios - approximate <= stated, sorted(ratios - approximate - stated)
+
+
+def test_settings_of_figures(C):
+    """Each figure's settings exist and the Fig. 4 and Fig. 5 sets have 3 and 4 levels."""
+    by_fig = {}
+    for s in C.settings.values():
+        by_fig.setdefault(s.figure, []).append(s)
+    assert {f: len(v) for f, v in by_fig.items()} == {"Fig. 1": 1, "Fig. 2": 1, "Fig. 3": 1, "Fig. 4": 3, "Fig. 5": 4}
+    assert claims.paper_setting("", C.settings["fig3"].coulomb_friction, C.settings["fig3"].freeplay) == "fig3"
+    s = C.settings["fig4_cf50"]
+    assert claims.paper_setting("", s.coulomb_friction, s.freeplay, figure="Fig. 4") == "fig4_cf50"
+    assert claims.paper_setting("", "1 lbf*in", "0.3 rad") is None
+
+
+# ---------------------------------------------------------------------------------------
+# verdict rules
+# ---------------------------------------------------------------------------------------
+def _claim(**kw):
+    base = dict(id="t", figure="Fig. 1", section="V", quantity="amplitude", kind="difference", quote="q",
+                setting="s", cycle="stable", speed_ratio=1.0, paper_value=10.0, unit="%", direction="lower",
+                tolerance=1.0, tolerance_reason="r")
+    base.update(kw)
+    return claims.Claim(**base)
+
+
+def _p_for(d, e=2.0):
+    """A perturbation value P with 100 (P - E)/E = d."""
+    return e * (1 + d / 100)
+
+
+def test_relative_difference_sign():
+    assert claims.relative_difference(0.9, 1.0) == pytest.approx(-10.0)
+    assert claims.relative_difference(1.1, 1.0) == pytest.approx(10.0)
+
+
+@pytest.mark.parametrize(
+    "direction, d, expected",
+    [
+        ("lower", -10.0, "reproduced"),
+        ("lower", -10.9, "reproduced"),
+        ("lower", -9.1, "reproduced"),
+        ("lower", -5.0, "within_bound"),     # closer than the paper says
+        ("lower", +10.0, "within_bound"),    # the stated magnitude, the other sign
+        ("lower", -11.5, "not_reproduced"),  # worse than the stated error: must fail
+        ("lower", +20.0, "not_reproduced"),
+        ("higher", +10.5, "reproduced"),
+        ("unstated", +10.5, "reproduced"),
+        ("unstated", -10.5, "reproduced"),
+        ("unstated", -30.0, "not_reproduced"),
+    ],
+)
+def test_difference_rules(direction, d, expected):
+    c = _claim(direction=direction)
+    v = claims.verdict(c, _p_for(d), 2.0)
+    assert v.verdict == expected, v.reason
+    assert v.our_value == pytest.approx(d)
+
+
+@pytest.mark.parametrize(
+    "direction, d, expected",
+    [
+        ("lower", -2.0, "reproduced"),
+        ("lower", 2.0, "within_bound"),
+        ("lower", -2.7, "not_reproduced"),
+        ("unstated", 2.0, "reproduced"),
+        ("unstated", -2.6001, "not_reproduced"),
+        ("higher", 0.1, "reproduced"),
+    ],
+)
+def test_bound_rules(direction, d, expected):
+    c = _claim(kind="bound", paper_value=2.6, tolerance=0.0, direction=direction)
+    assert claims.verdict(c, _p_for(d), 2.0).verdict == expected
+
+
+def test_value_rules():
+    c = _claim(kind="value", quantity="frequency", unit="Hz", compare="exact", paper_value=12.0, tolerance=0.1,
+               direction="unstated")
+    assert claims.verdict(c, 99.0, 12.05).verdict == "reproduced"      # perturbation value not looked at
+    assert claims.verdict(c, 12.0, 12.2).verdict == "not_reproduced"   # the case that must fail
+    assert claims.verdict(c, 12.0, None).verdict == "not_reproduced"
+    c = dataclasses.replace(c, compare="perturbation")
+    assert claims.verdict(c, 11.95, 0.0).verdict == "reproduced"
+    assert claims.verdict(c, 11.85, 12.0).verdict == "not_reproduced"
+
+
+def test_qualitative_rules():
+    c = _claim(kind="qualitative", check="no_limit_cycle", methods=("perturbation", "exact"))
+    assert claims.verdict(c, True, True).verdict == "reproduced"
+    assert claims.verdict(c, True, False).verdict == "not_reproduced"
+    assert "exact" in claims.verdict(c, True, False).reason
+    c = dataclasses.replace(c, methods=("perturbation",))
+    assert claims.verdict(c, True, None).verdict == "reproduced"
+
+
+def test_missing_values_are_not_reproduced():
+    assert claims.verdict(_claim(), None, 1.0).verdict == "not_reproduced"
+    assert claims.verdict(_claim(kind="bound", paper_value=2.6, tolerance=0.0), 1.0, None).verdict == "not_reproduced"
+
+
+# ---------------------------------------------------------------------------------------
+# evaluation with stand-in solvers (the real ones are exercised by the notebooks)
+# ---------------------------------------------------------------------------------------
+class _Critical:
+    speed = 2.0
+    omega = 100.0
+    frequency_hz = 100.0 / (2 * math.pi)
+
+
+def _cycle(ratio, amplitude, stable, method, omega=90.0):
+    return LimitCycle(ratio * _Critical.speed, amplitude, omega, stable, method)
+
+
+def _standin_study(perturbation, exact, branches=None):
+    """A Study whose solvers return the given functions' cycles of the speed ratio."""
+
+    def solver(fn):
+        return lambda model, speed: fn(speed / _Critical.speed)
+
+    branchers = {}
+    for m, tp in (branches or {}).items():
+        branchers[m] = lambda model, a, b, tp=tp: Branch([], [TurningPoint(tp * _Critical.speed, 1e-3)], "", _Critical.speed)
+    return claims.Study(model=None, critical=_Critical(),
+                        solvers={"perturbation": solver(perturbation), "exact": solver(exact)}, branchers=branchers)
+
+
+def test_evaluate_a_difference_claim(C):
+    c = next(c for c in C if c.kind == "difference" and c.direction == "lower" and c.quantity == "amplitude")
+    d = -c.paper_value
+    study = _standin_study(lambda r: [_cycle(r, _p_for(d, 1e-3), c.cycle == "stable", "perturbation")],
+                           lambda r: [_cycle(r, 1e-3, c.cycle == "stable", "shooting")])
+    row = claims.evaluate(c, {c.setting: study})
+    assert tuple(row)[: len(claims.SCORECARD_COLUMNS)] == claims.SCORECARD_COLUMNS
+    assert row["verdict"] == "reproduced"
+    assert row["our_value"] == pytest.approx(d)
+    assert row["perturbation_value"] == pytest.approx(_p_for(d, 1e-3))
+    row = claims.evaluate(c, {c.setting: study}, compare=False)
+    assert row["verdict"] == claims.NOT_COMPARED
+
+
+def test_evaluate_records_a_missing_cycle_and_a_solver_failure(C):
+    c = next(c for c in C if c.kind == "difference" and c.cycle == "stable")
+    study = _standin_study(lambda r: [_cycle(r, 1e-3, True, "perturbation")], lambda r: [])
+    row = claims.evaluate(c, {c.setting: study})
+    assert row["verdict"] == "not_reproduced" and "exact" in row["reason"]
+
+    def boom(r):
+        raise RuntimeError("shooting did not converge")
+
+    row = claims.evaluate(c, {c.setting: _standin_study(boom, boom)})
+    assert row["verdict"] == "not_reproduced" and "did not converge" in row["reason"]
+
+
+def test_evaluate_turning_points(C):
+    c = next(c for c in C if c.quantity == "turning_point" and c.kind == "value" and c.compare == "exact")
+    study = _standin_study(lambda r: [], lambda r: [], branches={"perturbation": 9.0, "exact": c.paper_value})
+    row = claims.evaluate(c, {c.setting: study})
+    assert row["verdict"] == "reproduced" and row["exact_value"] == pytest.approx(c.paper_value)
+
+
+def test_qualitative_checks_with_standins(C):
+    friction_like = _standin_study(
+        lambda r: [] if r < 1 else [_cycle(r, 1e-3 / (r - 1), False, "perturbation", 100 + (r - 1))],
+        lambda r: [] if r < 1 else [_cycle(r, 1.1e-3 / (r - 1), False, "shooting", 100 + 2 * (r - 1))],
+    )
+    for cid in ("fig1-stable-below-v0", "fig1-unstable-cycle-above-v0", "fig1-amplitude-grows-toward-v0",
+                "fig1-frequency-toward-omega0", "fig1-amplitude-inverse-epsilon"):
+        row = claims.evaluate(C.by_id(cid), {"fig1": friction_like})
+        assert row["verdict"] == "reproduced", (cid, row["reason"])
+    # a gear with a cycle below V0 fails the "stable below V0" claim
+    wrong = _standin_study(lambda r: [_cycle(r, 1e-3, False, "perturbation")], lambda r: [])
+    row = claims.evaluate(C.by_id("fig1-stable-below-v0"), {"fig1": wrong})
+    assert row["verdict"] == "not_reproduced" and "perturbation" in row["reason"]
+
+
+def test_select_cycle_pairs_by_amplitude():
+    cs = [_cycle(1, 1e-4, True, "x"), _cycle(1, 1e-2, True, "x"), _cycle(1, 1e-3, False, "x")]
+    assert claims.select_cycle(cs, "unstable").amplitude == 1e-3
+    assert claims.select_cycle(cs, "stable").amplitude == 1e-2
+    assert claims.select_cycle(cs, "stable", partner=_cycle(1, 2e-4, True, "p")).amplitude == 1e-4
+    assert claims.select_cycle([], "stable") is None
+
+
+# ---------------------------------------------------------------------------------------
+# scorecard file, expected verdicts
+# ---------------------------------------------------------------------------------------
+def test_scorecard_csv_round_trip(tmp_path, C):
+    c = C.claims[0]
+    row = {k: "" for k in claims.SCORECARD_COLUMNS}
+    row.update(claim_id=c.id, figure=c.figure, verdict="reproduced", our_value=-1.25)
+    path = claims.write_scorecard([row], tmp_path / "s.csv")
+    assert path.read_text().splitlines()[0] == ",".join(claims.SCORECARD_COLUMNS)
+    back = claims.read_scorecard(path)
+    assert back[0]["claim_id"] == c.id and float(back[0]["our_value"]) == -1.25
+    assert claims.summary(back) == {"reproduced": 1, "within_bound": 0, "not_reproduced": 0}
+
+
+def test_expected_verdicts_are_asserted_both_ways():
+    rows = [
+        {"claim_id": "a", "verdict": "reproduced", "expected_verdict": "reproduced", "reason": ""},
+        {"claim_id": "b", "verdict": "not_reproduced", "expected_verdict": "not_reproduced", "reason": ""},
+        {"claim_id": "c", "verdict": claims.NOT_COMPARED, "expected_verdict": "reproduced", "reason": ""},
+    ]
+    claims.assert_expected_verdicts(rows)
+    # a recorded disagreement that disappears is a change, and is seen
+    rows[1]["verdict"] = "reproduced"
+    with pytest.raises(AssertionError, match="b: verdict reproduced, expected not_reproduced"):
+        claims.assert_expected_verdicts(rows)
+    # a claim without a recorded verdict may not silently become not_reproduced
+    with pytest.raises(AssertionError):
+        claims.assert_expected_verdicts([{"claim_id": "d", "verdict": "not_reproduced", "expected_verdict": "", "reason": ""}])
+
+
+def test_table_html_escapes_and_colours():
+    html = claims.table_html([{"claim_id": "<x>", "verdict": "reproduced"}])
+    assert "&lt;x&gt;" in html and "background" in html
