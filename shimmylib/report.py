@@ -1,0 +1,370 @@
+"""The replication report: papermill runs every notebook into ``reports/``, atomically.
+
+:func:`build_report` (called by ``shimmy report`` and ``make report``) executes each
+notebook of ``notebooks/`` (``01_linear_shimmy_speed`` through ``05_parameter_variation``)
+with its parameters, and writes into the output directory:
+
+* ``<notebook>.ipynb``: the executed notebook, and ``<notebook>.html`` (nbconvert);
+* ``<notebook>/``: what the notebook wrote (it receives this directory as its papermill
+  parameter ``output_dir``): each figure as PNG and SVG, each table as CSV, and its
+  ``scorecard.csv`` rows;
+* ``scorecard.csv``: the rows of every notebook, in the order of ``data/claims.toml``,
+  with the columns :data:`shimmylib.claims.SCORECARD_COLUMNS`;
+* ``index.html``: the scorecard page, linking every executed notebook, with the errata.
+
+Atomic write
+------------
+The report is built in a temporary sibling directory and swapped in only when every
+notebook has run: a failed run leaves the last good report in place, raises
+:class:`ReportError` naming the failing notebook and cell (``main`` prints it as one line
+and exits non-zero), and removes the partial build.
+"""
+
+import argparse
+import datetime as _dt
+import html
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from . import claims as _claims
+
+__all__ = ["NOTEBOOKS_DIR", "ReportError", "default_notebooks", "build_report", "main"]
+
+NOTEBOOKS_DIR = Path(__file__).resolve().parent.parent / "notebooks"
+
+
+class ReportError(RuntimeError):
+    """A notebook failed: the message names the notebook, the cell and the error.
+
+    Attributes
+    ----------
+    notebook : str
+        File name of the failing notebook.
+    cell : int or None
+        Index of the failing cell in the source notebook (0-based), when known.
+    """
+
+    def __init__(self, message, notebook="", cell=None):
+        super().__init__(message)
+        self.notebook = notebook
+        self.cell = cell
+
+
+def default_notebooks(directory=NOTEBOOKS_DIR):
+    """The report's notebooks: ``NN_*.ipynb`` of ``directory``, in order."""
+    return sorted(Path(directory).glob("[0-9][0-9]_*.ipynb"))
+
+
+def _progress(message, enabled):
+    if enabled:
+        print(message, file=sys.stderr, flush=True)
+
+
+def _failed_cell(executed_path, exc):
+    """(source cell index, first line of the cell) of a papermill failure."""
+    import nbformat
+
+    index, first = getattr(exc, "cell_index", None), ""
+    try:
+        nb = nbformat.read(str(executed_path), as_version=4)
+        cell = nb.cells[index]
+        first = cell.source.strip().splitlines()[0] if cell.source.strip() else ""
+        injected = sum(
+            1 for c in nb.cells[:index] if "injected-parameters" in c.get("metadata", {}).get("tags", [])
+        )
+        index -= injected
+    except Exception:  # the executed notebook may be unreadable; the index alone still helps
+        pass
+    return index, first
+
+
+def _run_notebook(source, executed, params, kernel_name, timeout):
+    import papermill
+    from papermill.exceptions import PapermillExecutionError
+
+    try:
+        papermill.execute_notebook(
+            str(source),
+            str(executed),
+            parameters=params,
+            kernel_name=kernel_name,
+            progress_bar=False,
+            request_save_on_cell_execute=False,
+            cwd=str(source.parent),
+            execution_timeout=timeout,
+        )
+    except PapermillExecutionError as exc:
+        index, first = _failed_cell(executed, exc)
+        evalue = " ".join(str(exc.evalue).split())
+        if len(evalue) > 600:
+            evalue = evalue[:600] + " ..."
+        raise ReportError(
+            f"notebook {source.name} failed in cell {index} ({first!r}): {exc.ename}: {evalue}",
+            notebook=source.name,
+            cell=index,
+        ) from None
+    except Exception as exc:  # kernel death, timeout, unreadable notebook
+        raise ReportError(
+            f"notebook {source.name} failed: {type(exc).__name__}: {' '.join(str(exc).split())[:600]}",
+            notebook=source.name,
+        ) from None
+
+
+def _export_html(executed, target):
+    import nbformat
+    from nbconvert import HTMLExporter
+
+    nb = nbformat.read(str(executed), as_version=4)
+    body, _ = HTMLExporter().from_notebook_node(nb)
+    target.write_text(body, encoding="utf-8")
+
+
+def _collect_scorecard(build, notebooks, claims):
+    """(scorecard rows in claims-file order, rows not compared, claim ids not evaluated)."""
+    rows, not_compared = {}, []
+    for nb in notebooks:
+        path = build / nb.stem / "scorecard.csv"
+        if not path.is_file():
+            continue
+        for r in _claims.read_scorecard(path):
+            if r["verdict"] not in _claims.VERDICTS:
+                not_compared.append(r)
+                continue
+            if r["claim_id"] in rows:
+                raise ReportError(f"claim {r['claim_id']} is evaluated by two notebooks", notebook=nb.name)
+            rows[r["claim_id"]] = r
+    ordered = [rows[c.id] for c in claims if c.id in rows]
+    unknown = sorted(set(rows) - {c.id for c in claims})
+    if unknown:
+        raise ReportError(f"scorecard row for unknown claim '{unknown[0]}'")
+    missing = [c.id for c in claims if c.id not in rows]
+    return ordered, not_compared, missing
+
+
+def _errata():
+    try:
+        from .errata import load_errata
+
+        return load_errata()
+    except Exception:  # no errata file yet: the report says so
+        return []
+
+
+def _git_commit():
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+        return out.stdout.strip() + (" (with uncommitted changes)" if dirty.stdout.strip() else "")
+    except Exception:
+        return "unknown"
+
+
+_CSS = """
+body { font-family: sans-serif; margin: 2em; max-width: 110em; }
+table { border-collapse: collapse; font-size: 0.85em; margin-bottom: 2em; }
+th, td { border: 1px solid #bbb; padding: 3px 6px; text-align: left; vertical-align: top; }
+th { background: #eee; }
+.figures img { max-width: 32em; margin: 0.5em; border: 1px solid #ddd; }
+.counts td { font-size: 1.2em; }
+"""
+
+
+def _index_html(build, notebooks, rows, not_compared, missing, errata, timings):
+    counts = _claims.summary(rows)
+    esc = html.escape
+    parts = [
+        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
+        "<title>shimmylib: replication of Gordon (2002)</title>",
+        f"<style>{_CSS}</style></head><body>",
+        "<h1>Replication of J. T. Gordon, “Perturbation Analysis of Nonlinear Wheel Shimmy”, J. Aircraft 39(2), 2002</h1>",
+        f"<p>Built {esc(_dt.datetime.now().isoformat(timespec='seconds'))} from commit {esc(_git_commit())}. "
+        "Each claim of the paper (data/claims.toml) is compared with our perturbation solution (multiple scales) "
+        "and our exact numerics (periodic orbits by shooting, Floquet stability). Verdict rules: "
+        "<code>shimmylib.claims</code>.</p>",
+        "<h2>Scorecard</h2>",
+        "<table class='counts'><tr>"
+        + "".join(f"<th>{esc(k)}</th>" for k in _claims.VERDICTS)
+        + "<th>total</th></tr><tr>"
+        + "".join(f"<td>{counts[k]}</td>" for k in _claims.VERDICTS)
+        + f"<td>{len(rows)}</td></tr></table>",
+        "<p>As data: <a href='scorecard.csv'>scorecard.csv</a>.</p>",
+    ]
+    if missing:
+        parts.append(
+            f"<p><b>{len(missing)} claim(s) not evaluated</b> (their notebook ran with parameters other than the "
+            f"paper's, or did not evaluate them): {esc(', '.join(missing))}</p>"
+        )
+    parts.append(_claims.table_html(rows, _claims.SCORECARD_COLUMNS[:8] + ("our_value", "unit", "reason", "explanation")))
+    parts.append("<h2>Notebooks</h2><table><tr><th>notebook</th><th>executed</th><th>run time</th><th>outputs</th></tr>")
+    for nb in notebooks:
+        out_dir = build / nb.stem
+        files = sorted(p.relative_to(build).as_posix() for p in out_dir.rglob("*") if p.is_file()) if out_dir.is_dir() else []
+        links = ", ".join(f"<a href='{esc(f)}'>{esc(Path(f).name)}</a>" for f in files)
+        parts.append(
+            f"<tr><td>{esc(nb.stem)}</td><td><a href='{esc(nb.stem)}.html'>HTML</a> · "
+            f"<a href='{esc(nb.name)}'>ipynb</a></td><td>{timings.get(nb.name, 0):.1f} s</td><td>{links}</td></tr>"
+        )
+    parts.append("</table><h2>Figures</h2><div class='figures'>")
+    for nb in notebooks:
+        out_dir = build / nb.stem
+        for png in sorted(out_dir.glob("*.png")) if out_dir.is_dir() else []:
+            rel = png.relative_to(build).as_posix()
+            parts.append(f"<a href='{esc(rel)}'><img src='{esc(rel)}' alt='{esc(rel)}'></a>")
+    parts.append("</div><h2>Errata of the printed formulas</h2>")
+    if errata:
+        parts.append("<table><tr><th>id</th><th>equations</th><th>kind</th><th>printed</th><th>corrected</th><th>evidence</th></tr>")
+        for e in errata:
+            parts.append(
+                "<tr>"
+                + "".join(
+                    f"<td>{esc(str(getattr(e, k, '')))}</td>"
+                    for k in ("id", "equations", "kind", "printed", "corrected", "evidence")
+                )
+                + "</tr>"
+            )
+        parts.append("</table>")
+    else:
+        parts.append("<p>No errata file (data/errata.toml) was found.</p>")
+    if not_compared:
+        parts.append("<h2>Computed with other parameters (not compared with the paper)</h2>")
+        parts.append(_claims.table_html(not_compared, ("claim_id", "figure", "quantity", "speed_ratio", "perturbation_value", "exact_value")))
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def _swap_in(build, output_dir):
+    """Replace ``output_dir`` by ``build`` with two renames; restore the old one on failure."""
+    if (output_dir / ".gitkeep").exists():
+        (build / ".gitkeep").touch()
+    if not output_dir.exists():
+        os.replace(build, output_dir)
+        return
+    old = output_dir.parent / f".{output_dir.name}-old-{os.getpid()}"
+    os.replace(output_dir, old)
+    try:
+        os.replace(build, output_dir)
+    except BaseException:
+        os.replace(old, output_dir)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def build_report(output_dir="reports", notebooks=None, parameters=None, *, kernel_name=None, progress=True,
+                 timeout=900, html_export=True):
+    """Run every notebook with papermill into ``output_dir``, atomically (module docstring).
+
+    Parameters
+    ----------
+    output_dir : str or pathlib.Path
+        The report directory (default ``reports``, relative to the working directory).
+    notebooks : sequence of path, optional
+        Default: :func:`default_notebooks` (``notebooks/NN_*.ipynb``).
+    parameters : dict, optional
+        Papermill parameters by notebook (its stem or file name), e.g.
+        ``{"04_friction_and_freeplay": {"freeplay": "2e-4 rad"}}``. ``output_dir`` is set
+        by the report for each notebook.
+    kernel_name : str, optional
+        Jupyter kernel (default: the notebook's own, ``python3``).
+    progress : bool
+        Print one line per notebook to stderr (the progress indicator).
+    timeout : float
+        Seconds allowed for one cell.
+    html_export : bool
+        Write each executed notebook as HTML by nbconvert too.
+
+    Returns
+    -------
+    dict
+        ``{"output_dir": Path, "scorecard": rows, "counts": {verdict: n}, "not_evaluated":
+        [claim ids], "seconds": float}``.
+
+    Raises
+    ------
+    ReportError
+        A notebook failed (the message names it and the cell); ``output_dir`` is untouched.
+    """
+    t_start = time.perf_counter()
+    output_dir = Path(output_dir).resolve()
+    notebooks = [Path(n).resolve() for n in (notebooks if notebooks is not None else default_notebooks())]
+    if not notebooks:
+        raise ReportError("no notebooks to run")
+    for nb in notebooks:
+        if not nb.is_file():
+            raise ReportError(f"notebook {nb} does not exist", notebook=nb.name)
+    parameters = dict(parameters or {})
+    known = {nb.stem for nb in notebooks} | {nb.name for nb in notebooks}
+    unknown = sorted(set(parameters) - known)
+    if unknown:
+        raise ReportError(f"parameters given for unknown notebook '{unknown[0]}'")
+    claims = _claims.load_claims()
+    output_dir.parent.mkdir(parents=True, exist_ok=True)
+    build = Path(tempfile.mkdtemp(prefix=f".{output_dir.name}-build-", dir=output_dir.parent))
+    timings = {}
+    try:
+        for i, nb in enumerate(notebooks, 1):
+            params = dict(parameters.get(nb.stem, {}))
+            params.update(parameters.get(nb.name, {}))
+            params["output_dir"] = str(build / nb.stem)
+            (build / nb.stem).mkdir()
+            _progress(f"[{i}/{len(notebooks)}] {nb.name} ...", progress)
+            t0 = time.perf_counter()
+            executed = build / nb.name
+            _run_notebook(nb, executed, params, kernel_name, timeout)
+            if html_export:
+                _export_html(executed, build / f"{nb.stem}.html")
+            timings[nb.name] = time.perf_counter() - t0
+            _progress(f"[{i}/{len(notebooks)}] {nb.name} done in {timings[nb.name]:.1f} s", progress)
+        rows, not_compared, missing = _collect_scorecard(build, notebooks, claims)
+        _claims.write_scorecard(rows, build / "scorecard.csv")
+        (build / "index.html").write_text(
+            _index_html(build, notebooks, rows, not_compared, missing, _errata(), timings), encoding="utf-8"
+        )
+        _swap_in(build, output_dir)
+    except BaseException:
+        shutil.rmtree(build, ignore_errors=True)
+        raise
+    seconds = time.perf_counter() - t_start
+    counts = _claims.summary(rows)
+    _progress(
+        f"report written to {output_dir} in {seconds:.0f} s: "
+        + ", ".join(f"{k} {counts[k]}" for k in _claims.VERDICTS)
+        + (f"; {len(missing)} claim(s) not evaluated" if missing else ""),
+        progress,
+    )
+    return {"output_dir": output_dir, "scorecard": rows, "counts": counts, "not_evaluated": missing, "seconds": seconds}
+
+
+def main(argv=None):
+    """``python -m shimmylib.report [--output-dir DIR] [--notebook NB ...]``; 0 on success, 1 on failure."""
+    parser = argparse.ArgumentParser(prog="shimmy report", description="Run every notebook into the report.")
+    parser.add_argument("--output-dir", default="reports", help="report directory (default: reports)")
+    parser.add_argument("--notebook", action="append", dest="notebooks", help="run only this notebook (repeatable)")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    args = parser.parse_args(argv)
+    try:
+        build_report(args.output_dir, args.notebooks, progress=not args.quiet)
+    except ReportError as exc:
+        print(f"shimmy report: failed: {exc} (the previous report, if any, is left in place)", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,70 @@
+"""The figures: stable solid, unstable dashed, both methods, PNG and SVG, CSV of the curves."""
+
+import csv
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import pytest  # noqa: E402
+
+from shimmylib import figures  # noqa: E402
+from shimmylib.cycles import Branch, LimitCycle, TurningPoint  # noqa: E402
+
+V0 = 5.0
+
+
+def _c(ratio, amplitude, stable, method="perturbation", hz=10.0):
+    return LimitCycle(ratio * V0, amplitude, 2 * 3.141592653589793 * hz, stable, method)
+
+
+@pytest.fixture
+def fold():
+    """A branch that folds: stable going up in speed, unstable coming back."""
+    up = [_c(r, 1e-4 * (1 + r), True) for r in (0.5, 1.0, 1.5)]
+    down = [_c(r, 1e-3 / r, False) for r in (1.6, 1.3, 1.05)]
+    return Branch(up + down, [TurningPoint(1.6 * V0, 3e-4)], "range", V0)
+
+
+def test_branch_segments_join_at_the_change_of_stability(fold):
+    segs = figures.stability_segments(fold)
+    assert [s for s, _ in segs] == [True, False]
+    assert segs[0][1][-1] is segs[1][1][0]  # continuous through the fold
+    assert len(segs[0][1]) == 4 and len(segs[1][1]) == 3
+
+
+def test_lists_are_grouped_by_stability_and_sorted_by_speed():
+    cs = [_c(1.3, 1e-3, False), _c(0.5, 1e-4, True), _c(1.1, 2e-3, False), _c(0.2, 1e-4, True)]
+    segs = figures.stability_segments(cs)
+    assert [s for s, _ in segs] == [True, False]
+    assert [p.speed for p in segs[1][1]] == sorted(p.speed for p in segs[1][1])
+
+
+def test_limit_cycle_figure_styles_and_files(tmp_path, fold):
+    exact = [_c(r, 1.2e-4 * (1 + r), True, "shooting") for r in (0.5, 1.0)] + [_c(1.3, 9e-4, False, "shooting")]
+    fig = figures.limit_cycle_figure(fold, exact, V0, title="t", f0=17.0, marks=(0.92,))
+    ax_a, ax_f = fig.axes
+    styles = {(line.get_color(), line.get_linestyle()) for line in ax_a.lines if len(line.get_xdata()) > 1}
+    pert, ex = figures.METHOD_STYLE["perturbation"]["color"], figures.METHOD_STYLE["exact"]["color"]
+    assert {(pert, "-"), (pert, "--"), (ex, "-")} <= styles
+    assert ax_a.get_yscale() == "log"
+    assert "V/V_0" in ax_f.get_xlabel() and "Hz" in ax_f.get_ylabel()
+    written = figures.save_figure(fig, tmp_path / "fig3")
+    assert [p.suffix for p in written] == [".png", ".svg"]
+    assert all(p.stat().st_size > 1000 for p in written)
+    assert (tmp_path / "fig3.svg").read_text().lstrip().startswith("<?xml")
+
+
+def test_variation_figure_and_empty_curves(tmp_path, fold):
+    fig = figures.variation_figure([("a", fold, None), ("b", [], [_c(0.5, 1e-4, True)])], V0, frequency_panel=False)
+    assert len(fig.axes) == 1
+    figures.save_figure(fig, tmp_path / "v.png")
+    assert (tmp_path / "v.png").exists() and (tmp_path / "v.svg").exists()
+
+
+def test_curves_csv(tmp_path, fold):
+    path = figures.write_curves_csv(tmp_path / "d.csv", [("fig", "perturbation", fold), ("x", "exact", None)], V0)
+    rows = list(csv.DictReader(path.open()))
+    assert tuple(rows[0]) == figures.CURVE_COLUMNS
+    assert len(rows) == len(fold.points)
+    assert float(rows[0]["speed_ratio"]) == pytest.approx(0.5)
