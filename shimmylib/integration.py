@@ -759,9 +759,10 @@ def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", 
     """The stable limit cycle reached by long integration from a given initial amplitude.
 
     The gear is released at theta = ``initial_amplitude`` on the linear oscillatory
-    mode and integrated until the motion settles. Positive peaks theta_k (theta_dot = 0
-    with theta > 0) and periods T_k (times between successive upward crossings of
-    theta = 0) are recorded.
+    mode and integrated until the motion settles. Cycle k runs from one upward crossing
+    of theta = 0 to the next; its period T_k is their time difference and its peak
+    theta_k the largest |theta| at an extremum within it (so that cycles with several
+    extrema per period, as in stick-slip and relaxation oscillations, are handled).
 
     Convergence test (stated): the last ``n_cycles`` successive differences satisfy
     ``|theta_k - theta_{k-1}| <= rtol theta_k`` and ``|T_k - T_{k-1}| <= rtol T_k``,
@@ -817,18 +818,16 @@ def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", 
     period0 = 2 * np.pi / abs(lam.imag)
     chunk = 20 * period0
     big = growth_factor * max(a0, scale)
-    peaks, zeros, abs_peaks = [], [], []
+    extrema = []  # (time, theta) of every extremum of theta
+    zeros = []  # times of the upward crossings of theta = 0
     t_off = 0.0
     flow = _Flow(model, speed) if method == "exact" else None
     while t_off < max_periods * period0:
         if method == "exact":
             res = flow.propagate(q, chunk, observe_zero=True, stop_on=("rest",), record=False)
             for e in res["events"]:
-                th = e.state[ANGLE]
                 if e.kind in PEAK_KINDS:
-                    abs_peaks.append((t_off + e.time, abs(th)))
-                    if th > 0:
-                        peaks.append(th)
+                    extrema.append((t_off + e.time, e.state[ANGLE]))
                 elif e.kind == "zero_up":
                     zeros.append(t_off + e.time)
             q = res["q"]
@@ -837,36 +836,33 @@ def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", 
         else:
             times, states, _ = _rk4_paper(model, speed, q, chunk, dt, 1)
             th = states[:, ANGLE]
-            for k in range(1, len(th) - 1):
-                if th[k] >= th[k - 1] and th[k] > th[k + 1]:
-                    # quadratic interpolation of the sampled maximum
-                    d = th[k - 1] - 2 * th[k] + th[k + 1]
-                    x = 0.5 * (th[k - 1] - th[k + 1]) / d if d != 0 else 0.0
-                    pk = th[k] - 0.25 * (th[k - 1] - th[k + 1]) * x
-                    abs_peaks.append((t_off + times[k], abs(pk)))
-                    if pk > 0:
-                        peaks.append(pk)
-                elif th[k] <= th[k - 1] and th[k] < th[k + 1]:
-                    d = th[k - 1] - 2 * th[k] + th[k + 1]
-                    x = 0.5 * (th[k - 1] - th[k + 1]) / d if d != 0 else 0.0
-                    pk = th[k] - 0.25 * (th[k - 1] - th[k + 1]) * x
-                    abs_peaks.append((t_off + times[k], abs(pk)))
-                if th[k - 1] < 0 <= th[k]:
-                    zeros.append(t_off + times[k - 1] + dt * (-th[k - 1]) / (th[k] - th[k - 1]))
+            d2 = th[:-2] - 2 * th[1:-1] + th[2:]
+            ext = np.flatnonzero(((th[1:-1] >= th[:-2]) & (th[1:-1] > th[2:]))
+                                 | ((th[1:-1] <= th[:-2]) & (th[1:-1] < th[2:]))) + 1
+            for k in ext:
+                dd = d2[k - 1]
+                x = 0.5 * (th[k - 1] - th[k + 1]) / dd if dd != 0 else 0.0
+                # quadratic interpolation of the sampled extremum
+                extrema.append((t_off + times[k], th[k] - 0.25 * (th[k - 1] - th[k + 1]) * x))
+            up = np.flatnonzero((th[:-1] < 0) & (th[1:] >= 0))
+            for k in up:
+                zeros.append(t_off + times[k] + dt * (-th[k]) / (th[k + 1] - th[k]))
             q = states[-1]
         t_off += chunk
-        recent = [p for _, p in abs_peaks[-4:]]
+        recent = [abs(p) for _, p in extrema[-4:]]
         if recent and max(recent) > big:
             return None
         if recent and max(recent) < 1e-9 * a0 and scale == 0:
             return None
-        if len(peaks) > n_cycles + 2 and len(zeros) > n_cycles + 2:
-            pk = np.array(peaks[-(n_cycles + 2):])
-            per = np.diff(np.array(zeros[-(n_cycles + 3):]))
-            if _converged(pk, rtol) and _converged(per, rtol):
-                t_last = zeros[-1] - per[-1]
-                amp = max(p for t, p in abs_peaks if t >= t_last - 1e-12)
-                return LimitCycle(speed=speed, amplitude=float(amp), omega=float(2 * np.pi / per[-1]),
+        if len(zeros) > n_cycles + 3:
+            # one cycle = from one upward crossing of theta = 0 to the next
+            z = np.array(zeros[-(n_cycles + 3):])
+            per = np.diff(z)
+            et = np.array([t for t, _ in extrema])
+            ev = np.array([p for _, p in extrema])
+            amp = np.array([np.max(np.abs(ev[(et >= a) & (et < b)]), initial=0.0) for a, b in zip(z[:-1], z[1:])])
+            if np.all(amp > 0) and _converged(amp, rtol) and _converged(per, rtol):
+                return LimitCycle(speed=speed, amplitude=float(amp[-1]), omega=float(2 * np.pi / per[-1]),
                                   stable=True, method="integration", multipliers=(),
                                   state=tuple(float(x) for x in q))
     raise ConvergenceError(

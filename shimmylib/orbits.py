@@ -52,6 +52,8 @@ __all__ = [
     "END_AMPLITUDE_UNBOUNDED",
     "END_MAX_POINTS",
     "END_FAILED",
+    "END_STICKING",
+    "grazing_margins",
 ]
 
 #: Reasons a branch ends (:attr:`shimmylib.cycles.Branch.end_reason` starts with one).
@@ -61,6 +63,11 @@ END_AMPLITUDE_ZERO = "amplitude to zero"
 END_AMPLITUDE_UNBOUNDED = "amplitude without bound"
 END_MAX_POINTS = "max_points reached"
 END_FAILED = "continuation failed"
+END_STICKING = "onset of sticking"
+
+#: Newton may stall at rounding level short of ``tol`` on an ill-conditioned cycle (near a
+#: grazing); a residual below this is accepted (and reported).
+_STALL_TOL = 1e-10
 
 
 # ======================================================================================
@@ -134,8 +141,8 @@ def _newton(problem, x, tol=1e-12, max_iter=40):
         else:
             break
         x, R, J, c, rn = xn, Rn, Jn, cn, rnn
-    if rn <= tol:
-        return x, rn
+    if rn <= tol or rn <= _STALL_TOL:
+        return x, rn  # converged, or stalled at the rounding floor of an ill-conditioned cycle
     raise ConvergenceError(f"periodic_orbit: Newton did not converge (relative residual {rn:.3g}) at V = {problem.speed:g} m/s")
 
 
@@ -160,6 +167,37 @@ def _finish(problem, x, residual):
     info = {"x": np.array(x), "residual": residual, "monodromy": res["Phi"], "events": res["events"],
             "period": T, "half": problem.half}
     return lc, info
+
+
+def grazing_margins(model, events):
+    """How close a cycle is to a discontinuity-induced (grazing) bifurcation.
+
+    Parameters
+    ----------
+    model : ShimmyModel
+    events : list of SwitchEvent
+        The events of one full period (``periodic_orbit(..., full_output=True)[1]["events"]``).
+
+    Returns
+    -------
+    dict
+        ``band``: the smallest |theta_dot| at a crossing of theta = +-theta_fp, relative to the
+        largest |theta_dot| at an event (0: an extremum of theta touches the band edge,
+        the orbit grazes the freeplay band); ``stick``: the smallest ``(|T| - C_cf)/C_cf`` of
+        the static torque at a friction reversal (0: the reversal turns into a stick, the
+        onset of sticking). ``inf`` where the cycle has no such event.
+    """
+    rates = [abs(e.state[RATE]) for e in events]
+    wmax = max(rates, default=0.0)
+    band = [abs(e.state[RATE]) for e in events if e.kind in ("band_exit", "band_entry")]
+    margins = {"band": min(band) / wmax if band and wmax > 0 else math.inf, "stick": math.inf}
+    C = model.nonlinear.coulomb_friction
+    rev = [e for e in events if e.kind == "reversal"]
+    if rev and C > 0:
+        from .integration import static_torque
+
+        margins["stick"] = min((abs(static_torque(model, e.state)) - C) / C for e in rev)
+    return margins
 
 
 def _guess_to_x(problem, guess):
@@ -203,7 +241,7 @@ def _guess_to_x(problem, guess):
     return np.array([state[RATE], state[TYRE], T / 2 if problem.half else T])
 
 
-def periodic_orbit(model, speed, guess, *, half_period=True, tol=1e-12, max_iter=40, full_output=False):
+def periodic_orbit(model, speed, guess, *, half_period=None, tol=1e-12, max_iter=40, full_output=False):
     """A periodic orbit of Eq. (95) by Newton shooting from a guess, with Floquet multipliers.
 
     Parameters
@@ -216,9 +254,10 @@ def periodic_orbit(model, speed, guess, *, half_period=True, tol=1e-12, max_iter
         from :func:`shimmylib.multiple_scales.limit_cycles`); a pair (peak theta in rad,
         angular frequency in rad/s), placed on the linear oscillatory mode; or a state
         (theta_dot, theta, y) on or near the cycle.
-    half_period : bool
-        Solve the half-period map with the q -> -q symmetry (``phi_{T/2}(q0) = -q0``);
-        False solves the full-period map ``phi_T(q0) = q0``.
+    half_period : bool or None
+        True: solve the half-period map with the q -> -q symmetry (``phi_{T/2}(q0) = -q0``);
+        False: the full-period map ``phi_T(q0) = q0`` (any cycle, symmetric or not);
+        None (default): the half map, then the full map if that fails.
     tol : float
         Relative residual to reach (module docstring).
     full_output : bool
@@ -236,11 +275,19 @@ def periodic_orbit(model, speed, guess, *, half_period=True, tol=1e-12, max_iter
         If Newton's method does not converge.
     """
     speed = _check_speed(speed)
-    problem = _Problem(model, speed, half=half_period)
-    x0 = _guess_to_x(problem, guess)
-    x, rn = _newton(problem, x0, tol=tol, max_iter=max_iter)
-    lc, info = _finish(problem, x, rn)
-    return (lc, info) if full_output else lc
+    tries = (True, False) if half_period is None else (bool(half_period),)
+    err = None
+    for half in tries:
+        problem = _Problem(model, speed, half=half)
+        try:
+            x0 = _guess_to_x(problem, guess)
+            x, rn = _newton(problem, x0, tol=tol, max_iter=max_iter)
+        except ConvergenceError as exc:
+            err = exc
+            continue
+        lc, info = _finish(problem, x, rn)
+        return (lc, info) if full_output else lc
+    raise err
 
 
 def _check_speed(speed):
@@ -253,23 +300,28 @@ def _check_speed(speed):
 # all cycles at one speed: a scan of the half-period Poincare map
 # ======================================================================================
 def _section_return(problem, w, y, jacobian=True):
-    """Half return to the section: P(w, y) = -q at the next downward crossing of theta = 0.
+    """Return to the section theta = 0 from q0 = (w, 0, y).
+
+    Half map (``problem.half``): P(q0) = -q at the next downward crossing; full map:
+    P(q0) = q at the next upward crossing. DP = -+(I - f n^T / n^T f) Phi, n = e_theta.
 
     Returns (P_w, P_y, DP (2x2), tau) or None when the gear comes to rest first.
     """
     flow = problem.flow
     q0 = np.array([w, 0.0, y])
+    stop = "zero_down" if problem.half else "zero_up"
     res = flow.propagate(q0, 40 * np.pi / problem.omega_lin, jacobian=jacobian, observe_zero=True,
-                         stop_on=("zero_down", "rest"), record=False)
-    if res["stopped"] != "zero_down":
+                         stop_on=(stop, "rest"), record=False)
+    if res["stopped"] != stop:
         return None
+    sign = -1.0 if problem.half else 1.0
     q = res["q"]
     DP = None
     if jacobian:
         f = res["f"]
         Pj = (np.eye(3) - np.outer(f, np.eye(3)[ANGLE]) / f[ANGLE]) @ res["Phi"]
-        DP = -Pj[np.ix_([RATE, TYRE], [RATE, TYRE])]
-    return -q[RATE], -q[TYRE], DP, res["t"]
+        DP = sign * Pj[np.ix_([RATE, TYRE], [RATE, TYRE])]
+    return sign * q[RATE], sign * q[TYRE], DP, res["t"]
 
 
 def _reduced_map(problem, w, y_guess, max_iter=30):
@@ -296,21 +348,23 @@ def _reduced_map(problem, w, y_guess, max_iter=30):
     return None
 
 
-def scan_section_map(model, speed, amplitudes):
+def scan_section_map(model, speed, amplitudes, half_period=True):
     """The reduced half-period Poincare map on an amplitude grid.
 
     For each trial amplitude ``a`` the section point ``w = a omega_lin`` is fixed, the tyre
     coordinate y* is solved so that the half return map P (theta = 0 upwards ->
     downwards, then q -> -q) fixes it, and ``G = P_w - w`` is the growth of theta_dot over
     half a period. A sign change of G brackets a symmetric cycle: from - to + going up
-    in amplitude an unstable one, from + to - a stable one.
+    in amplitude an unstable one, from + to - a stable one. With ``half_period=False``
+    the full return map (theta = 0 upwards to upwards) is used, and G brackets every
+    cycle that crosses theta = 0 once each way per period, symmetric or not.
 
     Returns
     -------
     list of (w, G or None, y*, tau)
         G is None where the gear comes to rest within the half period.
     """
-    problem = _Problem(model, speed, half=True)
+    problem = _Problem(model, speed, half=half_period)
     out = []
     for a in amplitudes:
         w = a * problem.omega_lin
@@ -360,10 +414,11 @@ def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None,
 
     Cycles are found two ways, and each is polished by :func:`periodic_orbit`:
 
-    1. a scan of the reduced half-period Poincare map over a logarithmic amplitude grid
-       (:func:`scan_section_map`), whose sign changes bracket the symmetric cycles,
-       refined by an Illinois iteration; this stands on its own, outside the range of
-       validity of the perturbation method;
+    1. scans of the reduced half-period and full-period Poincare maps over a logarithmic
+       amplitude grid (:func:`scan_section_map`), whose sign changes bracket the
+       symmetric cycles and the asymmetric ones (stick-slip cycles at low speed break
+       the q -> -q symmetry), refined by an Illinois iteration; this stands on its own,
+       outside the range of validity of the perturbation method;
     2. the guesses given, or else the perturbation method's cycles
        (:func:`shimmylib.multiple_scales.limit_cycles`) when that module is available.
 
@@ -388,7 +443,8 @@ def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None,
     -------
     list of LimitCycle
         Sorted by amplitude, none twice (cycles closer than 1e-6 relative in amplitude
-        and frequency are the same).
+        and frequency are the same; an asymmetric cycle stands for itself and its
+        mirror image -q(t), which has the same amplitude max|theta| and frequency).
     """
     speed = _check_speed(speed)
     nl = model.nonlinear
@@ -411,32 +467,33 @@ def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None,
             guesses = []
     for g in guesses or []:
         trial.append(("guess", g))
-    problem = _Problem(model, speed, half=True)
+    problems = {True: _Problem(model, speed, half=True), False: _Problem(model, speed, half=False)}
     if scan:
         # the grid is in w = theta_dot at theta = 0, as a peak on the linear mode; relaxation
         # cycles cross theta = 0 much slower than that, so the grid starts 100x lower
         grid = np.geomspace(1e-2 * lo, hi, n_scan)
-        table = scan_section_map(model, speed, grid)
-        for (w1, g1, y1, t1), (w2, g2, y2, t2) in zip(table[:-1], table[1:]):
-            s1 = -1.0 if g1 is None else np.sign(g1)
-            s2 = -1.0 if g2 is None else np.sign(g2)
-            if s1 == s2 or s1 == 0 or s2 == 0:
-                continue
-            gl = g1 if g1 is not None else -w1
-            gh = g2 if g2 is not None else -w2
-            y_start = y2 if g2 is not None else y1
-            best = _bracket_refine(problem, w1, gl, w2, gh, y_start)
-            if best is not None:
-                w, y, tau = best
-                trial.append(("scan", np.array([w, 0.0, y]), 2 * tau))
+        for half in (True, False):
+            problem = problems[half]
+            table = scan_section_map(model, speed, grid, half_period=half)
+            for (w1, g1, y1, t1), (w2, g2, y2, t2) in zip(table[:-1], table[1:]):
+                s1 = -1.0 if g1 is None else np.sign(g1)
+                s2 = -1.0 if g2 is None else np.sign(g2)
+                if s1 == s2 or s1 == 0 or s2 == 0:
+                    continue
+                gl = g1 if g1 is not None else -w1
+                gh = g2 if g2 is not None else -w2
+                y_start = y2 if g2 is not None else y1
+                best = _bracket_refine(problem, w1, gl, w2, gh, y_start)
+                if best is not None:
+                    w, y, tau = best
+                    trial.append(("scan", half, np.array([w, y, tau])))
     found = []
     for item in trial:
         try:
             if item[0] == "scan":
-                _, q0, T = item
-                x0 = np.array([q0[RATE], q0[TYRE], T / 2])
-                x, rn = _newton(problem, x0, tol=tol)
-                lc, _ = _finish(problem, x, rn)
+                _, half, x0 = item
+                x, rn = _newton(problems[half], x0, tol=tol)
+                lc, _ = _finish(problems[half], x, rn)
             else:
                 lc = periodic_orbit(model, speed, item[1], tol=tol)
         except (ConvergenceError, ShimmyInputError, np.linalg.LinAlgError, FloatingPointError):
@@ -456,8 +513,9 @@ def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None,
 class _Continuation:
     """Scaled unknowns z = (ln w, y0 / (w ys), tau omega0 / pi, V / V0) and residual R(z)."""
 
-    def __init__(self, model, v0, omega0, ys, fd_rel=1e-7):
+    def __init__(self, model, v0, omega0, ys, fd_rel=1e-7, half=True):
         self.model = model
+        self.half = half
         self.v0 = v0
         self.omega0 = omega0
         self.ys = ys
@@ -469,17 +527,21 @@ class _Continuation:
         if p is None:
             if len(self._problems) > 64:
                 self._problems.clear()
-            p = _Problem(self.model, v * self.v0, half=True)
+            p = _Problem(self.model, v * self.v0, half=self.half)
             self._problems[v] = p
         return p
 
     def x_of(self, z):
         w = math.exp(z[0])
-        return np.array([w, z[1] * w * self.ys, z[2] * math.pi / self.omega0])
+        return np.array([w, z[1] * w * self.ys, z[2] * self._tau_unit])
 
     def z_of(self, x, speed):
         w = x[0]
-        return np.array([math.log(w), x[1] / (w * self.ys), x[2] * self.omega0 / math.pi, speed / self.v0])
+        return np.array([math.log(w), x[1] / (w * self.ys), x[2] / self._tau_unit, speed / self.v0])
+
+    @property
+    def _tau_unit(self):
+        return (1.0 if self.half else 2.0) * math.pi / self.omega0
 
     def rscale(self, w):
         return w * np.array([1.0, 1.0 / self.omega0, self.ys])
@@ -494,7 +556,7 @@ class _Continuation:
         Rs = R / c
         if not jacobian:
             return Rs, None, res
-        dx_dz = np.array([[w, 0.0, 0.0], [x[1], w * self.ys, 0.0], [0.0, 0.0, math.pi / self.omega0]])
+        dx_dz = np.array([[w, 0.0, 0.0], [x[1], w * self.ys, 0.0], [0.0, 0.0, self._tau_unit]])
         Jz = (J @ dx_dz) / c[:, None]
         Jz[:, 0] -= Rs  # d(1/w)/d ln w
         h = self.fd * max(abs(z[3]), 1.0)
@@ -553,7 +615,8 @@ class _Continuation:
 
 
 def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, ds=0.05, ds_min=1e-6,
-                    ds_max=0.25, amplitude_max=None, amplitude_min=None, tol=1e-11):
+                    ds_max=0.25, amplitude_max=None, amplitude_min=None, tol=1e-11, half_period=None,
+                    graze_tol=1e-4):
     """Pseudo-arclength continuation of a branch of limit cycles in ground speed.
 
     The branch is continued in the scaled unknowns ``z = (ln w, y0/(w ys), tau omega0/pi,
@@ -580,14 +643,23 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
         Amplitude counted as "without bound", rad; default min(1, 1e4 x amplitude scale).
     amplitude_min : float, optional
         Amplitude counted as "to zero", rad; default 1e-3 x amplitude scale.
+    half_period : bool or None
+        Continue the half-period (symmetric) or the full-period problem; None: the half
+        problem if the start cycle is symmetric, else the full one.
+    graze_tol : float
+        The branch ends at a grazing when a :func:`grazing_margins` value falls below this;
+        when the corrector fails, margins below 1e-2 name the cause.
 
     Returns
     -------
     Branch
         ``points`` in branch order, ``turning_points``, ``end_reason`` (starting with one of
-        :data:`END_RANGE`, :data:`END_GRAZING`, :data:`END_AMPLITUDE_ZERO`,
-        :data:`END_AMPLITUDE_UNBOUNDED`, :data:`END_MAX_POINTS`, :data:`END_FAILED`, with
-        details), ``reference_speed`` V0.
+        :data:`END_RANGE`, :data:`END_GRAZING` (an extremum of theta touches the band edge,
+        including amplitude -> theta_fp), :data:`END_STICKING` (a friction reversal turns
+        into a stick), :data:`END_AMPLITUDE_ZERO`, :data:`END_AMPLITUDE_UNBOUNDED`,
+        :data:`END_MAX_POINTS`, :data:`END_FAILED`, with details), ``reference_speed`` V0.
+        At a grazing the cycle's event sequence changes and its Floquet multipliers
+        diverge (a discontinuity-induced bifurcation); the branch is not continued through.
 
     Raises
     ------
@@ -623,9 +695,13 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
             ) from None
     p0 = _Problem(model, v0, half=True)
     ys = p0.shape[TYRE] / p0.shape[RATE]
-    cont = _Continuation(model, v0, omega0, ys)
     q0 = np.array(lc0.state)
-    z = cont.z_of(np.array([q0[RATE], q0[TYRE], lc0.period / 2]), speed_from)
+    if half_period is None:  # symmetric start cycle: phi_{T/2}(q0) = -q0
+        ps = _Problem(model, speed_from, half=True)
+        R = ps.residual(np.array([q0[RATE], q0[TYRE], lc0.period / 2]), jacobian=False)[0]
+        half_period = bool(np.max(np.abs(R) / ps.scales(q0[RATE])) < 1e-6)
+    cont = _Continuation(model, v0, omega0, ys, half=half_period)
+    z = cont.z_of(np.array([q0[RATE], q0[TYRE], lc0.period / (2 if half_period else 1)]), speed_from)
     zc, J, _ = cont.correct(z, None, tol=tol, fixed_v=z[3])
     if zc is None:
         raise ShimmyInputError(f"speed_ratio: no limit cycle to continue at V/V0 = {speed_from / v0:.6g}")
@@ -636,7 +712,8 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
         t = -t
     v_lo, v_hi = sorted((speed_from / v0, speed_to / v0))
     v_target = speed_to / v0
-    lc, _ = cont.cycle(z)
+    lc, info = cont.cycle(z)
+    margins = grazing_margins(model, info["events"])
     points = [lc]
     turning = []
     end_reason = ""
@@ -649,7 +726,13 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
         if zn is None:
             h *= 0.5
             if h < ds_min:
-                end_reason = f"{END_FAILED} (no convergence at V/V0 = {z[3]:.6g}, step {h:.3g})"
+                where = f"at V/V0 = {z[3]:.6g}, amplitude {points[-1].amplitude:.6g} rad"
+                if margins["band"] < 1e-2:
+                    end_reason = f"{END_GRAZING} ({where}; band margin {margins['band']:.2g})"
+                elif margins["stick"] < 1e-2:
+                    end_reason = f"{END_STICKING} ({where}; stick margin {margins['stick']:.2g})"
+                else:
+                    end_reason = f"{END_FAILED} (no convergence {where}, step {h:.3g})"
                 break
             continue
         tn = cont.tangent(Jn, t)
@@ -669,11 +752,16 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
             if zf is not None:
                 lcf, _ = cont.cycle(zf)
                 turning.append(TurningPoint(speed=lcf.speed, amplitude=lcf.amplitude))
-        lc, _ = cont.cycle(zn)
+        lc, info = cont.cycle(zn)
+        margins = grazing_margins(model, info["events"])
         z, t = zn, tn
         points.append(lc)
-        if nl.has_freeplay and lc.amplitude <= nl.freeplay * (1 + 1e-3):
-            end_reason = f"{END_GRAZING} (amplitude {lc.amplitude:.6g} rad at V/V0 = {z[3]:.6g})"
+        if margins["band"] < graze_tol or (nl.has_freeplay and lc.amplitude <= nl.freeplay * (1 + graze_tol)):
+            end_reason = (f"{END_GRAZING} (amplitude {lc.amplitude:.6g} rad at V/V0 = {z[3]:.6g}; "
+                          f"band margin {margins['band']:.2g})")
+            break
+        if margins["stick"] < graze_tol:
+            end_reason = f"{END_STICKING} (amplitude {lc.amplitude:.6g} rad at V/V0 = {z[3]:.6g})"
             break
         if lc.amplitude >= amp_max:
             end_reason = f"{END_AMPLITUDE_UNBOUNDED} (amplitude {lc.amplitude:.4g} rad at V/V0 = {z[3]:.6g})"
