@@ -781,7 +781,8 @@ def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", 
         rad; default 10 x :func:`amplitude_scale`, or 1e-3 rad for a linear gear.
     method : {"exact", "paper"}
     rtol : float, optional
-        Default 1e-11 (exact), 1e-6 (paper).
+        Default 1e-11 (exact), 1e-3 (paper: with its fixed step the switchings fall
+        anywhere within a step, and the peaks jitter by about 1e-4 relative at dt = 1e-5 s).
     n_cycles : int
         N of the convergence test.
     max_periods : int
@@ -812,7 +813,7 @@ def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", 
     if not (math.isfinite(a0) and a0 > 0):
         raise ShimmyInputError(f"initial_amplitude: got {initial_amplitude!r}; expected an angle above 0 rad")
     if rtol is None:
-        rtol = 1e-11 if method == "exact" else 1e-6
+        rtol = 1e-11 if method == "exact" else 1e-3
     lam, u = _oscillatory_eigenvector(model, speed)
     q = (a0 * u).real
     period0 = 2 * np.pi / abs(lam.imag)
@@ -871,15 +872,23 @@ def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", 
 
 
 def _converged(x, rtol):
-    """The stated convergence test on a sequence of peaks or periods (see stable_limit_cycle)."""
+    """The stated convergence test on a sequence of per-cycle peaks or periods.
+
+    Passes when (a) every successive difference is below ``rtol`` relative and the
+    values agree within ``rtol`` (max - min <= rtol |last|), and (b) if the differences
+    decay geometrically (largest ratio rho < 1), the tail bound ``|d_last| rho/(1 - rho)``
+    is below ``rtol |last|`` too. Differences below 100 eps pass as rounding noise.
+    When the differences do not decay (rho >= 1: a noisy sequence, as from the paper's
+    fixed-step scheme, whose switchings fall anywhere within a step), (a) alone decides.
+    """
     d = np.abs(np.diff(x))
     ref = np.abs(x[1:])
     if np.all(d <= 100 * _EPS * ref):
         return True
-    if not np.all(d <= rtol * ref):
+    if not (np.all(d <= rtol * ref) and np.ptp(x) <= rtol * abs(x[-1])):
         return False
     ratios = d[1:] / np.maximum(d[:-1], 1e-300)
     rho = float(np.max(ratios))
     if rho >= 1.0:
-        return bool(np.all(d[-2:] <= 100 * _EPS * ref[-2:]))
+        return True
     return bool(d[-1] * rho / (1 - rho) <= rtol * ref[-1])
