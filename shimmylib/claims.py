@@ -63,9 +63,12 @@ __all__ = [
     "relative_difference",
     "verdict",
     "select_cycle",
+    "paper_procedure_frequency",
+    "prefetch",
     "evaluate",
     "scorecard",
     "paper_setting",
+    "studies_for_figure",
     "write_scorecard",
     "read_scorecard",
     "summary",
@@ -530,6 +533,12 @@ class Study:
             self._branches[key] = brancher(self.model, self.speed(ratio_from), self.speed(ratio_to))
         return self._branches[key]
 
+    def cycles_on_grid(self, method, ratio_from, ratio_to, points=8):
+        """Every cycle at ``points`` speed ratios evenly spaced over [from, to] (a list, for a figure)."""
+        import numpy as np
+
+        return [c for r in np.linspace(ratio_from, ratio_to, points) for c in self.cycles(float(r), method)]
+
     def turning_point(self, method, ratio_from, ratio_to):
         """V/V0 of the turning point of the branch continued from ``ratio_from`` (or None).
 
@@ -540,6 +549,101 @@ class Study:
         if not tps:
             return None
         return max(t.speed for t in tps) / self.v0
+
+
+def _prefetch_cycles(task):
+    model, speed, method = task
+    return _default_cycles(method)(model, speed)
+
+
+def _prefetch_branch(task):
+    model, speed_from, speed_to, method = task
+    return _default_branch(method)(model, speed_from, speed_to)
+
+
+def prefetch(claims, studies, processes=None):
+    """Compute, in parallel processes, every limit cycle and branch ``claims`` will ask for.
+
+    The results fill the caches of ``studies`` (a dict of :class:`Study` by setting name),
+    so that :func:`scorecard` then runs from the cache. Studies with stand-in solvers, or
+    settings not in ``studies``, are left to be computed serially on demand.
+
+    Parameters
+    ----------
+    claims : sequence of Claim
+    studies : dict
+    processes : int, optional
+        Worker processes (default: the number of CPUs, at most 4). 1: no pool.
+
+    Returns
+    -------
+    int
+        The number of computations done.
+    """
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    cyc, br = [], []
+    for c in claims:
+        for name in c.setting_names:
+            st = studies.get(name)
+            if st is None or st.solvers or st.branchers:
+                continue
+            if c.quantity == "turning_point":
+                lo, hi = c.speed_range
+                for m in METHODS:
+                    key = (round(float(lo), 12), round(float(hi), 12), m)
+                    if key not in st._branches and (st, key) not in br:
+                        br.append((st, key))
+                continue
+            ratios = list(c.speed_ratios) + ([c.speed_ratio] if c.speed_ratio is not None else [])
+            for r in ratios:
+                for m in METHODS:
+                    key = (round(float(r), 12), m)
+                    if key not in st._cycles and (st, key) not in cyc:
+                        cyc.append((st, key))
+    if not cyc and not br:
+        return 0
+    processes = processes or min(os.cpu_count() or 1, 4)
+    cyc_tasks = [(st.model, st.speed(k[0]), k[1]) for st, k in cyc]
+    br_tasks = [(st.model, st.speed(k[0]), st.speed(k[1]), k[2]) for st, k in br]
+    if processes == 1:
+        cyc_res = [_prefetch_cycles(t) for t in cyc_tasks]
+        br_res = [_prefetch_branch(t) for t in br_tasks]
+    else:
+        with ProcessPoolExecutor(max_workers=processes) as pool:
+            br_fut = [pool.submit(_prefetch_branch, t) for t in br_tasks]  # the longest first
+            cyc_res = list(pool.map(_prefetch_cycles, cyc_tasks))
+            br_res = [f.result() for f in br_fut]
+    for (st, key), res in zip(cyc, cyc_res):
+        st._cycles[key] = sorted(res, key=lambda c: c.amplitude)
+    for (st, key), res in zip(br, br_res):
+        st._branches[key] = res
+    return len(cyc) + len(br)
+
+
+def paper_procedure_frequency(model, speed, state, duration=2.0, dt=None):
+    """Frequency (Hz) of the motion from ``state`` under the paper's integration procedure.
+
+    Sec. V: "numerical integration using a ... Runge-Kutta algorithm and a time step
+    1.0e-5 s". The state is integrated by :func:`shimmylib.integration.simulate` with
+    ``method="paper"`` (fixed-step RK4, the nonsmooth terms evaluated at every stage) for
+    ``duration`` seconds, and the frequency is the mean over the last half of the periods
+    between upward zero crossings of theta (interpolated linearly between steps).
+    """
+    import numpy as np
+
+    from .integration import PAPER_TIME_STEP, simulate
+
+    dt = PAPER_TIME_STEP if dt is None else dt
+    tr = simulate(model, speed, np.asarray(state, dtype=float), float(duration), method="paper", dt=dt)
+    t, th = np.asarray(tr.times), np.asarray(tr.states)[:, 1]
+    i = np.where((th[:-1] < 0) & (th[1:] >= 0))[0]
+    if len(i) < 3:
+        return float("nan")
+    tc = t[i] - th[i] * (t[i + 1] - t[i]) / (th[i + 1] - th[i])
+    periods_found = np.diff(tc)[len(tc) // 2 - 1 :]
+    return float(1.0 / periods_found.mean())
 
 
 def select_cycle(cycles, stability, partner=None):
@@ -854,6 +958,38 @@ def paper_setting(gear_file="", coulomb_friction="0 lbf*in", freeplay="0 rad", c
         ):
             return name
     return None
+
+
+def studies_for_figure(figure, gear_file, nonlinear_terms, claims=None):
+    """Studies of several friction/freeplay levels of one figure (Figs. 4, 5), named as the claims file does.
+
+    Parameters
+    ----------
+    figure : str
+        ``"Fig. 4"`` or ``"Fig. 5"``.
+    gear_file : str
+        A gear TOML file, "" for Appendix B.
+    nonlinear_terms : sequence of (coulomb_friction, freeplay)
+        Pint strings, one pair per level.
+
+    Returns
+    -------
+    studies : dict
+        :class:`Study` by setting name (the claims file's name where the level is the
+        paper's, else ``"Ccf = .., theta_fp = .."``), in the order given.
+    labels : dict
+        A label for the figure legend, by the same names.
+    paper_parameters : bool
+        True if the levels are exactly the paper's levels of ``figure``.
+    """
+    claims = claims or load_claims()
+    studies, labels = {}, {}
+    for cf, fp in nonlinear_terms:
+        name = paper_setting(gear_file, cf, fp, claims=claims, figure=figure) or f"Ccf = {cf}, theta_fp = {fp}"
+        studies[name] = Study.from_parameters(gear_file, cf, fp)
+        labels[name] = f"Ccf = {cf}, theta_fp = {fp}"
+    wanted = {n for n, s in claims.settings.items() if s.figure == figure}
+    return studies, labels, set(studies) == wanted
 
 
 def write_scorecard(rows, path):

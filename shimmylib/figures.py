@@ -116,7 +116,7 @@ def plot_curve(curve, v0, ax_amplitude, ax_frequency=None):
             markersize=3,
             linewidth=curve.linewidth,
         )
-        label = None if labelled else curve.label
+        label = None if (labelled or not curve.label) else curve.label
         labelled = True
         ax_amplitude.plot(r, a, label=label, **style)
         if ax_frequency is not None:
@@ -178,8 +178,10 @@ def limit_cycle_figure(
 
     Parameters
     ----------
-    perturbation, exact : Branch, list of LimitCycle, or None
-        The perturbation solution and the exact numerics (either may be None or empty).
+    perturbation, exact : Branch, list of LimitCycle, tuple of them, or None
+        The perturbation solution and the exact numerics (either may be None or empty);
+        a tuple is drawn as several curves in the method's style (e.g. a continued branch
+        and cycles found by shooting where continuation does not reach).
     v0 : float
         The linear shimmy speed V0 (m/s) the speed ratios refer to.
     title : str
@@ -203,7 +205,10 @@ def limit_cycle_figure(
     ):
         if cycles is None:
             continue
-        plot_curve(Curve(cycles, label, **METHOD_STYLE[method]), v0, ax_a, ax_f)
+        parts = cycles if isinstance(cycles, tuple) else (cycles,)
+        for i, part in enumerate(parts):
+            if part is not None:
+                plot_curve(Curve(part, label if i == 0 else "", **METHOD_STYLE[method]), v0, ax_a, ax_f)
     for r in marks:
         ax_a.axvline(r, color="0.85", linewidth=0.6, zorder=0)
         if ax_f is not None:
@@ -296,7 +301,9 @@ def write_curves_csv(path, curves, v0):
         for name, method, cycles in curves:
             if cycles is None:
                 continue
-            points = cycles.points if isinstance(cycles, Branch) else cycles
+            parts = cycles if isinstance(cycles, tuple) else (cycles,)
+            points = [p for part in parts if part is not None
+                      for p in (part.points if isinstance(part, Branch) else part)]
             for p in points:
                 w.writerow([name, method, repr(p.speed / v0), repr(p.amplitude), repr(p.frequency_hz), bool(p.stable)])
     return path
