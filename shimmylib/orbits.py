@@ -281,13 +281,55 @@ def periodic_orbit(model, speed, guess, *, half_period=None, tol=1e-12, max_iter
         problem = _Problem(model, speed, half=half)
         try:
             x0 = _guess_to_x(problem, guess)
-            x, rn = _newton(problem, x0, tol=tol, max_iter=max_iter)
         except ConvergenceError as exc:
             err = exc
             continue
-        lc, info = _finish(problem, x, rn)
-        return (lc, info) if full_output else lc
+        for attempt in (_newton_direct, _newton_after_reduced_map):
+            try:
+                x, rn = attempt(problem, x0, tol, max_iter)
+            except ConvergenceError as exc:
+                err = exc
+                continue
+            lc, info = _finish(problem, x, rn)
+            return (lc, info) if full_output else lc
     raise err
+
+
+def _newton_direct(problem, x0, tol, max_iter):
+    return _newton(problem, x0, tol=tol, max_iter=max_iter)
+
+
+def _newton_after_reduced_map(problem, x0, tol, max_iter, widen=1.25, max_steps=8):
+    """Fallback for a poor guess: the root of the reduced section map G(w) near w0.
+
+    y and tau are made consistent with w by the reduced map (y*(w), return time); then
+    G is bracketed by geometric steps from w0 (factor ``widen``, up to ``max_steps`` each
+    way, nearest bracket first) and the Illinois iteration refines it before Newton.
+    """
+    w0, y0 = x0[0], x0[1]
+    base = _reduced_map(problem, w0, y0)
+    if base is None:
+        raise ConvergenceError("periodic_orbit: the guess comes to rest before returning to theta = 0")
+    g0, y_0, _ = base
+    prev = {1: (w0, g0, y_0), -1: (w0, g0, y_0)}
+    for k in range(1, max_steps + 1):
+        for d in (1, -1):
+            w_prev, g_prev, y_prev = prev[d]
+            if g_prev is None:
+                continue
+            w = w0 * widen ** (d * k)
+            r = _reduced_map(problem, w, y_prev * w / w_prev)
+            if r is None:
+                prev[d] = (w, None, y_prev)
+                continue
+            if np.sign(r[0]) != np.sign(g_prev):
+                lo, hi = sorted([(w_prev, g_prev, y_prev), (w, r[0], r[1])])
+                best = _bracket_refine(problem, lo[0], lo[1], hi[0], hi[1], hi[2])
+                if best is None:
+                    break
+                return _newton(problem, np.array(best), tol=tol, max_iter=max_iter)
+            prev[d] = (w, r[0], r[1])
+    raise ConvergenceError("periodic_orbit: no cycle found near the guess (reduced section map has no sign change)")
 
 
 def _check_speed(speed):
