@@ -63,6 +63,7 @@ __all__ = [
     "relative_difference",
     "verdict",
     "select_cycle",
+    "distinct_cycles",
     "paper_procedure_frequency",
     "prefetch",
     "evaluate",
@@ -515,7 +516,7 @@ class Study:
         key = (round(float(speed_ratio), 12), method)
         if key not in self._cycles:
             solver = self.solvers.get(method) or _default_cycles(method)
-            self._cycles[key] = sorted(solver(self.model, self.speed(speed_ratio)), key=lambda c: c.amplitude)
+            self._cycles[key] = distinct_cycles(solver(self.model, self.speed(speed_ratio)))
         return self._cycles[key]
 
     def cycle(self, speed_ratio, method, stability):
@@ -616,7 +617,7 @@ def prefetch(claims, studies, processes=None):
             cyc_res = list(pool.map(_prefetch_cycles, cyc_tasks))
             br_res = [f.result() for f in br_fut]
     for (st, key), res in zip(cyc, cyc_res):
-        st._cycles[key] = sorted(res, key=lambda c: c.amplitude)
+        st._cycles[key] = distinct_cycles(res)
     for (st, key), res in zip(br, br_res):
         st._branches[key] = res
     return len(cyc) + len(br)
@@ -644,6 +645,28 @@ def paper_procedure_frequency(model, speed, state, duration=2.0, dt=None):
     tc = t[i] - th[i] * (t[i + 1] - t[i]) / (th[i + 1] - th[i])
     periods_found = np.diff(tc)[len(tc) // 2 - 1 :]
     return float(1.0 / periods_found.mean())
+
+
+def distinct_cycles(cycles, rtol=1e-6):
+    """The cycles sorted by amplitude, each orbit once, at its fundamental period.
+
+    A periodic orbit of period T is also periodic with period 2T, 3T, ...; a full-period
+    shooting may return the same orbit traversed n times. Two cycles of equal stability
+    whose amplitudes agree to ``rtol`` and whose periods are in an integer ratio (to
+    ``rtol``) are one orbit; the one with the shortest period (highest frequency) is kept.
+    """
+    kept = []
+    for c in sorted(cycles, key=lambda c: -c.omega):
+        same = False
+        for k in kept:
+            if bool(k.stable) == bool(c.stable) and abs(k.amplitude - c.amplitude) <= rtol * max(k.amplitude, c.amplitude):
+                n = k.omega / c.omega
+                if abs(n - round(n)) <= rtol * n and round(n) >= 1:
+                    same = True
+                    break
+        if not same:
+            kept.append(c)
+    return sorted(kept, key=lambda c: c.amplitude)
 
 
 def select_cycle(cycles, stability, partner=None):
