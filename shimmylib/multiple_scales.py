@@ -310,16 +310,17 @@ class MultipleScales:
         list of LimitCycle
             Sorted by amplitude; ``method="perturbation"``.
         """
-        return [
-            LimitCycle(
-                speed=float(speed),
-                amplitude=float(2 * a),
-                omega=float(self.frequency(a, speed)),
-                stable=bool(self.amplitude_slope(a, speed) > 0),
-                method="perturbation",
-            )
-            for a in self.amplitude_roots(speed, amplitude_range)
-        ]
+        return [self.limit_cycle(a, speed) for a in self.amplitude_roots(speed, amplitude_range)]
+
+    def limit_cycle(self, amplitude, speed):
+        """The LimitCycle of a root A_LC of G at ``speed``: peak 2A, Eq. (41) frequency, sign of G'(A)."""
+        return LimitCycle(
+            speed=float(speed),
+            amplitude=float(2 * amplitude),
+            omega=float(self.frequency(amplitude, speed)),
+            stable=bool(self.amplitude_slope(amplitude, speed) > 0),
+            method="perturbation",
+        )
 
     def branch_speed(self, amplitude):
         """The speed V at which A is a root of G: V = V0 - (gamma_R + delta_R)/(beta'_R A), Eq. (39).
@@ -360,17 +361,7 @@ class MultipleScales:
                 v = sign * res.fun
                 if lo_speed <= v <= hi_speed:
                     turning.append(TurningPoint(speed=float(v), amplitude=float(2 * res.x)))
-        points = [
-            LimitCycle(
-                speed=float(v),
-                amplitude=float(2 * a),
-                omega=float(self.frequency(a, v)),
-                stable=bool(self.amplitude_slope(a, v) > 0),
-                method="perturbation",
-            )
-            for a, v in zip(grid, speeds)
-            if lo_speed <= v <= hi_speed
-        ]
+        points = [self.limit_cycle(a, v) for a, v in zip(grid, speeds) if lo_speed <= v <= hi_speed]
         return Branch(
             points=points,
             turning_points=turning,

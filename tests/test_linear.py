@@ -86,16 +86,7 @@ PAPER_LB_IN = {
     "contact_half_length": (6.72, "in"),
     "relaxation_length": (10.24, "in"),
 }
-SI = {
-    "moment_of_inertia": "kg*m**2",
-    "torsional_damping": "N*m*s/rad",
-    "torsional_stiffness": "N*m/rad",
-    "lateral_stiffness": "N/m",
-    "mechanical_trail": "m",
-    "pneumatic_trail": "m",
-    "contact_half_length": "m",
-    "relaxation_length": "m",
-}
+SI = {name: f"{appendix_b().quantity(name).units:~}" for name in PAPER_LB_IN}
 
 
 @settings(max_examples=25, deadline=None)
