@@ -1,0 +1,224 @@
+"""Benchmark (``make bench``): exact shooting against brute-force solve_ivp on the same stable cycle.
+
+For V/V0 = 0.92 with freeplay only (1e-4 rad) and with both nonlinearities (100 lbf*in,
+1e-4 rad), in one process:
+
+* **shooting** -- :func:`shimmylib.orbits.periodic_orbit` from the perturbation method's
+  cycle (the guess the tool itself uses), exact piecewise flow, relative residual <= 1e-10;
+* **brute force** -- ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-8, atol 1e-12) on the
+  plain right-hand side of Eq. (95) (sgn(0) = 0), from the same guess on the linear mode,
+  run in chunks of 20 periods until the per-cycle peak and period pass the convergence
+  test of :func:`shimmylib.integration.stable_limit_cycle` at rtol 1e-5 (successive
+  agreement and the geometric tail bound), peaks and zero crossings located by
+  solve_ivp's events. Started *on* the exact cycle, RK45 at rtol 1e-8 drifts off it by
+  ~3e-6 in amplitude with cycle-to-cycle noise of ~1e-6 (freeplay only, V/V0 = 0.92), so
+  a finer test does not pass in 600 s of simulated time.
+
+Both start from the same guess: the perturbation method's stable cycle with its
+amplitude doubled, i.e. above the cycle. From below it the transient sticks, and RK45
+with ``sgn(theta_dot)`` chatters at the stick: its step falls to ~1e-12 s and it does
+not get through 2 ms of sticking in 10 minutes (a finding about the brute-force
+baseline; the exact method integrates sticking in closed form).
+* **reference** -- an independent converged solution: shooting (Newton, finite-difference
+  Jacobian) on a *different* flow, DOP853 at rtol 1e-13 restarted at every switching
+  located by its event functions, started from the shooting solution.
+
+Errors are the larger of the relative amplitude and frequency errors against the
+reference. The last line is ``speedup: <N>x, error: <M>x smaller`` for the worse of the
+two cases. A branch of 100 points through the Fig. 3 turning point is timed too.
+Timings are wall-clock on this machine; nothing here is a test.
+"""
+
+import math
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from shimmylib import ShimmyModel, appendix_b, nonlinearities_from
+from shimmylib.integration import _STUCK, _converged, _Flow, _oscillatory_eigenvector
+from shimmylib.linear import linear_shimmy_speed
+from shimmylib.model import ANGLE, RATE, TYRE
+from shimmylib.orbits import continue_branch, periodic_orbit
+
+CASES = [("freeplay only", "0 lbf*in", "1e-4 rad"), ("both", "100 lbf*in", "1e-4 rad")]
+RATIO = 0.92
+
+
+# --------------------------------------------------------------------------------------
+# brute force: solve_ivp RK45 to steady state
+# --------------------------------------------------------------------------------------
+def brute_force(model, speed, q0, period_guess, rtol_cycle=1e-5, n_cycles=5, max_time=600.0):
+    M = model.mass_matrix()
+    K = model.stiffness_matrix(speed)
+    Minv = np.linalg.inv(M)
+
+    def rhs(t, q):
+        return Minv @ (model.nonlinear_force(q) - K @ q)
+
+    def ev_peak(t, q):
+        return q[RATE]
+
+    def ev_zero(t, q):
+        return q[ANGLE]
+
+    ev_zero.direction = 1.0
+    t0, q = 0.0, np.array(q0, dtype=float)
+    peaks, zeros = [], []
+    chunk = 20 * period_guess
+    while t0 < max_time:
+        sol = solve_ivp(rhs, (t0, t0 + chunk), q, method="RK45", rtol=1e-8, atol=1e-12,
+                        events=(ev_peak, ev_zero))
+        peaks += list(zip(sol.t_events[0], np.abs(sol.y_events[0][:, ANGLE])))
+        zeros += list(sol.t_events[1])
+        q = sol.y[:, -1]
+        t0 = sol.t[-1]
+        if len(zeros) > n_cycles + 2:
+            z = np.array(zeros[-(n_cycles + 2):])
+            per = np.diff(z)
+            pt = np.array([p[0] for p in peaks])
+            pv = np.array([p[1] for p in peaks])
+            amp = np.array([pv[(pt >= a) & (pt < b)].max() for a, b in zip(z[:-1], z[1:])])
+            if _converged(amp, rtol_cycle) and _converged(per, rtol_cycle):
+                return amp[-1], 2 * np.pi / per[-1], t0
+    raise RuntimeError("brute force did not reach steady state")
+
+
+# --------------------------------------------------------------------------------------
+# reference: event-located DOP853 at rtol 1e-13, restarted at each switching
+# --------------------------------------------------------------------------------------
+def dop853_flow(flow, q0, T, peaks=None):
+    """Integrate the piecewise-affine field with DOP853 between switchings located by events."""
+    q = np.array(q0, dtype=float)
+    mode, side_rate, _ = flow.initial_mode(q)
+    t = 0.0
+    fp = flow.fp
+    while t < T:
+        r, s = mode
+        if s == _STUCK:
+            raise RuntimeError("the reference integrator does not handle sticking")
+        md = flow.mode_data(r, s)
+
+        def f(_t, x, A=md.A, b=md.b):
+            return A @ x + b
+
+        evs, names = [], []
+
+        def ev_rate(_t, x):
+            return x[RATE]
+
+        ev_rate.terminal = True
+        ev_rate.direction = -side_rate
+        evs.append(ev_rate)
+        names.append("rate")
+        if flow.has_fp:
+            for lev, name in ([(fp, "band+"), (-fp, "band-")] if r == 0 else [((fp if r == 1 else -fp), "band+" if r == 1 else "band-")]):
+                d = q[ANGLE] - lev
+                side = side_rate if abs(d) < 1e-12 * fp else math.copysign(1.0, d)
+
+                def ev(_t, x, lev=lev):
+                    return x[ANGLE] - lev
+
+                ev.terminal = True
+                ev.direction = -side
+                evs.append(ev)
+                names.append(name)
+        sol = solve_ivp(f, (0.0, T - t), q, method="DOP853", rtol=1e-13, atol=1e-18, events=evs)
+        hit = [(sol.t_events[i][0], i) for i in range(len(evs)) if len(sol.t_events[i])
+               and sol.t_events[i][0] > 1e-13]
+        if not hit:
+            return sol.y[:, -1]
+        dt, i = min(hit)
+        q = sol.y_events[i][0].copy()
+        t += dt
+        kind, mode, side_rate, _ = flow._switch(mode, q, names[i], side_rate)
+        if names[i] == "rate":
+            if peaks is not None:
+                peaks.append(abs(q[ANGLE]))
+            q[RATE] = 0.0
+    return q
+
+
+def reference_cycle(model, speed, lc):
+    """Newton shooting (FD Jacobian) on the DOP853 flow from the exact cycle; (amplitude, omega)."""
+    flow = _Flow(model, speed)
+    x = np.array([lc.state[RATE], lc.state[TYRE], lc.period / 2])
+
+    def R(x):
+        q0 = np.array([x[0], 0.0, x[1]])
+        return dop853_flow(flow, q0, x[2]) + q0
+
+    for _ in range(3):
+        r0 = R(x)
+        J = np.zeros((3, 3))
+        for j in range(3):
+            h = 1e-6 * abs(x[j])
+            d = np.zeros(3)
+            d[j] = h
+            J[:, j] = (R(x + d) - R(x - d)) / (2 * h)
+        x = x - np.linalg.solve(J, r0)
+    peaks = []
+    dop853_flow(flow, np.array([x[0], 0.0, x[1]]), 2 * x[2], peaks)
+    return max(peaks), np.pi / x[2]
+
+
+def main():
+    gear = appendix_b()
+    v0 = linear_shimmy_speed(ShimmyModel(gear)).speed
+    worst_speedup, worst_ratio = math.inf, math.inf
+    print(f"V0 = {v0:.6f} m/s; V/V0 = {RATIO}")
+    for label, cf, fp in CASES:
+        model = ShimmyModel(gear, nonlinearities_from(cf, fp))
+        V = RATIO * v0
+        from shimmylib import multiple_scales
+
+        pert = [c for c in multiple_scales.limit_cycles(model, V) if c.stable][0]
+        guess = (2 * pert.amplitude, pert.omega)
+        # shooting (best of 3 timings)
+        times = []
+        for _ in range(3):
+            t = time.perf_counter()
+            lc, info = periodic_orbit(model, V, guess, full_output=True)
+            times.append(time.perf_counter() - t)
+        t_shoot = min(times)
+        # brute force from the same guess, on the linear mode
+        lam, u = _oscillatory_eigenvector(model, V)
+        q0 = (guess[0] * u).real
+        t = time.perf_counter()
+        amp_bf, om_bf, t_sim = brute_force(model, V, q0, 2 * np.pi / guess[1])
+        t_bf = time.perf_counter() - t
+        # reference
+        t = time.perf_counter()
+        amp_ref, om_ref = reference_cycle(model, V, lc)
+        t_ref = time.perf_counter() - t
+        err_shoot = max(abs(lc.amplitude / amp_ref - 1), abs(lc.omega / om_ref - 1))
+        err_bf = max(abs(amp_bf / amp_ref - 1), abs(om_bf / om_ref - 1))
+        speedup = t_bf / t_shoot
+        ratio = err_bf / max(err_shoot, 1e-16)
+        print(f"\n[{label}] C_cf = {cf}, theta_fp = {fp}")
+        print(f"  perturbation cycle : amplitude {pert.amplitude:.6e} rad, {pert.frequency_hz:.4f} Hz "
+              f"(guess: twice that amplitude)")
+        print(f"  reference (DOP853 rtol 1e-13, events, shooting; {t_ref:.1f} s): "
+              f"amplitude {amp_ref:.12e} rad, {om_ref / (2 * np.pi):.12f} Hz")
+        print(f"  shooting           : {t_shoot * 1e3:9.2f} ms  amplitude {lc.amplitude:.12e} rad, "
+              f"{lc.frequency_hz:.12f} Hz, residual {info['residual']:.1e}, error {err_shoot:.1e}")
+        print(f"  solve_ivp RK45     : {t_bf * 1e3:9.2f} ms  amplitude {amp_bf:.12e} rad, "
+              f"{om_bf / (2 * np.pi):.12f} Hz ({t_sim:.1f} s simulated), error {err_bf:.1e}")
+        print(f"  speedup {speedup:.0f}x, error {ratio:.0f}x smaller"
+              + ("  (shooting error at the reference's own accuracy)" if err_shoot < 1e-12 else ""))
+        assert info["residual"] <= 1e-10
+        worst_speedup = min(worst_speedup, speedup)
+        worst_ratio = min(worst_ratio, ratio)
+    # a whole branch through the Fig. 3 turning point
+    model = ShimmyModel(gear, nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    t = time.perf_counter()
+    br = continue_branch(model, 0.9 * v0, 2.0 * v0, max_points=100, ds_max=0.08)
+    t_br = time.perf_counter() - t
+    tp = ", ".join(f"V/V0 = {p.speed / v0:.6f} (amplitude {p.amplitude:.4e} rad)" for p in br.turning_points)
+    print(f"\nFig. 3 branch: {len(br.points)} points in {t_br:.2f} s (target < 10 s); turning point {tp}; "
+          f"ended: {br.end_reason}")
+    print(f"speedup: {worst_speedup:.0f}x, error: {worst_ratio:.0f}x smaller")
+
+
+if __name__ == "__main__":
+    main()
