@@ -64,6 +64,7 @@ __all__ = [
     "static_torque",
     "PAPER_TIME_STEP",
     "PEAK_KINDS",
+    "amplitude_scale",
 ]
 
 #: The paper's integration step, Delta t = 1.0e-5 s (Sec. V).
@@ -139,9 +140,18 @@ class Trajectory:
         return self.states[:, ANGLE]
 
     def peaks(self):
-        """(times, theta) of the extrema of theta (theta_dot = 0 events)."""
-        ev = [e for e in self.events if e.kind in PEAK_KINDS or e.kind == "rate_zero"]
-        return np.array([e.time for e in ev]), np.array([e.state[ANGLE] for e in ev])
+        """(times, theta) of the extrema of theta.
+
+        Exact method: the theta_dot = 0 events (and the start of each stick phase).
+        Paper method: the sampled extrema of :attr:`states`.
+        """
+        if self.method == "exact":
+            ev = [e for e in self.events if e.kind in PEAK_KINDS]
+            return np.array([e.time for e in ev]), np.array([e.state[ANGLE] for e in ev])
+        th = self.states[:, ANGLE]
+        k = np.flatnonzero(((th[1:-1] >= th[:-2]) & (th[1:-1] > th[2:]))
+                           | ((th[1:-1] <= th[:-2]) & (th[1:-1] < th[2:]))) + 1
+        return self.times[k], th[k]
 
     def sample(self, t):
         """The state at times ``t`` (s), exact for the exact method, linear between steps otherwise.

@@ -244,6 +244,11 @@ def _guess_to_x(problem, guess):
 def periodic_orbit(model, speed, guess, *, half_period=None, tol=1e-12, max_iter=40, full_output=False):
     """A periodic orbit of Eq. (95) by Newton shooting from a guess, with Floquet multipliers.
 
+    The guess is placed on the section theta = 0 (theta_dot > 0) and Newton's method is
+    applied to the half- or full-period residual with its exact Jacobian (module
+    docstring). If that fails from a poor guess, the reduced section map is bracketed near
+    the guess and refined first (:func:`scan_section_map`).
+
     Parameters
     ----------
     model : ShimmyModel

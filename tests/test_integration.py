@@ -334,3 +334,13 @@ def test_ungated_friction_acts_inside_the_band(gear, V0):
     assert simulate(m, 0.9 * V0, q0, 0.5).at_rest
     gated = ShimmyModel(gear, nonlinearities_from("100 lbf*in", "1e-4 rad"))
     assert not simulate(gated, 0.9 * V0, q0, 0.5).at_rest
+
+
+def test_peaks_of_both_methods_agree(case_model, V0):
+    m = case_model("freeplay")
+    q0 = [0.0, 1e-3, 0.0]
+    te, pe = simulate(m, 0.92 * V0, q0, 0.2).peaks()
+    tp, pp = simulate(m, 0.92 * V0, q0, 0.2, method="paper").peaks()
+    assert len(pe) == len(pp) >= 5
+    assert np.allclose(te, tp, atol=1e-5)
+    assert np.allclose(pe, pp, rtol=1e-6)
