@@ -231,6 +231,7 @@ class _Flow:
         #: sampling step for event bracketing: 1/(2.5 |lambda|_max), i.e. about 1/16 of the
         #: fastest oscillation period (see module docstring).
         self.h = 0.4 / lam_max
+        self._grid = self.h * np.arange(25)
         self.A_stuck = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, -self.beta * self.k4, -self.beta]])
 
     # ---- modes ------------------------------------------------------------------------
@@ -357,12 +358,15 @@ class _Flow:
         c = md.Pinv @ (q0 - md.qs)
         W0 = md.P[RATE] * c
         W1 = md.P[ANGLE] * c
-        W0l = W0 * md.lam
+        Wm = np.empty((3, 3), dtype=complex)
+        Wm[:, 0] = W0
+        Wm[:, 1] = W0 * md.lam
+        Wm[:, 2] = W1
         qs0, qs1 = float(md.qs[RATE]), float(md.qs[ANGLE])
         lam = md.lam
         laml = md.laml
-        w0 = [complex(x) for x in W0]
-        w1 = [complex(x) for x in W1]
+        w0 = W0.tolist()
+        w1 = W1.tolist()
 
         def f_rate(t):
             e0, e1, e2 = cmath.exp(laml[0] * t), cmath.exp(laml[1] * t), cmath.exp(laml[2] * t)
@@ -384,20 +388,28 @@ class _Flow:
 
         levels = self._levels(mode[0], float(q0[ANGLE]), side_rate, observe_zero, crossed,
                               float(np.abs(W1).sum() + abs(qs1)))
+        lev_arr = np.array([lv[0] for lv in levels])
+        side_arr = np.array([lv[2] for lv in levels])
         h = self.h
         n = 24
+        grid = self._grid
         t0 = 0.0
         first = True
         acc_prev_sign = None
         while t0 < horizon:
-            ts = t0 + h * np.arange(n + 1)
-            if ts[-1] >= horizon:
-                ts = ts[ts < horizon]
-                ts = np.append(ts, horizon)
-            E = np.exp(np.outer(ts, lam))
-            rate = qs0 + (E @ W0).real
-            acc = (E @ W0l).real
-            theta = qs1 + (E @ W1).real
+            if t0 + n * h >= horizon:
+                m = int((horizon - t0) / h) + 1  # samples strictly below the horizon
+                while m > 1 and t0 + grid[m - 1] >= horizon:
+                    m -= 1
+                ts = np.empty(m + 1)
+                ts[:m] = t0 + grid[:m]
+                ts[m] = horizon
+            else:
+                ts = t0 + grid
+            vals = (np.exp(ts[:, None] * lam) @ Wm).real
+            rate = vals[:, 0] + qs0
+            acc = vals[:, 1]
+            theta = vals[:, 2] + qs1
             acc_sign = np.sign(acc)
             if first:
                 if side_acc is not None:
@@ -407,30 +419,29 @@ class _Flow:
                 first = False
             elif acc_prev_sign is not None:
                 acc_sign[0] = acc_prev_sign
-            flags = rate[1:] * side_rate <= 0
-            flags |= acc_sign[1:] != acc_sign[:-1]
-            for lev, _name, side in levels:
-                flags |= (theta[1:] - lev) * side <= 0
+            flags = (rate[1:] * side_rate <= 0) | (acc_sign[1:] != acc_sign[:-1])
+            if levels:
+                flags |= (((theta[1:, None] - lev_arr) * side_arr) <= 0).any(axis=1)
             idx = np.flatnonzero(flags)
             for i in idx + 1:
                 a, b = float(ts[i - 1]), float(ts[i])
                 t_rate = None
                 if acc_sign[i] != acc_sign[i - 1]:
-                    te = _root(f_acc, a, b, acc_sign[i - 1])
+                    te = _root(f_acc, a, b, acc_sign[i - 1], acc[i - 1], acc[i])
                     re = f_rate(te)[0]
                     if re * side_rate <= 0:
-                        t_rate = _root(f_rate, a, te, side_rate)
+                        t_rate = _root(f_rate, a, te, side_rate, rate[i - 1], re)
                     elif rate[i] * side_rate <= 0:
-                        t_rate = _root(f_rate, te, b, side_rate)
+                        t_rate = _root(f_rate, te, b, side_rate, re, rate[i])
                 elif rate[i] * side_rate <= 0:
-                    t_rate = _root(f_rate, a, b, side_rate)
+                    t_rate = _root(f_rate, a, b, side_rate, rate[i - 1], rate[i])
                 tc = t_rate if t_rate is not None else b
                 best_t, best_name = t_rate, ("rate" if t_rate is not None else None)
                 for lev, name, side in levels:
                     fth = make_f_theta(lev)
                     thc = theta[i] - lev if tc == b else fth(tc)[0]
                     if thc * side <= 0:
-                        tl = _root(fth, a, tc, side)
+                        tl = _root(fth, a, tc, side, theta[i - 1] - lev, thc)
                         if best_t is None or tl < best_t:
                             best_t, best_name = tl, name
                 if best_t is not None:
@@ -584,13 +595,18 @@ class _Flow:
         return kind, (r_new, s_new), side_rate, None
 
 
-def _root(F, a, b, sa):
+def _root(F, a, b, sa, ga=None, gb=None):
     """Root of F on [a, b] where F has the sign ``sa`` at a and the other sign at b.
 
     Safeguarded Newton iteration (F returns value and derivative), bisection when a step
-    leaves the bracket; converges to a few ulps of t.
+    leaves the bracket; converges to a few ulps of t. ``ga``, ``gb`` (sampled values at
+    the ends, if known) give a secant starting point.
     """
     x = 0.5 * (a + b)
+    if ga is not None and gb is not None and ga * sa > 0 and gb * sa < 0:
+        xs = a - ga * (b - a) / (gb - ga)
+        if a < xs < b:
+            x = xs
     for _ in range(200):
         g, dg = F(x)
         if g == 0.0:

@@ -100,6 +100,8 @@ class _Problem:
         w, y0, tau = x
         q0 = np.array([w, 0.0, y0])
         res = self.flow.propagate(q0, tau, jacobian=jacobian, record=False)
+        if jacobian:
+            self.last = (np.array(x, dtype=float), res)
         sign = 1.0 if self.half else -1.0
         R = res["q"] + sign * q0
         if not jacobian:
@@ -119,6 +121,7 @@ def _newton(problem, x, tol=1e-12, max_iter=40):
     R, J, _ = problem.residual(x)
     c = problem.scales(x[0])
     rn = float(np.max(np.abs(R) / c))
+    r2 = float(np.linalg.norm(R / c))  # merit function of the line search
     for _ in range(max_iter):
         if rn <= tol:
             return x, rn
@@ -135,12 +138,13 @@ def _newton(problem, x, tol=1e-12, max_iter=40):
                 Rn, Jn, _ = problem.residual(xn)
                 cn = problem.scales(xn[0])
                 rnn = float(np.max(np.abs(Rn) / cn))
-                if rnn < rn or rnn <= tol:
+                r2n = float(np.linalg.norm(Rn / cn))
+                if r2n < r2 or rnn <= tol:
                     break
             lam *= 0.5
         else:
             break
-        x, R, J, c, rn = xn, Rn, Jn, cn, rnn
+        x, R, J, c, rn, r2 = xn, Rn, Jn, cn, rnn, r2n
     if rn <= tol or rn <= _STALL_TOL:
         return x, rn  # converged, or stalled at the rounding floor of an ill-conditioned cycle
     raise ConvergenceError(f"periodic_orbit: Newton did not converge (relative residual {rn:.3g}) at V = {problem.speed:g} m/s")
@@ -152,19 +156,33 @@ def floquet_multipliers(monodromy):
     return tuple(complex(m) for m in sorted(mu, key=lambda m: abs(m - 1.0)))
 
 
-def _finish(problem, x, residual):
-    """Integrate the full period at the solution: amplitude, monodromy, multipliers."""
+def _finish(problem, x, residual, full_period=False):
+    """Amplitude, monodromy matrix and multipliers at the solution.
+
+    Full map: the monodromy matrix is the state transition matrix of the last Newton
+    evaluation (or of a fresh full-period integration). Half map: Eq. (95) is odd, so
+    D phi_t(-q) = D phi_t(q) and phi_{T/2}(q0) = -q0 give ``Phi(T) = Phi(T/2)^2``, the
+    shown equivalent of integrating the second half (tests hold the two against each
+    other); ``full_period=True`` integrates the whole period instead. The amplitude is the
+    largest |theta| at an extremum, over the half period for a symmetric cycle.
+    """
     w, y0, tau = x
     T = 2 * tau if problem.half else tau
     q0 = np.array([w, 0.0, y0])
-    res = problem.flow.propagate(q0, T, jacobian=True, record=False)
+    last = getattr(problem, "last", None)
+    if not full_period and last is not None and np.array_equal(last[0], x):
+        res = last[1]
+        Phi = res["Phi"] @ res["Phi"] if problem.half else res["Phi"]
+    else:
+        res = problem.flow.propagate(q0, T, jacobian=True, record=False)
+        Phi = res["Phi"]
     peaks = [abs(e.state[ANGLE]) for e in res["events"] if e.kind in PEAK_KINDS]
     amp = max(peaks) if peaks else float("nan")
-    mult = floquet_multipliers(res["Phi"])
+    mult = floquet_multipliers(Phi)
     stable = bool(max((abs(m) for m in mult[1:]), default=0.0) < 1.0)
     lc = LimitCycle(speed=problem.speed, amplitude=float(amp), omega=float(2 * np.pi / T), stable=stable,
                     method="shooting", multipliers=mult, state=tuple(float(v) for v in q0))
-    info = {"x": np.array(x), "residual": residual, "monodromy": res["Phi"], "events": res["events"],
+    info = {"x": np.array(x), "residual": residual, "monodromy": Phi, "events": res["events"],
             "period": T, "half": problem.half}
     return lc, info
 
@@ -241,7 +259,8 @@ def _guess_to_x(problem, guess):
     return np.array([state[RATE], state[TYRE], T / 2 if problem.half else T])
 
 
-def periodic_orbit(model, speed, guess, *, half_period=None, tol=1e-12, max_iter=40, full_output=False):
+def periodic_orbit(model, speed, guess, *, half_period=None, tol=1e-12, max_iter=40, full_output=False,
+                   full_period_monodromy=False):
     """A periodic orbit of Eq. (95) by Newton shooting from a guess, with Floquet multipliers.
 
     The guess is placed on the section theta = 0 (theta_dot > 0) and Newton's method is
@@ -267,6 +286,9 @@ def periodic_orbit(model, speed, guess, *, half_period=None, tol=1e-12, max_iter
         Relative residual to reach (module docstring).
     full_output : bool
         Also return a dict with the residual, the monodromy matrix and the events.
+    full_period_monodromy : bool
+        Integrate the whole period for the monodromy matrix even for the half map
+        (default: ``Phi(T) = Phi(T/2)^2`` by the symmetry, see ``_finish``).
 
     Returns
     -------
@@ -295,7 +317,7 @@ def periodic_orbit(model, speed, guess, *, half_period=None, tol=1e-12, max_iter
             except ConvergenceError as exc:
                 err = exc
                 continue
-            lc, info = _finish(problem, x, rn)
+            lc, info = _finish(problem, x, rn, full_period=full_period_monodromy)
             return (lc, info) if full_output else lc
     raise err
 
@@ -655,7 +677,7 @@ class _Continuation:
     def cycle(self, z, J=None):
         p = self.problem(z[3])
         x = self.x_of(z)
-        R, _, _ = p.residual(x, jacobian=False)
+        R, _, _ = p.residual(x, jacobian=True)
         rn = float(np.max(np.abs(R) / p.scales(x[0])))
         lc, info = _finish(p, x, rn)
         return lc, info

@@ -85,7 +85,7 @@ def test_events_lie_on_their_surfaces(case_model, V0, case):
         elif e.kind.startswith("band"):
             assert abs(abs(e.state[ANGLE]) - fp) <= 1e-13 * fp
         elif e.kind.startswith("zero"):
-            assert abs(e.state[ANGLE]) <= 1e-15 * 2e-3
+            assert abs(e.state[ANGLE]) <= 1e-14 * 2e-3  # a few ulps of the exponential terms
     times = [e.time for e in tr.events]
     assert np.all(np.diff(times) > 0)
 

@@ -99,6 +99,16 @@ def test_multipliers_with_saltation_agree_with_finite_differences(case_model, V0
         assert np.allclose(mu_fd, mu, rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.parametrize("case, ratio", [("friction", 1.22), ("both", 0.92), ("both", 0.3)])
+def test_half_period_monodromy_squared_equals_full_period_monodromy(case_model, V0, case, ratio):
+    """The symmetry shortcut Phi(T) = Phi(T/2)^2 against integrating the whole period."""
+    m = case_model(case)
+    lc = limit_cycles(m, ratio * V0, use_perturbation=False)[0]
+    _, a = periodic_orbit(m, ratio * V0, lc, half_period=True, full_output=True)
+    _, b = periodic_orbit(m, ratio * V0, lc, half_period=True, full_output=True, full_period_monodromy=True)
+    assert np.abs(a["monodromy"] - b["monodromy"]).max() <= 1e-8 * np.abs(b["monodromy"]).max()
+
+
 @pytest.mark.parametrize("case, ratio", [("friction", 1.07), ("freeplay", 0.2), ("both", 1.63), ("both", 0.3)])
 def test_one_multiplier_is_one(case_model, V0, case, ratio):
     for lc in limit_cycles(case_model(case), ratio * V0, use_perturbation=False):
