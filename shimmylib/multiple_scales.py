@@ -417,4 +417,10 @@ def perturbation_branch(model, speed_from, speed_to, amplitude_range=DEFAULT_AMP
             raise ShimmyInputError(f"{name}: got {v!r} m/s; expected a ground speed greater than zero")
     if not model.nonlinear.has_friction and not model.nonlinear.has_freeplay:
         raise ShimmyInputError("coulomb/freeplay: both are zero; a branch needs at least one nonlinearity")
-    return multiple_scales(model).branch(speed_from, speed_to, amplitude_range)
+    ms = multiple_scales(model)
+    branch = ms.branch(speed_from, speed_to, amplitude_range)
+    if not branch.points:
+        raise ShimmyInputError(
+            f"from/to: no perturbation limit cycle between V/V0 = {speed_from / ms.V0:.6g} and {speed_to / ms.V0:.6g}"
+        )
+    return branch

@@ -76,6 +76,8 @@ def test_branch_perturbation_turning_point(capsys, case_model, V0):
         (["branch", "--coulomb", "100 lbf*in", "--from", "2", "--to", "1"], "to: got 1.0"),
         (["branch", "--from", "0.5", "--to", "2"], "both are zero"),
         (["bogus"], "invalid choice"),
+        (["branch", "--freeplay", "1e-4 rad", "--from", "1.2", "--to", "1.5"], "no perturbation limit cycle"),
+        (["branch", "--freeplay", "1e-4 rad", "--from", "1.2", "--to", "1.5", "--method", "shooting"], "no limit cycle to continue"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, fragment):
@@ -90,3 +92,26 @@ def test_python_m_is_the_same_program():
     assert len(json.loads(done.stdout)["critical_speeds"]) == 2
     bad = subprocess.run([sys.executable, "-m", "shimmylib", "limit-cycles", "--speed-ratio", "1", "--coulomb", "5 N"], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "Traceback" not in bad.stderr
+
+
+def test_shooting_and_integration_agree_on_a_stable_cycle(capsys):
+    args = ["limit-cycles", "--speed-ratio", "0.92", "--freeplay", "1e-4 rad", "--json", "--method"]
+    _, shooting, _ = run(capsys, *args, "shooting")
+    _, integration, _ = run(capsys, *args, "integration")
+    (s,) = json.loads(shooting)["limit_cycles"]
+    (i,) = json.loads(integration)["limit_cycles"]
+    assert s["stable"] and i["stable"]
+    assert i["amplitude_rad"] == pytest.approx(s["amplitude_rad"], rel=1e-6)
+    assert i["frequency_hz"] == pytest.approx(s["frequency_hz"], rel=1e-6)
+
+
+def test_branch_shooting_has_the_fig3_turning_point(capsys, case_model, V0):
+    from shimmylib.orbits import continue_branch
+
+    status, out, _ = run(capsys, "branch", "--coulomb", "100 lbf*in", "--freeplay", "1e-4 rad", "--from", "0.9", "--to", "2.0",
+                         "--method", "shooting", "--json")
+    assert status == 0
+    (tp,) = json.loads(out)["turning_points"]
+    (expected,) = continue_branch(case_model("both"), 0.9 * V0, 2.0 * V0).turning_points
+    assert tp["speed_ratio"] == pytest.approx(expected.speed / V0, rel=1e-9)
+    assert tp["amplitude_rad"] == pytest.approx(expected.amplitude, rel=1e-9)
