@@ -123,7 +123,7 @@ def plot_curve(curve, v0, ax_amplitude, ax_frequency=None):
             ax_frequency.plot(r, f, **style)
 
 
-def _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range):
+def _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range, legend_below=False):
     ax_a.axvline(1.0, color="0.6", linewidth=0.8, linestyle=":")
     ax_a.set_ylabel(r"limit-cycle amplitude $\theta$ (rad)")
     if log_amplitude:
@@ -134,7 +134,10 @@ def _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range):
 
     handles += [Line2D([], [], color="k", linestyle="-"), Line2D([], [], color="k", linestyle="--")]
     labels += ["stable", "unstable"]
-    ax_a.legend(handles, labels, fontsize=8, loc="best")
+    if legend_below:  # many curves: a legend inside would hide them
+        fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=2, frameon=False)
+    else:
+        ax_a.legend(handles, labels, fontsize=8, loc="best")
     if title:
         ax_a.set_title(title, fontsize=10)
     if ax_f is not None:
@@ -149,7 +152,8 @@ def _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range):
         ax_a.set_xlabel(r"ground-speed ratio $V/V_0$")
     if speed_range is not None:
         ax_a.set_xlim(*speed_range)
-    fig.tight_layout()
+    rows = (len(labels) + 1) // 2
+    fig.tight_layout(rect=(0, 0.022 * rows + 0.01 if legend_below else 0, 1, 1))
 
 
 def _axes(frequency_panel):
@@ -250,7 +254,8 @@ def variation_figure(
             plot_curve(Curve(pert, f"{label}, perturbation", colour, None, 1.8), v0, ax_a, ax_f)
         if exact is not None:
             plot_curve(Curve(exact, f"{label}, exact", colour, ".", 0.8), v0, ax_a, ax_f)
-    _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range)
+    fig.set_size_inches(7, 8.5)
+    _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range, legend_below=True)
     return fig
 
 
@@ -267,7 +272,7 @@ def save_figure(fig, path, formats=("png", "svg"), dpi=150):
     written = []
     for fmt in formats:
         target = path.with_suffix("." + fmt)
-        fig.savefig(target, dpi=dpi, format=fmt)
+        fig.savefig(target, dpi=dpi, format=fmt, bbox_inches="tight")
         written.append(target)
     return written
 

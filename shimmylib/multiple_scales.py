@@ -332,9 +332,9 @@ class MultipleScales:
     def branch(self, speed_from, speed_to, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60):
         """The perturbation branch between two speeds, with its turning points.
 
-        The branch V(A) of :meth:`branch_speed` is sampled on a logarithmic grid of A above
-        the largest kink (below it, 2A < theta_fp, the motion stays in the freeplay band
-        and the equations are linear); turning points are the extrema of V(A), located by
+        The branch V(A) of :meth:`branch_speed` is sampled on a logarithmic grid of A, or of
+        A - A_kink above the largest kink (below it, 2A < theta_fp, the motion stays in the
+        freeplay band and the equations are linear, so the branch ends there); turning points are the extrema of V(A), located by
         Brent's method to 1e-12 in A, hence far better than 1e-4 in V/V0.
 
         Returns
@@ -342,10 +342,14 @@ class MultipleScales:
         Branch
         """
         lo_speed, hi_speed = sorted((speed_from, speed_to))
-        kinks = self.kink_amplitudes()
-        lo = max(amplitude_range[0] / 2, kinks[-1] * (1 + 1e-9)) if kinks else amplitude_range[0] / 2
+        kinks = [k for k in self.kink_amplitudes() if amplitude_range[0] / 2 < k < amplitude_range[1] / 2]
         hi = amplitude_range[1] / 2
-        grid = np.geomspace(lo, hi, max(int(np.log10(hi / lo) * points_per_decade), 16))
+        if kinks:  # V(A) is steep just above the kink 2A = theta_fp: sample A - kink logarithmically
+            lo = kinks[-1]
+            grid = lo * (1 + np.geomspace(1e-9, hi / lo - 1, max(int((9 + np.log10(hi / lo)) * points_per_decade), 16)))
+        else:
+            lo = amplitude_range[0] / 2
+            grid = np.geomspace(lo, hi, max(int(np.log10(hi / lo) * points_per_decade), 16))
         speeds = np.array([self.branch_speed(a) for a in grid])
         turning = []
         for i in range(1, len(grid) - 1):
