@@ -56,6 +56,10 @@ class Curve:
     color : str
     marker : str or None
     linewidth : float
+    connect : bool
+        Join the points with a line (a branch); False draws isolated cycles as markers only
+        (filled stable, open unstable), e.g. cycles found by shooting at speeds that
+        continuation does not reach, which need not lie on one branch.
     """
 
     cycles: object
@@ -63,6 +67,7 @@ class Curve:
     color: str = "tab:blue"
     marker: str = None
     linewidth: float = 1.5
+    connect: bool = True
 
 
 def stability_segments(cycles):
@@ -111,9 +116,10 @@ def plot_curve(curve, v0, ax_amplitude, ax_frequency=None):
         f = np.array([p.frequency_hz for p in pts])
         style = dict(
             color=curve.color,
-            linestyle="-" if stable else "--",
-            marker=curve.marker,
-            markersize=3,
+            linestyle=("-" if stable else "--") if curve.connect else "none",
+            marker=curve.marker if curve.connect else "o",
+            markersize=3 if curve.connect else 4,
+            fillstyle="full" if (stable or curve.connect) else "none",
             linewidth=curve.linewidth,
         )
         label = None if (labelled or not curve.label) else curve.label
@@ -212,7 +218,10 @@ def limit_cycle_figure(
         parts = cycles if isinstance(cycles, tuple) else (cycles,)
         for i, part in enumerate(parts):
             if part is not None:
-                plot_curve(Curve(part, label if i == 0 else "", **METHOD_STYLE[method]), v0, ax_a, ax_f)
+                plot_curve(
+                    Curve(part, label if i == 0 else "", **METHOD_STYLE[method], connect=i == 0 or isinstance(part, Branch)),
+                    v0, ax_a, ax_f,
+                )
     for r in marks:
         ax_a.axvline(r, color="0.85", linewidth=0.6, zorder=0)
         if ax_f is not None:
