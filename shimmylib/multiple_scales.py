@@ -66,11 +66,15 @@ class NonlinearTerm:
         ``force(Q) -> F`` for states ``Q`` of shape (N, n); smooth between switchings.
     surfaces : tuple of (numpy.ndarray, float)
         The affine surfaces ``c . q = d`` across which ``force`` switches.
+    coefficient : {"gamma", "delta"}
+        Which coefficient of Eq. (30) the term enters: gamma (Eq. 33, the Coulomb friction
+        term F_j sgn(q_j)) or delta (Eq. 34, the freeplay term F_k).
     """
 
     name: str
     force: object
     surfaces: tuple = ()
+    coefficient: str = "delta"
 
 
 def model_terms(model):
@@ -82,9 +86,9 @@ def model_terms(model):
     surfaces = tuple(model.switching_surfaces())
     terms = []
     if model.nonlinear.has_friction:
-        terms.append(NonlinearTerm("coulomb friction", model.friction_force, surfaces))
+        terms.append(NonlinearTerm("coulomb friction", model.friction_force, surfaces, "gamma"))
     if model.nonlinear.has_freeplay:
-        terms.append(NonlinearTerm("freeplay", model.freeplay_force, surfaces))
+        terms.append(NonlinearTerm("freeplay", model.freeplay_force, surfaces, "delta"))
     return terms
 
 
@@ -149,8 +153,7 @@ class MultipleScales:
     system : object
         Provides ``mass_matrix()``, ``stiffness_matrix(V)`` and ``stiffness_derivative(V)``.
     terms : sequence of NonlinearTerm
-        The nonlinear force vectors; a term named ``"coulomb friction"`` contributes to
-        gamma (Eq. 33), any other to delta (Eq. 34).
+        The nonlinear force vectors, each entering gamma (Eq. 33) or delta (Eq. 34).
     critical : shimmylib.linear.CriticalSpeed
         V0 and omega0.
     normalization : {"sin", "cos"}
@@ -195,27 +198,26 @@ class MultipleScales:
         """beta = v^T K^(1) u / alpha, Eq. (32), with K^(1) = (V - V0) dK/dV."""
         return (speed - self.V0) * self.beta_per_speed
 
-    def _coefficient(self, amplitude, friction):
+    def _coefficient(self, amplitude, coefficients):
         u, v = self.eigenvectors
-        total = 0j
-        for term in self.terms:
-            if (term.name == "coulomb friction") == friction:
-                total += complex(v @ fourier_coefficient(term.force, u, amplitude, term.surfaces))
+        total = sum(
+            complex(v @ fourier_coefficient(t.force, u, amplitude, t.surfaces))
+            for t in self.terms
+            if t.coefficient in coefficients
+        )
         return -total / self.alpha
 
     def gamma(self, amplitude):
         """gamma = -v^T f_j^(+1) / alpha, Eqs. (24), (33) (sign corrected, erratum E2)."""
-        return self._coefficient(amplitude, friction=True)
+        return self._coefficient(amplitude, ("gamma",))
 
     def delta(self, amplitude):
         """delta = -v^T f_k^(+1) / alpha, Eqs. (25), (34) (sign corrected, erratum E2)."""
-        return self._coefficient(amplitude, friction=False)
+        return self._coefficient(amplitude, ("delta",))
 
     def nonlinear_coefficient(self, amplitude):
-        """gamma + delta."""
-        u, v = self.eigenvectors
-        total = sum(complex(v @ fourier_coefficient(t.force, u, amplitude, t.surfaces)) for t in self.terms)
-        return -total / self.alpha
+        """gamma + delta (each term's Fourier coefficient computed once)."""
+        return self._coefficient(amplitude, ("gamma", "delta"))
 
     def amplitude_function(self, amplitude, speed):
         """G(A) = beta_R A + gamma_R + delta_R, Eq. (39); dA/dt = -G(A) (Eq. 37)."""

@@ -200,10 +200,11 @@ def test_freeplay_only_amplitude_scales_with_the_freeplay(scale, r):
 
 
 def test_general_method_for_another_system():
-    """The general method needs only M, K(V), dK/dV and a force: a van der Pol-like 2-state check.
+    """The general method needs only M, K(V), dK/dV and a force: an oscillator with Coulomb friction.
 
-    q = (x_dot, x); M q' + K(V) q = F with K(V) = [[V0 - V... ]]: linear damping (V0 - V) and a
-    Coulomb term; closed form G(A) = (V - V0) A/2 ... derived by hand for this system.
+    x'' - (V - 1) x' + w^2 x = -C sgn(x') in the state q = (x', x): critical at V = 1 with
+    frequency w; energy balance per cycle, (V - 1) pi w a^2 = 4 C a, gives the amplitude
+    a = 4 C / (pi w (V - 1)) by hand.
     """
     w = 3.0
 
@@ -224,9 +225,10 @@ def test_general_method_for_another_system():
     (crit,) = critical_speeds(system, (0.1, 5.0))
     assert crit.speed == pytest.approx(1.0) and crit.omega == pytest.approx(w)
     C = 0.7
-    term = NonlinearTerm("coulomb friction", lambda Q: -C * np.sign(Q[..., :1]) * np.array([1.0, 0.0]), ((np.array([1.0, 0.0]), 0.0),))
+    term = NonlinearTerm(
+        "dry friction", lambda Q: -C * np.sign(Q[..., :1]) * np.array([1.0, 0.0]), ((np.array([1.0, 0.0]), 0.0),), "gamma"
+    )
     ms = MultipleScales(system, (term,), CriticalSpeed(1.0, w, "destabilizing"), "cos", reference=1)
-    # by harmonic balance: x = a cos(wt), energy balance (V-1) pi w^2 a^2 / 2 ... -> a = 4 C / (pi w (V - 1))
     for V in (1.5, 2.0, 3.0):
         (A,) = ms.amplitude_roots(V)
         assert 2 * A == pytest.approx(4 * C / (np.pi * w * (V - 1.0)), rel=1e-9)
