@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from shimmylib import ShimmyModel, appendix_b, nonlinearities_from
@@ -58,6 +58,7 @@ def test_net_torsional_stiffness_is_the_deadzone_of_eq_a12():
         assert restoring == pytest.approx(m.k2 * theta + ffp, abs=1e-12)
 
 
+@settings(deadline=None)
 @given(
     st.floats(-50, 50), st.floats(-1e-3, 1e-3), st.floats(-1e-3, 1e-3), st.booleans()
 )

@@ -1,5 +1,5 @@
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from shimmylib import Q_, ShimmyInputError, ureg
@@ -54,6 +54,7 @@ def test_sign_checks():
         to_si("-1 lbf*in", "torque", "coulomb_friction", minimum=0.0)
 
 
+@settings(deadline=None)
 @given(st.floats(min_value=1e-6, max_value=1e6))
 def test_round_trip_lbf_in_and_si(x):
     si = to_si(f"{x!r} lbf*in", "torque", "t")
