@@ -203,6 +203,9 @@ def main(argv=None, out=None):
     except ShimmyInputError as exc:
         print(f"shimmy: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (``shimmy ... | head``): not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print("shimmy: interrupted", file=sys.stderr)
         return 130

@@ -371,8 +371,11 @@ class MultipleScales:
         return Branch(
             points=points,
             turning_points=turning,
-            end_reason="perturbation branch sampled over 2A in "
-            f"[{2 * lo:.3g}, {2 * hi:.3g}] rad and clipped to the speed range asked for",
+            end_reason=(
+                f"{'2A reaches theta_fp (the motion stays in the freeplay band below)' if kinks else f'2A = {2 * lo:.3g} rad'}"
+                f" at V/V0 = {speeds[0] / self.V0:.5g}; 2A = {2 * hi:.3g} rad, the largest searched, at V/V0 = "
+                f"{speeds[-1] / self.V0:.5g}; points kept in the speed range asked for"
+            ),
             reference_speed=self.V0,
         )
 
