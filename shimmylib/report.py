@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 from . import claims as _claims
+from .errata import load_errata
 
 __all__ = ["NOTEBOOKS_DIR", "ReportError", "default_notebooks", "build_report", "main"]
 
@@ -146,33 +147,16 @@ def _collect_scorecard(build, notebooks, claims):
     return ordered, not_compared, missing
 
 
-def _errata():
-    try:
-        from .errata import load_errata
-
-        return load_errata()
-    except Exception:  # no errata file yet: the report says so
-        return []
+def _git(*args):
+    here = Path(__file__).resolve().parent
+    return subprocess.run(["git", *args], cwd=here, capture_output=True, text=True, timeout=10).stdout.strip()
 
 
 def _git_commit():
     try:
-        out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-        return out.stdout.strip() + (" (with uncommitted changes)" if dirty.stdout.strip() else "")
-    except Exception:
+        dirty = _git("status", "--porcelain", "--untracked-files=no")
+        return _git("rev-parse", "--short", "HEAD") + (" (with uncommitted changes)" if dirty else "")
+    except Exception:  # no git, or not a checkout: the report says "unknown"
         return "unknown"
 
 
@@ -334,7 +318,7 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
         rows, not_compared, missing = _collect_scorecard(build, notebooks, claims)
         _claims.write_scorecard(rows, build / "scorecard.csv")
         (build / "index.html").write_text(
-            _index_html(build, notebooks, rows, not_compared, missing, _errata(), timings), encoding="utf-8"
+            _index_html(build, notebooks, rows, not_compared, missing, load_errata(), timings), encoding="utf-8"
         )
         _swap_in(build, output_dir)
     except BaseException:

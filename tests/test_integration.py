@@ -29,6 +29,12 @@ def _rhs(model, speed):
     return f
 
 
+def _relative_error(trajectory, reference, ts):
+    """Largest error of each state over ``ts``, relative to that state's largest reference value."""
+    scale = np.abs(reference.y).max(axis=1)
+    return np.abs(trajectory.sample(ts) - reference.y.T).max(axis=0) / scale
+
+
 # ---------------------------------------------------------------------------------------
 # exact propagation against an independent fine integration
 # ---------------------------------------------------------------------------------------
@@ -40,8 +46,7 @@ def test_exact_equals_fine_solve_ivp_on_linear_gear(linear_model, V0):
         tr = simulate(linear_model, V, q0, 0.3)
         ts = np.linspace(0.0, 0.3, 7)
         ref = solve_ivp(_rhs(linear_model, V), (0, 0.3), q0, method="DOP853", rtol=1e-13, atol=1e-16, t_eval=ts)
-        scale = np.abs(ref.y).max(axis=1)
-        err = np.abs(tr.sample(ts) - ref.y.T).max(axis=0) / scale
+        err = _relative_error(tr, ref, ts)
         assert np.all(err < 1e-10), err
 
 
@@ -55,8 +60,7 @@ def test_exact_equals_fine_solve_ivp_on_a_smooth_segment(case_model, V0):
     assert tr.events[0].kind == "reversal"
     ts = np.linspace(0, 0.999 * t1, 9)
     ref = solve_ivp(_rhs(m, V), (0, ts[-1]), q0, method="DOP853", rtol=1e-13, atol=1e-16, t_eval=ts)
-    scale = np.abs(ref.y).max(axis=1)
-    err = np.abs(tr.sample(ts) - ref.y.T).max(axis=0) / scale
+    err = _relative_error(tr, ref, ts)
     assert np.all(err < 1e-10), err
 
 
