@@ -1,40 +1,18 @@
 """The paper's claims (``data/claims.toml``) and their verdicts against our numbers.
 
-Every quantitative statement of Secs. IV-V of Gordon (2002) and its figures is one entry
-of ``data/claims.toml``; this module loads and validates that file, evaluates each claim
+Every statement of Secs. IV-V of Gordon (2002) about its figures is one entry of
+``data/claims.toml``; this module loads and validates that file, evaluates each claim
 against our perturbation solution (:mod:`shimmylib.multiple_scales`) and our exact
 numerics (:mod:`shimmylib.orbits`), and writes the scorecard.
 
-Verdict rules (:func:`verdict`)
--------------------------------
-Let ``P`` be our perturbation value and ``E`` our exact value of the quantity (peak
-theta of the cycle, rad; its frequency, Hz; or the speed ratio of a turning point), and
-``d = 100 (P - E) / E`` their relative difference in per cent, the quantity the paper's
-percentages state ("the amplitude predicted by the perturbation solution is about 15.5 %
-lower than that obtained from numerical integration" is ``d = -15.5``). ``X`` is the
-paper's value and ``T`` the claim's tolerance (absolute, in the claim's unit).
-
-``value`` (an absolute value: Hz, V/V0)
-    ``reproduced`` if ``|ours - X| <= T``, where ``ours`` is ``P`` or ``E`` as the claim's
-    ``compare`` says; else ``not_reproduced``.
-``difference`` ("about X % lower / higher")
-    ``reproduced`` if ``d`` has the stated sign (when the paper states one) and
-    ``| |d| - X | <= T``: our difference reproduces the paper's difference.
-    Otherwise ``within_bound`` if ``|d| <= X``: our perturbation solution is within the
-    paper's stated error of our exact numerics, although the difference is not the
-    paper's. Otherwise ``not_reproduced``.
-``bound`` ("less than X %")
-    ``reproduced`` if ``|d| < X + T`` and ``d`` has the stated sign (when stated);
-    ``within_bound`` if the magnitude satisfies the bound but the sign is the other one;
-    else ``not_reproduced``.
-``qualitative``
-    A named check (:data:`CHECKS`) evaluated for each of the claim's ``methods``;
-    ``reproduced`` if it holds for every one of them, else ``not_reproduced``.
-
-A claim that cannot be evaluated (no cycle of the stated stability, a solver failure) is
-``not_reproduced`` with the reason. No rule is ever loosened to let a number pass: a claim
-we do not reproduce is recorded with our value and the reason, and its ``expected_verdict``
-in the data file says so, so that :func:`assert_expected_verdicts` sees any change.
+The verdict rules are stated once, with their reasons, in the ``[rules]`` table of the
+data file, and applied by :mod:`shimmylib.replication.rules` (see its docstring):
+``reproduced``, ``explained`` (reproduced only by a documented reconstruction of the
+paper's own procedure, :mod:`shimmylib.replication.procedures`), ``within_bound`` (only
+for "less than X %" claims) and ``not_reproduced``. An exception while evaluating a claim
+is a failure, never a verdict: it propagates. Whether a gear is the paper's is decided
+by :func:`shimmylib.replication.table_b2.is_paper_gear` (Table B2 as printed, kept in the
+data file), never by which file was loaded.
 """
 
 import csv
@@ -46,16 +24,22 @@ from pathlib import Path
 
 from .errors import ShimmyInputError
 from .parameters import DATA_DIR, appendix_b, load_gear, nonlinearities_from
+from .replication import rules as _rules
+from .replication.procedures import PROCEDURES
+from .replication.rules import VERDICTS, Verdict, relative_difference
+from .replication.table_b2 import half_units, is_paper_gear, table_b2_gear
 
 __all__ = [
     "CLAIMS_FILE",
     "VERDICTS",
+    "NOT_COMPARED",
     "KINDS",
     "SCORECARD_COLUMNS",
     "CHECKS",
     "ClaimsFileError",
     "Setting",
     "Claim",
+    "NotAClaim",
     "Claims",
     "Verdict",
     "Study",
@@ -80,7 +64,6 @@ __all__ = [
 
 CLAIMS_FILE = DATA_DIR / "claims.toml"
 
-VERDICTS = ("reproduced", "within_bound", "not_reproduced")
 #: Verdict of a row computed with parameters other than the paper's (not in the scorecard).
 NOT_COMPARED = "not_compared"
 KINDS = ("difference", "bound", "value", "qualitative")
@@ -98,18 +81,17 @@ SCORECARD_COLUMNS = (
     "exact_value",
     "verdict",
     "our_value",
+    "allowed",
     "unit",
     "value_unit",
     "kind",
     "direction",
-    "tolerance",
+    "procedure",
+    "procedure_value",
     "expected_verdict",
     "reason",
     "explanation",
 )
-
-#: Slack for floating-point representation of decimal tolerances (per cent, Hz, V/V0).
-_EPS = 1e-9
 
 
 class ClaimsFileError(ValueError):
@@ -129,7 +111,8 @@ class Setting:
         The key, e.g. ``"fig3"``.
     figure : str
     gear : str
-        ``"appendix_b"`` or a path to a gear TOML file.
+        ``"table_b2"`` (the paper's Table B2, ``[table_b2]`` of the claims file) or a path to
+        a gear TOML file.
     coulomb_friction, freeplay : str
         Pint strings, e.g. ``"100 lbf*in"``, ``"1.0e-4 rad"``.
     """
@@ -142,7 +125,7 @@ class Setting:
 
     def gear_parameters(self):
         """The :class:`~shimmylib.parameters.GearParameters` of the setting."""
-        return appendix_b() if self.gear == "appendix_b" else load_gear(self.gear)
+        return table_b2_gear() if self.gear == "table_b2" else load_gear(self.gear)
 
     def nonlinearities(self):
         """The :class:`~shimmylib.parameters.Nonlinearities` of the setting."""
@@ -173,12 +156,12 @@ class Claim:
     speed_range: tuple = ()
     compare: str = ""
     paper_value: float = None
+    paper_range: tuple = ()
     unit: str = ""
     direction: str = "unstated"
-    tolerance: float = None
-    tolerance_reason: str = ""
     check: str = ""
     methods: tuple = ()
+    procedure: str = ""
     expected_verdict: str = ""
     explanation: str = ""
 
@@ -194,11 +177,21 @@ class Claim:
 
 
 @dataclass(frozen=True)
+class NotAClaim:
+    """A sentence of Secs. IV-V that is not a claim (a ``[[not_a_claim]]`` entry), and why."""
+
+    starts: str
+    reason: str
+
+
+@dataclass(frozen=True)
 class Claims:
     """The validated content of the claims file."""
 
     settings: dict
     claims: tuple
+    rules: object = None
+    not_claims: tuple = ()
 
     def __iter__(self):
         return iter(self.claims)
@@ -230,9 +223,9 @@ class Claims:
 _CLAIM_FIELDS = {f for f in Claim.__dataclass_fields__}
 _REQUIRED = ("id", "figure", "section", "quantity", "kind", "quote")
 _REQUIRED_BY_KIND = {
-    "difference": ("paper_value", "unit", "direction", "tolerance", "tolerance_reason"),
-    "bound": ("paper_value", "unit", "direction", "tolerance", "tolerance_reason"),
-    "value": ("paper_value", "unit", "compare", "tolerance", "tolerance_reason"),
+    "difference": ("paper_value", "unit", "direction"),
+    "bound": ("paper_value", "unit", "direction"),
+    "value": ("paper_value", "unit", "compare"),
     "qualitative": ("check", "methods"),
 }
 
@@ -253,13 +246,17 @@ def load_claims(path=CLAIMS_FILE):
     ------
     ClaimsFileError
         On any departure from the schema (a missing or unknown field, an unknown kind,
-        setting, check or verdict, a duplicate id, a negative tolerance, ...).
+        setting, check, procedure or verdict, a duplicate id, ...).
     """
     path = Path(path)
     with path.open("rb") as fh:
         doc = tomllib.load(fh)
-    if doc.get("schema_version") != 1:
-        raise ClaimsFileError(f"{path.name}: schema_version must be 1")
+    if doc.get("schema_version") != 2:
+        raise ClaimsFileError(f"{path.name}: schema_version must be 2")
+    try:
+        rules = _rules.rules_from_table(doc["rules"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ClaimsFileError(f"{path.name}: [rules]: {exc}") from None
     settings = {}
     for name, table in doc.get("settings", {}).items():
         missing = [k for k in ("figure", "gear", "coulomb_friction", "freeplay") if k not in table]
@@ -296,11 +293,9 @@ def load_claims(path=CLAIMS_FILE):
         for n in names:
             if n not in settings:
                 raise ClaimsFileError(f"claim {cid}: unknown setting '{n}'")
+        if "paper_value" in entry and not isinstance(entry["paper_value"], (int, float)):
+            raise ClaimsFileError(f"claim {cid}: paper_value must be a number (as printed)")
         if kind != "qualitative":
-            if not isinstance(entry["paper_value"], (int, float)):
-                raise ClaimsFileError(f"claim {cid}: paper_value must be a number")
-            if not entry["tolerance"] >= 0:
-                raise ClaimsFileError(f"claim {cid}: tolerance must be at least 0")
             if entry["quantity"] == "turning_point":
                 if len(entry.get("speed_range", ())) != 2:
                     raise ClaimsFileError(f"claim {cid}: a turning-point claim needs speed_range = [from, to]")
@@ -319,118 +314,92 @@ def load_claims(path=CLAIMS_FILE):
                 raise ClaimsFileError(f"claim {cid}: unknown check '{entry['check']}'")
             if not entry["methods"] or any(m not in METHODS for m in entry["methods"]):
                 raise ClaimsFileError(f"claim {cid}: methods must be a non-empty list of {', '.join(METHODS)}")
+        proc = entry.get("procedure", "")
+        if proc and proc not in PROCEDURES:
+            raise ClaimsFileError(f"claim {cid}: unknown procedure '{proc}'")
+        if proc and kind not in ("difference", "value"):
+            raise ClaimsFileError(f"claim {cid}: a procedure applies to 'difference' and 'value' claims only")
         ev = entry.get("expected_verdict", "")
-        if ev and ev not in VERDICTS:
+        if ev not in VERDICTS:
             raise ClaimsFileError(f"claim {cid}: expected_verdict '{ev}' is not one of {', '.join(VERDICTS)}")
-        if ev == "not_reproduced" and not entry.get("explanation"):
-            raise ClaimsFileError(f"claim {cid}: a claim not reproduced needs an explanation")
+        if ev == "within_bound" and kind != "bound":
+            raise ClaimsFileError(f"claim {cid}: within_bound is only for 'less than X %' (bound) claims")
+        if ev == "explained" and not proc:
+            raise ClaimsFileError(f"claim {cid}: an explained claim names its procedure")
+        if ev in ("not_reproduced", "explained") and not entry.get("explanation"):
+            raise ClaimsFileError(f"claim {cid}: a claim {ev} needs an explanation")
         values = dict(entry)
-        for key in ("settings", "speed_ratios", "speed_range", "methods"):
+        for key in ("settings", "speed_ratios", "speed_range", "methods", "paper_range"):
             if key in values:
                 values[key] = tuple(values[key])
         claims.append(Claim(**values))
     if not claims:
         raise ClaimsFileError(f"{path.name}: no [[claim]] entries")
-    return Claims(settings, tuple(claims))
+    not_claims = []
+    for entry in doc.get("not_a_claim", []):
+        if set(entry) != {"starts", "reason"}:
+            raise ClaimsFileError(f"not_a_claim {entry.get('starts', '?')!r}: needs exactly 'starts' and 'reason'")
+        not_claims.append(NotAClaim(entry["starts"], entry["reason"]))
+    return Claims(settings, tuple(claims), rules, tuple(not_claims))
+
+
+def _default_rules():
+    """The rules of ``data/claims.toml`` (read once per change of the file)."""
+    stamp = CLAIMS_FILE.stat().st_mtime_ns
+    if _RULES_CACHE.get("stamp") != stamp:
+        _RULES_CACHE.update(stamp=stamp, rules=load_claims().rules)
+    return _RULES_CACHE["rules"]
+
+
+_RULES_CACHE = {}
 
 
 # ------------------------------------------------------------------------------------------
-# The verdict rules
+# The verdict rules (shimmylib.replication.rules), applied to a claim
 # ------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Verdict:
-    """The outcome of a claim.
-
-    Attributes
-    ----------
-    verdict : str
-        One of :data:`VERDICTS`.
-    our_value : float or str
-        What was compared with the paper's value: our relative difference in per cent
-        (difference, bound), the compared absolute value (value), or ``"holds"`` /
-        ``"fails"`` (qualitative).
-    reason : str
-        Why this verdict, in words, with the numbers.
-    """
-
-    verdict: str
-    our_value: object
-    reason: str
-
-
-def relative_difference(perturbation, exact):
-    """``100 (P - E) / E``: the perturbation solution's difference from the exact one, per cent."""
-    return 100.0 * (perturbation - exact) / exact
-
-
-def _sign_ok(direction, d):
-    if direction == "lower":
-        return d < 0
-    if direction == "higher":
-        return d > 0
-    return True
-
-
-def verdict(claim, perturbation_value, exact_value):
-    """The verdict of ``claim`` given our perturbation and exact values (module docstring rules).
+def verdict(claim, perturbation_value, exact_value, *, tolerance=None, tolerance_parts="", rules=None):
+    """The verdict of ``claim`` given our perturbation and exact values (rules of the data file).
 
     Parameters
     ----------
     claim : Claim
-    perturbation_value, exact_value : float, bool or None
+    perturbation_value, exact_value : float or bool
         Numbers in :attr:`Claim.value_unit` for quantitative claims; for a qualitative
         claim, whether its check holds for that method (``None`` if not required).
-        ``None`` for a required number means it could not be computed.
+    tolerance : float
+        ``value`` claims: the allowed error (see :func:`value_tolerance`).
+    rules : shimmylib.replication.rules.Rules, optional
+        Default: those of ``data/claims.toml``.
 
     Returns
     -------
     Verdict
-    """
-    kind, x, tol = claim.kind, claim.paper_value, claim.tolerance
-    if kind == "qualitative":
-        failing = [
-            m
-            for m, v in (("perturbation", perturbation_value), ("exact", exact_value))
-            if m in claim.methods and v is not True
-        ]
-        if failing:
-            return Verdict("not_reproduced", "fails", f"does not hold for the {' and '.join(failing)} solution")
-        return Verdict("reproduced", "holds", f"holds for the {' and '.join(claim.methods)} solution")
 
+    Raises
+    ------
+    ValueError
+        A number the rule needs is missing (a failure, never a verdict).
+    """
+    rules = rules or _default_rules()
+    kind, x = claim.kind, claim.paper_value
+    if kind == "qualitative":
+        failing = [m for m, v in (("perturbation", perturbation_value), ("exact", exact_value))
+                   if m in claim.methods and v is not True]
+        if failing:
+            return Verdict("not_reproduced", "fails", "the check holds", f"does not hold for the {' and '.join(failing)} solution")
+        return Verdict("reproduced", "holds", "the check holds", f"holds for the {' and '.join(claim.methods)} solution")
     if kind == "value":
         ours = perturbation_value if claim.compare == "perturbation" else exact_value
-        if ours is None or not math.isfinite(ours):
-            return Verdict("not_reproduced", None, f"no {claim.compare} value could be computed")
-        delta = ours - x
-        if abs(delta) <= tol + _EPS:
-            return Verdict("reproduced", ours, f"{ours:.4g} {claim.unit} vs the paper's {x:g} (within {tol:g})")
-        return Verdict(
-            "not_reproduced", ours, f"{ours:.4g} {claim.unit} vs the paper's {x:g}: off by {delta:+.3g}, beyond {tol:g}"
-        )
-
-    missing = [m for m, v in (("perturbation", perturbation_value), ("exact", exact_value)) if v is None]
-    if missing:
-        return Verdict("not_reproduced", None, f"no {' or '.join(missing)} value could be computed")
+        if ours is None or tolerance is None:
+            raise ValueError(f"claim {claim.id}: no {claim.compare} value or no tolerance to compare")
+        return _rules.value_verdict(x, ours, claim.unit, tolerance, tolerance_parts)
+    for m, v in (("perturbation", perturbation_value), ("exact", exact_value)):
+        if v is None or not math.isfinite(v):
+            raise ValueError(f"claim {claim.id}: no {m} value")
     d = relative_difference(perturbation_value, exact_value)
-    word = "lower" if d < 0 else "higher"
-    said = f"perturbation {abs(d):.3g} % {word} than exact; the paper says "
-    said += ("about " if kind == "difference" else "less than ") + f"{x:g} %"
-    said += f" {claim.direction}" if claim.direction != "unstated" else ""
-    sign_ok = _sign_ok(claim.direction, d)
     if kind == "difference":
-        if sign_ok and abs(abs(d) - x) <= tol + _EPS:
-            return Verdict("reproduced", d, f"{said} (within {tol:g} pp)")
-        if abs(d) <= x + _EPS:
-            why = "the other sign" if not sign_ok else f"not within {tol:g} pp of it"
-            return Verdict("within_bound", d, f"{said}: within the stated error, but {why}")
-        why = "" if sign_ok else ", and of the other sign"
-        return Verdict("not_reproduced", d, f"{said}: larger than the stated error{why}")
-    # bound
-    if abs(d) < x + tol + _EPS:
-        if sign_ok:
-            return Verdict("reproduced", d, f"{said}: within the bound")
-        return Verdict("within_bound", d, f"{said}: within the bound, but of the other sign")
-    return Verdict("not_reproduced", d, f"{said}: outside the bound")
+        return _rules.difference_verdict(rules, x, claim.direction, d)
+    return _rules.bound_verdict(rules, x, claim.direction, d)
 
 
 # ------------------------------------------------------------------------------------------
@@ -483,6 +452,8 @@ class Study:
             self.critical = linear_shimmy_speed(self.model)
         self._cycles = {}
         self._branches = {}
+        self.extra = {}  # other cached results (reconstructions, variants), by key
+        self._variants = {}
 
     @classmethod
     def from_parameters(cls, gear_file="", coulomb_friction="0 lbf*in", freeplay="0 rad", **kwargs):
@@ -496,6 +467,22 @@ class Study:
     def from_setting(cls, setting, **kwargs):
         """A study of a :class:`Setting` of the claims file."""
         return cls(setting.model(), **kwargs)
+
+    def variant(self, name, delta):
+        """The same study with gear parameter ``name`` moved by ``delta`` (SI), cached."""
+        if self.model is None:  # stand-in solvers (tests): no gear to vary
+            return self
+        key = (name, float(delta))
+        if key not in self._variants:
+            import dataclasses
+
+            from .model import ShimmyModel
+
+            gear = self.model.gear
+            moved = dataclasses.replace(gear, **{name: getattr(gear, name) + float(delta)})
+            self._variants[key] = Study(ShimmyModel(moved, self.model.nonlinear), solvers=self.solvers,
+                                        branchers=self.branchers)
+        return self._variants[key]
 
     @property
     def v0(self):
@@ -590,9 +577,9 @@ def prefetch(claims, studies, processes=None):
             st = studies.get(name)
             if st is None or st.solvers or st.branchers:
                 continue
-            if c.quantity == "turning_point":
+            if c.speed_range:
                 lo, hi = c.speed_range
-                for m in METHODS:
+                for m in (METHODS if c.quantity == "turning_point" else c.methods):
                     key = (round(float(lo), 12), round(float(hi), 12), m)
                     if key not in st._branches and (st, key) not in br:
                         br.append((st, key))
@@ -768,22 +755,6 @@ def _check_frequency_approaches_omega0(claim, studies, method):
     return _monotone([abs(c.frequency_hz - study.f0) for _, c in sel], increasing=False), detail
 
 
-def _check_amplitude_inverse_in_epsilon(claim, studies, method):
-    """A |V/V0 - 1| and (omega - omega0)/|V/V0 - 1| constant to 1e-6 relative (Eqs. 46-47)."""
-    study = studies[claim.setting]
-    sel = _selected(claim, study, method)
-    if any(c is None for _, c in sel):
-        return False, "; ".join(f"{r:g}: no {claim.cycle} cycle" for r, c in sel if c is None)
-    a_eps = [c.amplitude * abs(r - 1.0) for r, c in sel]
-    w_eps = [(c.omega - study.critical.omega) / abs(r - 1.0) for r, c in sel]
-
-    def spread(xs):
-        return (max(xs) - min(xs)) / max(abs(x) for x in xs)
-
-    ok = spread(a_eps) <= 1e-6 and spread(w_eps) <= 1e-6
-    return ok, f"spread of A|eps|: {spread(a_eps):.2g}; of (omega-omega0)/|eps|: {spread(w_eps):.2g}"
-
-
 def _check_finite_cycle_at_v0(claim, studies, method):
     study = studies[claim.setting]
     found = {r: study.cycles(r, method) for r in claim.speed_ratios}
@@ -840,6 +811,157 @@ def _check_turning_point_rises_across_settings(claim, studies, method):
     return (None not in tps and _monotone(tps, increasing=True)), detail
 
 
+
+def _check_asymptotic_to_perturbation(claim, studies, method):
+    """Exact cycles approach the perturbation solution's 1/epsilon law as V -> V0 (Eqs. 46-47).
+
+    Along the claim's speed ratios (ordered toward V0), the relative gaps |A_E / A_P - 1|
+    and |(f_E - f0) / (f_P - f0) - 1| both fall strictly: the exact amplitude and frequency
+    shift share the perturbation solution's inverse and linear dependence on epsilon.
+    """
+    study = studies[claim.setting]
+    gaps_a, gaps_f, parts = [], [], []
+    for r in claim.speed_ratios:
+        p, e = study.cycle(r, "perturbation", claim.cycle), study.cycle(r, "exact", claim.cycle)
+        if p is None or e is None:
+            return False, f"{r:g}: no {claim.cycle} cycle"
+        ga = abs(e.amplitude / p.amplitude - 1)
+        gf = abs((e.frequency_hz - study.f0) / (p.frequency_hz - study.f0) - 1)
+        gaps_a.append(ga)
+        gaps_f.append(gf)
+        parts.append(f"{r:g}: |A_E/A_P - 1| = {ga:.3g}, frequency-shift gap {gf:.3g}")
+    return _monotone(gaps_a, increasing=False) and _monotone(gaps_f, increasing=False), "; ".join(parts)
+
+
+def _release(study, r, cycle, factor):
+    """Peak |theta| ratio (last peak / cycle amplitude) of an exact run from ``factor`` x the cycle's state."""
+    import numpy as np
+
+    from .integration import simulate
+    from .paper_procedure import trial_horizon
+
+    V = study.speed(r)
+    tr = simulate(study.model, V, factor * np.asarray(cycle.state, dtype=float), trial_horizon(study.model, V),
+                  stop_on=("rest",))
+    if tr.at_rest:
+        return 0.0
+    _, peaks = tr.peaks()
+    return float(abs(peaks[-1]) / cycle.amplitude) if len(peaks) else 0.0
+
+
+def _check_release_around_unstable_cycle(claim, studies, method):
+    """Released from the unstable cycle's state scaled by 1.05 the run grows, by 0.95 it decays.
+
+    Exact integration (:func:`shimmylib.integration.simulate`) for the trial horizon of
+    :func:`shimmylib.paper_procedure.trial_horizon`: grows = the last peak exceeds twice the
+    cycle's amplitude; decays = the gear comes to rest or the last peak is below half of it.
+    """
+    study = studies[claim.setting]
+    ok, parts = True, []
+    for r in claim.speed_ratios:
+        c = study.cycle(r, "exact", "unstable")
+        if c is None:
+            return False, f"{r:g}: no unstable cycle"
+        above, below = _release(study, r, c, 1.05), _release(study, r, c, 0.95)
+        ok &= above > 2.0 and below < 0.5
+        parts.append(f"{r:g}: from 1.05x last peak {above:.3g} A, from 0.95x {below:.3g} A")
+    return ok, "; ".join(parts)
+
+
+def _check_release_converges_to_stable_cycle(claim, studies, method):
+    """Released below (0.5x) and above (2x) the stable cycle, long integration settles on it (1e-6 relative)."""
+    from .integration import stable_limit_cycle
+
+    study = studies[claim.setting]
+    ok, parts = True, []
+    for r in claim.speed_ratios:
+        c = study.cycle(r, "exact", "stable")
+        if c is None:
+            return False, f"{r:g}: no stable cycle"
+        got = [stable_limit_cycle(study.model, study.speed(r), initial_amplitude=k * c.amplitude) for k in (0.5, 2.0)]
+        rel = [abs(g.amplitude / c.amplitude - 1) if g is not None else float("inf") for g in got]
+        ok &= all(x <= 1e-6 for x in rel)
+        parts.append(f"{r:g}: from 0.5x and 2x: amplitude off by {rel[0]:.2g}, {rel[1]:.2g} (relative)")
+    return ok, "; ".join(parts)
+
+
+def _gap(study, r, stability, quantity="amplitude"):
+    p, e = study.cycle(r, "perturbation", stability), study.cycle(r, "exact", stability)
+    if p is None or e is None:
+        return None
+    return relative_difference(_quantity(p, quantity), _quantity(e, quantity))
+
+
+def _check_gap_in_paper_range(claim, studies, method):
+    """"About X %" over a range: every d along it has the stated sign and lies in the paper's own
+    range of values (``paper_range``) widened by the about-band at each end."""
+    study = studies[claim.setting]
+    band = _default_rules().about_band
+    lo, hi = claim.paper_range
+    lo, hi = lo * (1 - band), hi * (1 + band)
+    ds = [(r, _gap(study, r, claim.cycle)) for r in claim.speed_ratios]
+    ok = all(d is not None and _rules.sign_ok(claim.direction, d) and lo <= abs(d) <= hi for _, d in ds)
+    return ok, f"|d| must lie in [{lo:.3g}, {hi:.3g}] %; " + "; ".join(
+        f"{r:g}: {d:+.3g} %" if d is not None else f"{r:g}: none" for r, d in ds)
+
+
+def _check_unstable_agreement_better(claim, studies, method):
+    """Joint: at each speed ratio the unstable cycles agree better (smaller |d|) than the stable ones."""
+    study = studies[claim.setting]
+    ok, parts = True, []
+    for r in claim.speed_ratios:
+        du, ds = _gap(study, r, "unstable"), _gap(study, r, "stable")
+        if du is None or ds is None:
+            return False, f"{r:g}: a cycle is missing"
+        ok &= abs(du) < abs(ds)
+        parts.append(f"{r:g}: unstable {du:+.3g} %, stable {ds:+.3g} %")
+    return ok, "; ".join(parts)
+
+
+def _check_agreement_within_stated(claim, studies, method):
+    """Joint: at the paragraph's speed ratios every |d| (amplitude and frequency) is at most the
+    largest difference the same paragraph prints (``paper_value``, per cent)."""
+    study = studies[claim.setting]
+    ok, parts = True, []
+    for r in claim.speed_ratios:
+        for q in ("amplitude", "frequency"):
+            d = _gap(study, r, claim.cycle, q)
+            if d is None:
+                return False, f"{r:g}: no {claim.cycle} cycle"
+            ok &= abs(d) <= claim.paper_value
+            parts.append(f"{r:g} {q}: {d:+.3g} %")
+    return ok, "; ".join(parts)
+
+
+def _exact_branch_end(study, claim):
+    lo, hi = claim.speed_range
+    b = study.branch("exact", lo, hi)
+    end = b.points[-1].speed / study.v0 if b.points else float("nan")
+    return b, end
+
+
+def _check_mode_change_near(claim, studies, method):
+    """The exact branch continued from speed_range[0] toward speed_range[1] ends by grazing the
+    freeplay band or by the onset of sticking (the change to a stick-slip, relaxation-type
+    cycle) within half a unit of the printed "about" value (``paper_value``) of it."""
+    from .orbits import END_GRAZING, END_STICKING
+
+    b, end = _exact_branch_end(studies[claim.setting], claim)
+    kind_ok = b.end_reason.startswith((END_GRAZING, END_STICKING))
+    tol = _rules.half_unit(claim.paper_value)
+    return kind_ok and abs(end - claim.paper_value) <= tol + 1e-9, (
+        f"branch ends at V/V0 = {end:.4g} ({b.end_reason}); about {claim.paper_value:g} +- {tol:g}")
+
+
+def _check_no_mode_change_above(claim, studies, method):
+    """The exact branch continued from speed_range[0] down to speed_range[1] (= the printed
+    ratio) reaches it without grazing, sticking or failing: no mode change above it."""
+    from .orbits import END_RANGE
+
+    b, end = _exact_branch_end(studies[claim.setting], claim)
+    return b.end_reason.startswith(END_RANGE), f"branch ends at V/V0 = {end:.4g} ({b.end_reason})"
+
+
 #: The qualitative checks a claim may name (``check = "..."``), each f(claim, studies, method).
 CHECKS = {
     "no_limit_cycle": _check_no_limit_cycle,
@@ -849,7 +971,14 @@ CHECKS = {
     "amplitude_increases_with_speed": _check_amplitude_increases_with_speed,
     "amplitude_decreases_with_speed": _check_amplitude_decreases_with_speed,
     "frequency_approaches_omega0": _check_frequency_approaches_omega0,
-    "amplitude_inverse_in_epsilon": _check_amplitude_inverse_in_epsilon,
+    "asymptotic_to_perturbation": _check_asymptotic_to_perturbation,
+    "release_around_unstable_cycle": _check_release_around_unstable_cycle,
+    "release_converges_to_stable_cycle": _check_release_converges_to_stable_cycle,
+    "gap_in_paper_range": _check_gap_in_paper_range,
+    "unstable_agreement_better": _check_unstable_agreement_better,
+    "agreement_within_stated": _check_agreement_within_stated,
+    "mode_change_near": _check_mode_change_near,
+    "no_mode_change_above": _check_no_mode_change_above,
     "finite_cycle_at_v0": _check_finite_cycle_at_v0,
     "stability_agrees": _check_stability_agrees,
     "frequency_disagreement_grows_as_speed_falls": _check_frequency_disagreement_grows,
@@ -857,7 +986,8 @@ CHECKS = {
     "turning_point_rises_across_settings": _check_turning_point_rises_across_settings,
 }
 #: Checks that compare the two methods with each other (evaluated once, for both).
-_JOINT_CHECKS = {"stability_agrees", "frequency_disagreement_grows_as_speed_falls"}
+_JOINT_CHECKS = {"stability_agrees", "frequency_disagreement_grows_as_speed_falls", "asymptotic_to_perturbation",
+                 "gap_in_paper_range", "unstable_agreement_better", "agreement_within_stated"}
 
 
 # ------------------------------------------------------------------------------------------
@@ -869,22 +999,67 @@ def _quantity(cycle, quantity):
     return cycle.amplitude if quantity == "amplitude" else cycle.frequency_hz
 
 
-def _our_values(claim, studies):
-    """(perturbation value, exact value, detail) of a quantitative claim."""
-    study = studies[claim.setting]
+def _point(study, claim, method, speed_ratio=None, procedure=None):
+    """Our value of a quantitative claim by ``method`` (or by a reconstruction ``procedure``)."""
+    if procedure is not None:
+        return procedure.value(study, claim, claim.speed_ratio if speed_ratio is None else speed_ratio)
     if claim.quantity == "turning_point":
         lo, hi = claim.speed_range
-        p = study.turning_point("perturbation", lo, hi)
-        e = study.turning_point("exact", lo, hi)
-        return p, e, ""
-    p = study.cycle(claim.speed_ratio, "perturbation", claim.cycle)
-    e = study.cycle(claim.speed_ratio, "exact", claim.cycle)
-    detail = []
-    if p is None:
-        detail.append(f"no {claim.cycle} cycle by perturbation")
-    if e is None:
-        detail.append(f"no {claim.cycle} cycle by exact numerics")
-    return _quantity(p, claim.quantity), _quantity(e, claim.quantity), "; ".join(detail)
+        return study.turning_point(method, lo, hi)
+    r = claim.speed_ratio if speed_ratio is None else speed_ratio
+    return _quantity(study.cycle(r, method, claim.cycle), claim.quantity)
+
+
+def value_tolerance(claim, study, rules, procedure=None):
+    """The allowed error of a point-value claim, and its parts in words (rules.value of the data file).
+
+    (i) half a unit of the paper's last printed digit; (ii) for a value at a printed speed
+    ratio, the largest change of our value over ``r +- rules.ratio_half_unit``; (iii) the sum
+    over the Table B2 parameters of the change of our value when each moves by half a unit
+    of its last printed digit (one-sided). For turning points (iii) is computed with the
+    perturbation branch for both methods (8 exact continuations would take minutes).
+    """
+    method = claim.compare
+    x0 = _point(study, claim, method, procedure=procedure)
+    if x0 is None:
+        raise ValueError(f"claim {claim.id}: no {method} value")
+    printed = _rules.half_unit(claim.paper_value)
+    speed = 0.0
+    if claim.quantity != "turning_point":
+        h = rules.ratio_half_unit
+        speed = max(abs(_point(study, claim, method, claim.speed_ratio + s * h, procedure) - x0) for s in (-1, 1))
+    b2_method = "perturbation" if claim.quantity == "turning_point" else method
+    base = x0 if b2_method == method else _point(study, claim, b2_method)
+    b2 = sum(abs(_point(study.variant(name, dh), claim, b2_method, procedure=procedure) - base)
+             for name, dh in half_units().items())
+    parts = f"printed {printed:.3g} + speed-ratio rounding {speed:.3g} + Table B2 rounding {b2:.3g}"
+    return printed + speed + b2, parts
+
+
+def _quantitative(claim, study, rules):
+    """(row values, Verdict) of a difference, bound or value claim."""
+    p = _point(study, claim, "perturbation")
+    e = _point(study, claim, "exact")
+    out = {"perturbation_value": "" if p is None else p, "exact_value": "" if e is None else e}
+    tol = parts = None
+    if claim.kind == "value":
+        tol, parts = value_tolerance(claim, study, rules)
+    v = verdict(claim, p, e, tolerance=tol, tolerance_parts=parts, rules=rules)
+    if v.verdict == "not_reproduced" and claim.procedure:
+        proc = PROCEDURES[claim.procedure]
+        x = _point(study, claim, None, procedure=proc)
+        pp, ee = (p, x) if proc.replaces == "exact" else (x, e)
+        if claim.kind == "value":
+            tol, parts = value_tolerance(claim, study, rules, procedure=proc)
+        w = verdict(claim, pp, ee, tolerance=tol, tolerance_parts=parts, rules=rules)
+        out.update(procedure=claim.procedure, procedure_value=x)
+        if w.holds:
+            v = Verdict("explained", w.our_value, w.allowed,
+                        f"{v.reason}; by the paper's procedure reconstructed ({proc.description}): {w.reason}")
+        else:
+            v = Verdict(v.verdict, v.our_value, v.allowed, f"{v.reason}; the reconstruction ({proc.name}) does not "
+                        f"reproduce it either: {w.reason}")
+    return out, v
 
 
 def evaluate(claim, studies, compare=True):
@@ -903,7 +1078,13 @@ def evaluate(claim, studies, compare=True):
     -------
     dict
         Keys :data:`SCORECARD_COLUMNS`.
+
+    Raises
+    ------
+    Exception
+        Whatever a solver raises: an exception is a failure, never a verdict.
     """
+    rules = _default_rules()
     row = {k: "" for k in SCORECARD_COLUMNS}
     row.update(
         claim_id=claim.id,
@@ -915,39 +1096,31 @@ def evaluate(claim, studies, compare=True):
         value_unit=claim.value_unit,
         kind=claim.kind,
         direction=claim.direction if claim.kind in ("difference", "bound") else "",
-        tolerance=claim.tolerance if claim.tolerance is not None else "",
         expected_verdict=claim.expected_verdict,
         explanation=claim.explanation,
     )
-    try:
-        if claim.kind == "qualitative":
-            fn = CHECKS[claim.check]
-            results = {}
-            if claim.check in _JOINT_CHECKS:
-                holds, detail = fn(claim, studies, None)
-                results = {m: (holds, detail) for m in claim.methods}
-            else:
-                results = {m: fn(claim, studies, m) for m in claim.methods}
-            p = results.get("perturbation", (None, ""))
-            e = results.get("exact", (None, ""))
-            v = verdict(claim, p[0], e[0])
-            row.update(
-                perturbation_value="" if p[0] is None else ("holds" if p[0] else "fails"),
-                exact_value="" if e[0] is None else ("holds" if e[0] else "fails"),
-            )
-            details = [f"{m}: {d}" for m, (_, d) in results.items() if d]
-            if claim.check in _JOINT_CHECKS:
-                details = details[:1]
-            reason = v.reason + (" [" + " | ".join(details) + "]" if details else "")
+    if claim.kind == "qualitative":
+        fn = CHECKS[claim.check]
+        if claim.check in _JOINT_CHECKS:
+            holds, detail = fn(claim, studies, None)
+            results = {m: (holds, detail) for m in claim.methods}
         else:
-            p, e, detail = _our_values(claim, studies)
-            v = verdict(claim, p, e)
-            row.update(perturbation_value="" if p is None else p, exact_value="" if e is None else e)
-            reason = v.reason + (f" ({detail})" if detail else "")
-    except Exception as exc:  # a solver failure is a result, recorded with its message
-        v = Verdict("not_reproduced", None, "")
-        reason = f"could not be evaluated: {type(exc).__name__}: {exc}"
-    row.update(verdict=v.verdict if compare else NOT_COMPARED, our_value="" if v.our_value is None else v.our_value)
+            results = {m: fn(claim, studies, m) for m in claim.methods}
+        p = results.get("perturbation", (None, ""))
+        e = results.get("exact", (None, ""))
+        v = verdict(claim, p[0], e[0], rules=rules)
+        row.update(perturbation_value="" if p[0] is None else ("holds" if p[0] else "fails"),
+                   exact_value="" if e[0] is None else ("holds" if e[0] else "fails"))
+        details = [f"{m}: {d}" for m, (_, d) in results.items() if d]
+        if claim.check in _JOINT_CHECKS:
+            details = details[:1]
+        reason = v.reason + (" [" + " | ".join(details) + "]" if details else "")
+    else:
+        values, v = _quantitative(claim, studies[claim.setting], rules)
+        row.update(values)
+        reason = v.reason
+    row.update(verdict=v.verdict if compare else NOT_COMPARED, our_value="" if v.our_value is None else v.our_value,
+               allowed=v.allowed)
     row["reason"] = reason if compare else "computed with parameters other than the paper's"
     return row
 
@@ -957,16 +1130,19 @@ def scorecard(claims, studies, compare=True):
     return [evaluate(c, studies, compare=compare) for c in claims]
 
 
-def paper_setting(gear_file="", coulomb_friction="0 lbf*in", freeplay="0 rad", claims=None, figure=None):
+def paper_setting(gear_file="", coulomb_friction="0 lbf*in", freeplay="0 rad", claims=None, figure=None, gear=None):
     """The name of the claims file's setting these parameters are, or None.
 
-    With ``figure`` (``"Fig. 4"``), only that figure's settings are considered.
-
-    The comparison is of SI values (to 1e-9 relative), so ``"11.298 N*m"`` is not
+    The gear (``gear``, or loaded from ``gear_file``, "" for ``data/appendix_b.toml``) must
+    be the paper's: every parameter equal to the printed Table B2 value
+    (:func:`shimmylib.replication.table_b2.is_paper_gear`), whichever file it came from.
+    With ``figure`` (``"Fig. 4"``), only that figure's settings are considered. Friction
+    and freeplay are compared as SI values (to 1e-9 relative), so ``"11.298 N*m"`` is not
     ``"100 lbf*in"`` (11.2985 N*m) but ``"100.0 lbf*in"`` is.
     """
     claims = claims or load_claims()
-    gear = load_gear(gear_file) if gear_file else appendix_b()
+    if gear is None:
+        gear = load_gear(gear_file) if gear_file else appendix_b()
     nl = nonlinearities_from(coulomb_friction, freeplay)
 
     def close(a, b):
@@ -975,10 +1151,9 @@ def paper_setting(gear_file="", coulomb_friction="0 lbf*in", freeplay="0 rad", c
     for name, s in claims.settings.items():
         if figure is not None and s.figure != figure:
             continue
-        sg, snl = s.gear_parameters(), s.nonlinearities()
-        if all(close(getattr(gear, f), getattr(sg, f)) for f in gear.__dataclass_fields__) and (
-            close(nl.coulomb_friction, snl.coulomb_friction) and close(nl.freeplay, snl.freeplay)
-        ):
+        snl = s.nonlinearities()
+        same_gear = is_paper_gear(gear) if s.gear == "table_b2" else gear == s.gear_parameters()
+        if same_gear and close(nl.coulomb_friction, snl.coulomb_friction) and close(nl.freeplay, snl.freeplay):
             return name
     return None
 
@@ -1050,9 +1225,10 @@ def summary(rows):
 def expected_verdict_mismatches(rows):
     """Rows whose computed verdict differs from the claim's recorded ``expected_verdict``.
 
-    A claim without a recorded verdict is expected not to be ``not_reproduced`` (a claim
-    only becomes ``not_reproduced`` with an explanation in the data file). Rows not
-    compared with the paper are skipped.
+    Every claim records the verdict this project found (with an explanation unless
+    reproduced or within bound); rows not compared with the paper are skipped. The
+    notebooks assert values (:mod:`shimmylib.replication.assertions`); this is the
+    scorecard's own consistency check.
     """
     bad = []
     for r in rows:
@@ -1095,7 +1271,7 @@ def _fmt(x):
 
 def table_html(rows, columns=SCORECARD_COLUMNS[:8] + ("reason",)):
     """An HTML table of scorecard rows (numbers to 5 significant digits), verdicts coloured."""
-    colours = {"reproduced": "#d4f4d4", "within_bound": "#fff2c2", "not_reproduced": "#f8d0d0"}
+    colours = {"reproduced": "#d4f4d4", "explained": "#d8e8ff", "within_bound": "#fff2c2", "not_reproduced": "#f8d0d0"}
     out = ['<table class="scorecard">', "<tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in columns) + "</tr>"]
     for r in rows:
         style = colours.get(r.get("verdict"), "")

@@ -38,7 +38,6 @@ def test_every_claim_has_its_fields(C):
         for name in c.setting_names:
             assert C.settings[name].figure == c.figure, c.id
         if c.kind != "qualitative":
-            assert c.tolerance >= 0 and c.tolerance_reason, c.id
             assert isinstance(c.paper_value, (int, float)), c.id
             if c.quantity == "turning_point":
                 assert len(c.speed_range) == 2, c.id
@@ -48,22 +47,35 @@ def test_every_claim_has_its_fields(C):
             assert c.check in claims.CHECKS and c.methods, c.id
         if c.kind in ("difference", "bound"):
             assert c.unit == "%" and c.direction in ("lower", "higher", "unstated"), c.id
-        if c.expected_verdict == "not_reproduced":
+        if c.expected_verdict in ("not_reproduced", "explained"):
             assert c.explanation, c.id
 
 
-def test_bounds_are_not_widened(C):
-    """A bound ("less than X %") is checked as printed: its tolerance is zero."""
-    for c in C:
-        if c.kind == "bound":
-            assert c.tolerance == 0, c.id
+def test_rules_are_stated_once_with_reasons(C):
+    """The rules live in the data file with their reasons; the about-band is proportional, no floor."""
+    r = C.rules
+    assert 0 < r.about_band < 1 and r.ratio_half_unit == 0.005
+    for reason in (r.about_reason, r.bound_reason, r.value_reason, r.explained_reason):
+        assert len(reason) > 80
+    text = claims.CLAIMS_FILE.read_text()
+    assert "tolerance" not in [line.split("=")[0].strip() for line in text.splitlines()]  # no per-claim tolerance
 
 
-def test_about_tolerance_policy(C):
-    """'About X %' claims carry max(1 pp, X/10), the policy stated in the file's header."""
+def test_within_bound_only_for_bounds_and_explained_names_its_procedure(C):
     for c in C:
-        if c.kind == "difference":
-            assert c.tolerance == pytest.approx(max(1.0, c.paper_value / 10)), c.id
+        if c.expected_verdict == "within_bound":
+            assert c.kind == "bound", c.id
+        if c.expected_verdict == "explained":
+            assert c.procedure in claims.PROCEDURES and c.explanation, c.id
+
+
+def test_no_invented_paper_values(C):
+    """A qualitative claim carries a paper_value only where its sentence (or paragraph) prints that number."""
+    for c in C:
+        if c.kind == "qualitative" and c.paper_value is not None:
+            assert f"{c.paper_value:g}" in c.quote or c.check == "agreement_within_stated", c.id
+    assert not [c for c in C if c.id.startswith("fig3-unstable-amplitude-1")]
+    assert "fig1-amplitude-inverse-epsilon" not in {c.id for c in C}
 
 
 def _write(tmp_path, text):
@@ -72,7 +84,17 @@ def _write(tmp_path, text):
     return p
 
 
-_SETTING = """schema_version = 1
+_SETTING = """schema_version = 2
+[rules.about]
+band = 0.1
+reason = "r"
+[rules.bound]
+reason = "r"
+[rules.value]
+ratio_half_unit = 0.005
+reason = "r"
+[rules.explained]
+reason = "r"
 [settings.s]
 figure = "Fig. 1"
 gear = "appendix_b"
@@ -91,9 +113,8 @@ kind = "difference"
 paper_value = 10.0
 unit = "%"
 direction = "lower"
-tolerance = 1.0
-tolerance_reason = "r"
 quote = "q"
+expected_verdict = "reproduced"
 """
 
 
@@ -106,19 +127,27 @@ def test_a_valid_minimal_file(tmp_path):
     "edit, message",
     [
         (lambda s: s.replace('kind = "difference"', 'kind = "guess"'), "kind"),
-        (lambda s: s.replace('tolerance = 1.0', 'tolerance = -1.0'), "tolerance"),
+        (lambda s: s + 'tolerance = 1.0\n', "unknown field"),
+        (lambda s: s.replace('"reproduced"', '"within_bound"'), "within_bound is only"),
+        (lambda s: s.replace('"reproduced"', '"explained"'), "procedure"),
+        (lambda s: s + 'procedure = "guess"\n', "unknown procedure"),
         (lambda s: s.replace('setting = "s"', 'setting = "nowhere"'), "unknown setting"),
         (lambda s: s.replace('direction = "lower"', 'direction = "down"'), "direction"),
         (lambda s: s.replace('quote = "q"\n', ''), "quote"),
         (lambda s: s + 'colour = "red"\n', "unknown field"),
-        (lambda s: s + 'expected_verdict = "not_reproduced"\n', "explanation"),
-        (lambda s: s + 'expected_verdict = "maybe"\n', "expected_verdict"),
+        (lambda s: s.replace('"reproduced"', '"not_reproduced"'), "explanation"),
+        (lambda s: s.replace('"reproduced"', '"maybe"'), "expected_verdict"),
         (lambda s: s + s, "duplicate"),
     ],
 )
 def test_schema_violations_are_named(tmp_path, edit, message):
     with pytest.raises(claims.ClaimsFileError, match=message):
         claims.load_claims(_write(tmp_path, _SETTING + edit(_GOOD)))
+
+
+def test_a_band_outside_0_1_is_refused(tmp_path):
+    with pytest.raises(claims.ClaimsFileError, match="band"):
+        claims.load_claims(_write(tmp_path, _SETTING.replace("band = 0.1", "band = 0") + _GOOD))
 
 
 @pytest.mark.skipif(not PAPER.is_file(), reason="the paper's text is not beside the repository")
@@ -158,8 +187,7 @@ def test_settings_of_figures(C):
 # ---------------------------------------------------------------------------------------
 def _claim(**kw):
     base = dict(id="t", figure="Fig. 1", section="V", quantity="amplitude", kind="difference", quote="q",
-                setting="s", cycle="stable", speed_ratio=1.0, paper_value=10.0, unit="%", direction="lower",
-                tolerance=1.0, tolerance_reason="r")
+                setting="s", cycle="stable", speed_ratio=1.0, paper_value=10.0, unit="%", direction="lower")
     base.update(kw)
     return claims.Claim(**base)
 
@@ -175,24 +203,25 @@ def test_relative_difference_sign():
 
 
 @pytest.mark.parametrize(
-    "direction, d, expected",
+    "x, direction, d, expected",
     [
-        ("lower", -10.0, "reproduced"),
-        ("lower", -10.9, "reproduced"),
-        ("lower", -9.1, "reproduced"),
-        ("lower", -5.0, "within_bound"),     # closer than the paper says
-        ("lower", +10.0, "within_bound"),    # the stated magnitude, the other sign
-        ("lower", -11.5, "not_reproduced"),  # worse than the stated error: must fail
-        ("lower", +20.0, "not_reproduced"),
-        ("higher", +10.5, "reproduced"),
-        ("unstated", +10.5, "reproduced"),
-        ("unstated", -10.5, "reproduced"),
-        ("unstated", -30.0, "not_reproduced"),
+        (10.0, "lower", -10.0, "reproduced"),
+        (10.0, "lower", -10.99, "reproduced"),   # within 0.1 X
+        (10.0, "lower", -9.01, "reproduced"),
+        (10.0, "lower", -8.9, "not_reproduced"),  # closer than the paper says: no longer a pass
+        (10.0, "lower", -5.0, "not_reproduced"),
+        (10.0, "lower", +10.0, "not_reproduced"),  # the stated magnitude, the other sign
+        (10.0, "higher", +10.5, "reproduced"),
+        (10.0, "unstated", -10.5, "reproduced"),
+        (1.1, "unstated", 0.12, "not_reproduced"),  # fig2-amplitude-0.92: no 1-point floor
+        (1.1, "unstated", 1.0, "reproduced"),
+        (2.2, "higher", -0.64, "not_reproduced"),   # fig2-amplitude-0.2: the sign counts
+        (35.0, "lower", -31.6, "reproduced"),
+        (35.0, "lower", -31.4, "not_reproduced"),
     ],
 )
-def test_difference_rules(direction, d, expected):
-    c = _claim(direction=direction)
-    v = claims.verdict(c, _p_for(d), 2.0)
+def test_difference_rules(C, x, direction, d, expected):
+    v = claims.verdict(_claim(paper_value=x, direction=direction), _p_for(d), 2.0, rules=C.rules)
     assert v.verdict == expected, v.reason
     assert v.our_value == pytest.approx(d)
 
@@ -200,42 +229,54 @@ def test_difference_rules(direction, d, expected):
 @pytest.mark.parametrize(
     "direction, d, expected",
     [
-        ("lower", -2.0, "reproduced"),
-        ("lower", 2.0, "within_bound"),
+        ("lower", -2.0, "within_bound"),
+        ("lower", 2.0, "not_reproduced"),   # the bound's magnitude, the other sign
         ("lower", -2.7, "not_reproduced"),
-        ("unstated", 2.0, "reproduced"),
+        ("unstated", 2.0, "within_bound"),
         ("unstated", -2.6001, "not_reproduced"),
-        ("higher", 0.1, "reproduced"),
+        ("higher", 0.1, "within_bound"),
     ],
 )
-def test_bound_rules(direction, d, expected):
-    c = _claim(kind="bound", paper_value=2.6, tolerance=0.0, direction=direction)
-    assert claims.verdict(c, _p_for(d), 2.0).verdict == expected
+def test_bound_rules(C, direction, d, expected):
+    c = _claim(kind="bound", paper_value=2.6, direction=direction)
+    assert claims.verdict(c, _p_for(d), 2.0, rules=C.rules).verdict == expected
 
 
-def test_value_rules():
-    c = _claim(kind="value", quantity="frequency", unit="Hz", compare="exact", paper_value=12.0, tolerance=0.1,
-               direction="unstated")
-    assert claims.verdict(c, 99.0, 12.05).verdict == "reproduced"      # perturbation value not looked at
-    assert claims.verdict(c, 12.0, 12.2).verdict == "not_reproduced"   # the case that must fail
-    assert claims.verdict(c, 12.0, None).verdict == "not_reproduced"
+def test_half_unit_of_the_printed_digit():
+    from shimmylib.replication.rules import half_unit
+
+    assert half_unit(12.5) == pytest.approx(0.05)
+    assert half_unit(13.91) == pytest.approx(0.005)
+    assert half_unit(5.8) == pytest.approx(0.05)
+    assert half_unit(1.81) == pytest.approx(0.005)
+    assert half_unit(35.0) == pytest.approx(0.5)
+
+
+def test_value_rules(C):
+    c = _claim(kind="value", quantity="frequency", unit="Hz", compare="exact", paper_value=12.0, direction="unstated")
+    assert claims.verdict(c, 99.0, 12.05, tolerance=0.06, rules=C.rules).verdict == "reproduced"
+    assert claims.verdict(c, 12.0, 12.2, tolerance=0.06, rules=C.rules).verdict == "not_reproduced"
+    with pytest.raises(ValueError):
+        claims.verdict(c, 12.0, None, tolerance=0.06, rules=C.rules)  # a missing number is a failure
     c = dataclasses.replace(c, compare="perturbation")
-    assert claims.verdict(c, 11.95, 0.0).verdict == "reproduced"
-    assert claims.verdict(c, 11.85, 12.0).verdict == "not_reproduced"
+    assert claims.verdict(c, 11.95, 0.0, tolerance=0.06, rules=C.rules).verdict == "reproduced"
+    assert claims.verdict(c, 11.85, 12.0, tolerance=0.06, rules=C.rules).verdict == "not_reproduced"
 
 
-def test_qualitative_rules():
+def test_qualitative_rules(C):
     c = _claim(kind="qualitative", check="no_limit_cycle", methods=("perturbation", "exact"))
-    assert claims.verdict(c, True, True).verdict == "reproduced"
-    assert claims.verdict(c, True, False).verdict == "not_reproduced"
-    assert "exact" in claims.verdict(c, True, False).reason
+    assert claims.verdict(c, True, True, rules=C.rules).verdict == "reproduced"
+    assert claims.verdict(c, True, False, rules=C.rules).verdict == "not_reproduced"
+    assert "exact" in claims.verdict(c, True, False, rules=C.rules).reason
     c = dataclasses.replace(c, methods=("perturbation",))
-    assert claims.verdict(c, True, None).verdict == "reproduced"
+    assert claims.verdict(c, True, None, rules=C.rules).verdict == "reproduced"
 
 
-def test_missing_values_are_not_reproduced():
-    assert claims.verdict(_claim(), None, 1.0).verdict == "not_reproduced"
-    assert claims.verdict(_claim(kind="bound", paper_value=2.6, tolerance=0.0), 1.0, None).verdict == "not_reproduced"
+def test_missing_values_raise(C):
+    with pytest.raises(ValueError):
+        claims.verdict(_claim(), None, 1.0, rules=C.rules)
+    with pytest.raises(ValueError):
+        claims.verdict(_claim(kind="bound", paper_value=2.6), 1.0, None, rules=C.rules)
 
 
 # ---------------------------------------------------------------------------------------
@@ -265,7 +306,8 @@ def _standin_study(perturbation, exact, branches=None):
 
 
 def test_evaluate_a_difference_claim(C):
-    c = next(c for c in C if c.kind == "difference" and c.direction == "lower" and c.quantity == "amplitude")
+    c = next(c for c in C if c.kind == "difference" and c.direction == "lower" and c.quantity == "amplitude"
+             and not c.procedure)
     d = -c.paper_value
     study = _standin_study(lambda r: [_cycle(r, _p_for(d, 1e-3), c.cycle == "stable", "perturbation")],
                            lambda r: [_cycle(r, 1e-3, c.cycle == "stable", "shooting")])
@@ -278,17 +320,17 @@ def test_evaluate_a_difference_claim(C):
     assert row["verdict"] == claims.NOT_COMPARED
 
 
-def test_evaluate_records_a_missing_cycle_and_a_solver_failure(C):
+def test_evaluate_raises_on_a_missing_cycle_and_a_solver_failure(C):
     c = next(c for c in C if c.kind == "difference" and c.cycle == "stable")
     study = _standin_study(lambda r: [_cycle(r, 1e-3, True, "perturbation")], lambda r: [])
-    row = claims.evaluate(c, {c.setting: study})
-    assert row["verdict"] == "not_reproduced" and "exact" in row["reason"]
+    with pytest.raises(ValueError, match="no exact value"):
+        claims.evaluate(c, {c.setting: study})  # a missing cycle is a failure, not a verdict
 
     def boom(r):
         raise RuntimeError("shooting did not converge")
 
-    row = claims.evaluate(c, {c.setting: _standin_study(boom, boom)})
-    assert row["verdict"] == "not_reproduced" and "did not converge" in row["reason"]
+    with pytest.raises(RuntimeError, match="did not converge"):
+        claims.evaluate(c, {c.setting: _standin_study(boom, boom)})  # an exception propagates
 
 
 def test_evaluate_turning_points(C):
@@ -304,7 +346,7 @@ def test_qualitative_checks_with_standins(C):
         lambda r: [] if r < 1 else [_cycle(r, 1.1e-3 / (r - 1), False, "shooting", 100 + 2 * (r - 1))],
     )
     for cid in ("fig1-stable-below-v0", "fig1-unstable-cycle-above-v0", "fig1-amplitude-grows-toward-v0",
-                "fig1-frequency-toward-omega0", "fig1-amplitude-inverse-epsilon"):
+                "fig1-frequency-toward-omega0"):
         row = claims.evaluate(C.by_id(cid), {"fig1": friction_like})
         assert row["verdict"] == "reproduced", (cid, row["reason"])
     # a gear with a cycle below V0 fails the "stable below V0" claim
@@ -332,7 +374,7 @@ def test_scorecard_csv_round_trip(tmp_path, C):
     assert path.read_text().splitlines()[0] == ",".join(claims.SCORECARD_COLUMNS)
     back = claims.read_scorecard(path)
     assert back[0]["claim_id"] == c.id and float(back[0]["our_value"]) == -1.25
-    assert claims.summary(back) == {"reproduced": 1, "within_bound": 0, "not_reproduced": 0}
+    assert claims.summary(back) == {"reproduced": 1, "explained": 0, "within_bound": 0, "not_reproduced": 0}
 
 
 def test_expected_verdicts_are_asserted_both_ways():
