@@ -396,3 +396,49 @@ def test_expected_verdicts_are_asserted_both_ways():
 def test_table_html_escapes_and_colours():
     html = claims.table_html([{"claim_id": "<x>", "verdict": "reproduced"}])
     assert "&lt;x&gt;" in html and "background" in html
+
+
+# ---------------------------------------------------------------------------------------
+# Table B2: is this the paper's gear? (decided by the printed values, never by the file)
+# ---------------------------------------------------------------------------------------
+from shimmylib.parameters import APPENDIX_B_FILE, load_gear  # noqa: E402
+from shimmylib.replication import table_b2  # noqa: E402
+
+
+def assert_gear_file_is_table_b2(path):
+    """Every parameter of the gear file equals the paper's printed Table B2 to 1e-9 relative."""
+    dev = table_b2.deviations(load_gear(path))
+    assert set(dev) == set(table_b2.table_b2()), "Table B2 has eight parameters"
+    bad = {k: v for k, v in dev.items() if abs(v) > 1e-9}
+    assert not bad, f"{path} departs from Table B2: {bad}"
+
+
+def test_appendix_b_file_is_table_b2():
+    assert_gear_file_is_table_b2(APPENDIX_B_FILE)
+    assert table_b2.is_paper_gear(load_gear(APPENDIX_B_FILE))
+
+
+@pytest.mark.parametrize("name", sorted(table_b2.table_b2()))
+def test_mutation_a_2_percent_change_fails_the_table_b2_test(tmp_path, name):
+    """Mutation: any Table B2 parameter of appendix_b.toml changed by 2 % fails the test above."""
+    text = APPENDIX_B_FILE.read_text()
+    import tomllib
+
+    value = tomllib.loads(text)["gear"][name]
+    number, unit = value.split(" ", 1)
+    mutated = text.replace(f'{name} = "{value}"'.replace(" = ", " " * (20 - len(name)) + "= "),
+                           f'{name} = "{float(number) * 1.02!r} {unit}"'.replace(" = ", " " * (20 - len(name)) + "= "), 1)
+    assert mutated != text
+    path = tmp_path / "appendix_b.toml"
+    path.write_text(mutated)
+    with pytest.raises(AssertionError, match=name):
+        assert_gear_file_is_table_b2(path)
+    assert not table_b2.is_paper_gear(load_gear(path))
+    s = claims.load_claims().settings["fig3"]
+    assert claims.paper_setting(str(path), s.coulomb_friction, s.freeplay) is None  # comparisons skipped
+
+
+def test_the_paper_gear_in_si_units_is_the_paper_gear(si_gear_file):
+    assert table_b2.is_paper_gear(load_gear(si_gear_file))
+    s = claims.load_claims().settings["fig3"]
+    assert claims.paper_setting(str(si_gear_file), s.coulomb_friction, s.freeplay) == "fig3"
