@@ -1115,6 +1115,12 @@ def evaluate(claim, studies, compare=True):
         if claim.check in _JOINT_CHECKS:
             details = details[:1]
         reason = v.reason + (" [" + " | ".join(details) + "]" if details else "")
+    elif not compare:  # other parameters: our values only (a cycle may not exist there: that is an answer)
+        st = studies[claim.setting]
+        p, e = _point(st, claim, "perturbation"), _point(st, claim, "exact")
+        row.update(perturbation_value="" if p is None else p, exact_value="" if e is None else e)
+        v = Verdict(NOT_COMPARED, "", "", "")
+        reason = ""
     else:
         values, v = _quantitative(claim, studies[claim.setting], rules)
         row.update(values)
