@@ -613,8 +613,9 @@ def prefetch(claims, studies, processes=None):
 def paper_procedure_frequency(model, speed, state, duration=2.0, dt=None):
     """Frequency (Hz) of the motion from ``state`` under the paper's integration procedure.
 
-    Sec. V: "numerical integration using a ... Runge-Kutta algorithm and a time step
-    1.0e-5 s". The state is integrated by :func:`shimmylib.integration.simulate` with
+    Sec. V: “numerical integration using a variable-step Runge-Kutta algorithm and a time step
+    Δt = 1.0 × 10^-5 s”. Our interpretation (the sentence names both a variable step and a
+    step size): a fixed-step RK4 with that step. The state is integrated by :func:`shimmylib.integration.simulate` with
     ``method="paper"`` (fixed-step RK4, the nonsmooth terms evaluated at every stage) for
     ``duration`` seconds, and the frequency is the mean over the last half of the periods
     between upward zero crossings of theta (interpolated linearly between steps).

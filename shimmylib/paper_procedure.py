@@ -1,12 +1,15 @@
 """The paper's numerical procedure, as far as its text allows, to explain its numbers.
 
-Sec. V: the perturbation solutions "are compared with ones obtained by numerical
-integration using a variable-step Runge-Kutta algorithm and a time step 1.0e-5 s"; the
-integration "only settles on stable cycles", so an unstable cycle is found by trial: a run
-released at some amplitude either grows or decays, and the amplitude between the two is
-taken as the cycle's. The text does not say from which state a run is released; the
-natural choice, and the one tested here, is the gear at rest at theta = a0 with an
-undeflected tyre, q0 = (0, a0, 0).
+Sec. V: “The perturbation solutions are compared with ones obtained by numerical
+integration using a variable-step Runge-Kutta algorithm and a time step Δt = 1.0 × 10^-5 s.”
+The paper says no more about how its integration found a cycle. Our reading (an
+interpretation, not the paper's words): a run of a numerical integration settles on a stable
+cycle, or grows, or decays, so an unstable cycle's amplitude can only be bracketed by runs
+released on either side of it, the amplitude between growth and decay being taken as the
+cycle's. The text does not say from which state a run is released; the natural choice, and
+the one tested here, is the gear at rest at theta = a0 with an undeflected tyre,
+q0 = (0, a0, 0). The paper-style integrator here is a fixed-step RK4 with dt = 1e-5 s: our
+interpretation of "a variable-step Runge-Kutta algorithm and a time step", which names both.
 
 That release amplitude is *not* the peak theta of the unstable cycle: the state (0, a0, 0)
 is not on the cycle (its tyre deflection y is not zero there), so the threshold a0* is where
@@ -49,7 +52,7 @@ def release_grows(model, speed, amplitude, horizon, method="exact"):
         s.
     method : {"exact", "paper"}
         The integrator (:func:`shimmylib.integration.simulate`): event-driven exact, or the
-        paper's fixed-step Runge-Kutta with dt = 1e-5 s.
+        paper-style fixed-step RK4 with dt = 1e-5 s (our interpretation of the paper's integrator).
     """
     q0 = np.array([0.0, float(amplitude), 0.0])
     if method == "exact":

@@ -150,7 +150,83 @@ def test_a_band_outside_0_1_is_refused(tmp_path):
         claims.load_claims(_write(tmp_path, _SETTING.replace("band = 0.1", "band = 0") + _GOOD))
 
 
-@pytest.mark.skipif(not PAPER.is_file(), reason="the paper's text is not beside the repository")
+needs_paper = pytest.mark.skipif(not PAPER.is_file(), reason="the paper's text is not beside the repository (CI has it)")
+
+
+@needs_paper
+def test_every_sentence_of_sections_iv_v_is_a_claim_or_says_why_not(C):
+    """Completeness, qualitative sentences included: each sentence of Secs. IV-V contains a claim's
+    quote (a fragment of at least 15 characters) or starts as a [[not_a_claim]] entry does."""
+    from shimmylib.replication import quotes
+
+    sentences = quotes.sentences(PAPER.read_text(), "## IV. Nonlinear Stability Analysis", "## VI. Summary")
+    assert len(sentences) > 80
+    frags = [quotes.normalise(f) for c in C for f in re.split(r"\.\.\.|\u2026", c.quote)]
+    frags = [f for f in frags if len(f) >= 15]
+    def starts_as(sentence, entry):
+        first = quotes.normalise(re.split(r"\.\.\.", entry.starts)[0])
+        return sentence.startswith(first) and quotes.is_verbatim(entry.starts, sentence)
+
+    missing = [s for s in sentences
+               if not any(f in quotes.normalise(s) or quotes.normalise(s) in f for f in frags)
+               and not any(starts_as(quotes.normalise(s), n) for n in C.not_claims)]
+    assert not missing, missing
+
+
+@needs_paper
+def test_quotes_of_claims_and_not_claims_are_verbatim(C):
+    from shimmylib.replication import quotes
+
+    paper = quotes.normalise(PAPER.read_text())
+    bad = [c.id for c in C if not quotes.is_verbatim(c.quote, paper)]
+    bad += [n.starts for n in C.not_claims if not quotes.is_verbatim(n.starts, paper)]
+    assert not bad, bad
+
+
+_ROOT = Path(__file__).resolve().parents[1]
+
+
+def _attributed_text():
+    """README, docstrings and comments of the package, notebooks, data files: where quotes of the paper live."""
+    files = [_ROOT / "README.md", *(_ROOT / "shimmylib").rglob("*.py"), *(_ROOT / "notebooks").glob("*.ipynb"),
+             *(_ROOT / "data").glob("*.toml")]
+    return {p.relative_to(_ROOT).as_posix(): p.read_text(encoding="utf-8") for p in files}
+
+
+@needs_paper
+def test_every_curly_quote_is_verbatim():
+    """Text in curly double quotes is the project's mark for the paper's words: each such span is verbatim."""
+    import json
+
+    from shimmylib.replication import quotes
+
+    paper = quotes.normalise(PAPER.read_text())
+    bad = []
+    for name, text in _attributed_text().items():
+        if name.endswith(".ipynb"):
+            text = "\n".join("".join(c["source"]) for c in json.loads(text)["cells"])
+        bad += [(name, q) for q in quotes.curly_quotes(text) if not quotes.is_verbatim(q, paper)]
+    assert not bad, bad
+
+
+def test_the_non_quotes_are_gone():
+    """Phrases once attributed to the paper that it does not contain."""
+    for name, text in _attributed_text().items():
+        for phrase in ("by trial", "only settles on stable cycles"):
+            assert phrase not in text, (name, phrase)
+
+
+def test_the_non_quotes_are_not_in_the_paper():
+    from shimmylib.replication import quotes
+
+    if not PAPER.is_file():
+        pytest.skip("the paper's text is not beside the repository")
+    paper = quotes.normalise(PAPER.read_text())
+    assert not quotes.is_verbatim("by trial", paper) and not quotes.is_verbatim("only settles on stable cycles", paper)
+    assert quotes.is_verbatim("a variable-step Runge-Kutta algorithm and a time step Δt = 1.0 × 10^-5 s", paper)
+
+
+@needs_paper
 def test_every_number_of_section_v_is_a_claim(C):
     """Completeness: each per cent and Hz figure in the prose of Sec. V is some claim's paper value."""
     text = PAPER.read_text()
