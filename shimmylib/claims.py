@@ -45,6 +45,7 @@ __all__ = [
     "Study",
     "load_claims",
     "relative_difference",
+    "value_tolerance",
     "verdict",
     "select_cycle",
     "distinct_cycles",

@@ -10,7 +10,11 @@ with its parameters, and writes into the output directory:
   ``scorecard.csv`` rows;
 * ``scorecard.csv``: the rows of every notebook, in the order of ``data/claims.toml``,
   with the columns :data:`shimmylib.claims.SCORECARD_COLUMNS`;
-* ``index.html``: the scorecard page, linking every executed notebook, with the errata.
+* ``index.html``: the page a reader opens first: the verdict counts, then each figure
+  beside its claims (each linked to the notebook cell that asserts it, long reasons
+  folded), the hypotheses table, the notebooks and the errata;
+* ``index.png``: that page rendered headless by ``/usr/bin/chromium`` where it is
+  installed (skipped, saying so, where it is not).
 
 Atomic write
 ------------
@@ -34,7 +38,7 @@ from pathlib import Path
 from . import claims as _claims
 from .errata import load_errata
 
-__all__ = ["NOTEBOOKS_DIR", "ReportError", "default_notebooks", "build_report", "main"]
+__all__ = ["NOTEBOOKS_DIR", "ReportError", "default_notebooks", "build_report", "render_png", "main"]
 
 NOTEBOOKS_DIR = Path(__file__).resolve().parent.parent / "notebooks"
 
@@ -126,7 +130,10 @@ def _export_html(executed, target):
 
 
 def _collect_scorecard(build, notebooks, claims):
-    """(scorecard rows in claims-file order, rows not compared, claim ids not evaluated)."""
+    """(scorecard rows in claims-file order, rows not compared, claim ids not evaluated).
+
+    Each row gets a ``notebook`` key: the stem of the notebook that evaluated (and asserts) it.
+    """
     rows, not_compared = {}, []
     for nb in notebooks:
         path = build / nb.stem / "scorecard.csv"
@@ -138,6 +145,7 @@ def _collect_scorecard(build, notebooks, claims):
                 continue
             if r["claim_id"] in rows:
                 raise ReportError(f"claim {r['claim_id']} is evaluated by two notebooks", notebook=nb.name)
+            r["notebook"] = nb.stem
             rows[r["claim_id"]] = r
     ordered = [rows[c.id] for c in claims if c.id in rows]
     unknown = sorted(set(rows) - {c.id for c in claims})
@@ -161,41 +169,126 @@ def _git_commit():
 
 
 _CSS = """
-body { font-family: sans-serif; margin: 2em; max-width: 110em; }
-table { border-collapse: collapse; font-size: 0.85em; margin-bottom: 2em; }
+body { font-family: sans-serif; margin: 1.5em; max-width: 120em; }
+table { border-collapse: collapse; font-size: 0.85em; margin-bottom: 1em; }
 th, td { border: 1px solid #bbb; padding: 3px 6px; text-align: left; vertical-align: top; }
 th { background: #eee; }
-.figures img { max-width: 32em; margin: 0.5em; border: 1px solid #ddd; }
-.counts td { font-size: 1.2em; }
+.counts td, .counts th { font-size: 1.15em; text-align: center; }
+.group { display: flex; gap: 1.5em; align-items: flex-start; border-top: 2px solid #ccc; padding-top: 0.8em; }
+.group .fig img { width: 34em; border: 1px solid #ddd; }
+.group .claims { flex: 1; }
+details { font-size: 0.85em; }
+.v-reproduced { background: #d4f4d4; } .v-explained { background: #d8e8ff; }
+.v-within_bound { background: #fff2c2; } .v-not_reproduced { background: #f8d0d0; }
 """
+
+#: Counts of the scorecard before the verdict rules of issue 7 (61 claims, recorded in git history).
+COUNTS_BEFORE_RULE_CHANGE = {"reproduced": 45, "explained": 0, "within_bound": 8, "not_reproduced": 8}
+FIGURES = ("Fig. 1", "Fig. 2", "Fig. 3", "Fig. 4", "Fig. 5")
+
+
+def _figure_images(build, notebooks):
+    """{"Fig. N": relative path of figN.png} among the notebooks' outputs."""
+    found = {}
+    for nb in notebooks:
+        out_dir = build / nb.stem
+        for png in sorted(out_dir.glob("fig[0-9].png")) if out_dir.is_dir() else []:
+            found[f"Fig. {png.stem[3:]}"] = png.relative_to(build).as_posix()
+    return found
+
+
+def _cell(x):
+    if isinstance(x, float):
+        return f"{x:.5g}"
+    try:
+        return f"{float(x):.5g}" if str(x).strip() and str(x).strip()[0] in "+-.0123456789" else str(x)
+    except ValueError:
+        return str(x)
+
+
+def _claims_table(rows):
+    esc = html.escape
+    out = ["<table><tr><th>claim</th><th>verdict</th><th>paper</th><th>ours</th><th>allowed</th><th>why</th></tr>"]
+    for r in rows:
+        link = f"{r.get('notebook', '')}.html#claim-{r['claim_id']}"
+        paper = r["paper_value"] if r["kind"] != "qualitative" else "in words"
+        unit = "%" if r["kind"] in ("difference", "bound") else r.get("unit", "")
+        why = " ".join(x for x in (r.get("reason", ""), r.get("explanation", "")) if x)
+        out.append(
+            f"<tr><td><a href='{esc(link)}'>{esc(r['claim_id'])}</a></td>"
+            f"<td class='v-{esc(r['verdict'])}'>{esc(r['verdict'])}</td>"
+            f"<td>{esc(_cell(paper))} {esc(unit if r['kind'] != 'qualitative' else '')}</td>"
+            f"<td>{esc(_cell(r.get('our_value', '')))}</td><td>{esc(r.get('allowed', ''))}</td>"
+            f"<td><details><summary>{esc(why[:70])}{'...' if len(why) > 70 else ''}</summary>{esc(why)}</details></td></tr>"
+        )
+    out.append("</table>")
+    return "\n".join(out)
+
+
+def _hypotheses_html(build, notebooks):
+    from .replication.hypotheses import VARIANT_COUNT
+
+    esc = html.escape
+    rows = []
+    for nb in notebooks:
+        path = build / nb.stem / "hypotheses.csv"
+        if path.is_file():
+            rows += _claims.read_scorecard(path)
+    if not rows:
+        return "<p>No hypotheses table was written (the notebooks ran with parameters other than the paper's).</p>"
+    yes = [r for r in rows if r["reproduces"] == "yes"]
+    parts = [f"<p>{VARIANT_COUNT} variants defined, {len(rows)} evaluations; {len(yes)} reproduce the paper's value "
+             "within the claim's allowed error. A search over many variants can fit by chance.</p>",
+             "<table><tr><th>claim</th><th>hypothesis</th><th>paper</th><th>value</th><th>difference</th><th>allowed</th>"
+             "<th>reproduces</th><th>note</th></tr>"]
+    for r in rows:
+        parts.append("<tr>" + "".join(
+            f"<td>{esc(_cell(r[k]))}</td>" for k in ("claim_id", "hypothesis", "paper_value", "value", "difference",
+                                                     "allowed", "reproduces", "note")) + "</tr>")
+    parts.append("</table><details><summary>What each hypothesis is</summary><ul>")
+    seen = []
+    for r in rows:
+        if r["hypothesis"] not in seen:
+            seen.append(r["hypothesis"])
+            parts.append(f"<li><b>{esc(r['hypothesis'])}</b>: {esc(r['description'])}</li>")
+    parts.append("</ul></details>")
+    return "\n".join(parts)
 
 
 def _index_html(build, notebooks, rows, not_compared, missing, errata, timings):
     counts = _claims.summary(rows)
     esc = html.escape
+    images = _figure_images(build, notebooks)
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",
         "<title>shimmylib: replication of Gordon (2002)</title>",
         f"<style>{_CSS}</style></head><body>",
-        "<h1>Replication of J. T. Gordon, “Perturbation Analysis of Nonlinear Wheel Shimmy”, J. Aircraft 39(2), 2002</h1>",
-        f"<p>Built {esc(_dt.datetime.now().isoformat(timespec='seconds'))} from commit {esc(_git_commit())}. "
-        "Each claim of the paper (data/claims.toml) is compared with our perturbation solution (multiple scales) "
-        "and our exact numerics (periodic orbits by shooting, Floquet stability). Verdict rules: "
-        "<code>shimmylib.claims</code>.</p>",
-        "<h2>Scorecard</h2>",
-        "<table class='counts'><tr>"
-        + "".join(f"<th>{esc(k)}</th>" for k in _claims.VERDICTS)
-        + "<th>total</th></tr><tr>"
-        + "".join(f"<td>{counts[k]}</td>" for k in _claims.VERDICTS)
+        "<h1>Replication of J. T. Gordon, \u201cPerturbation Analysis of Nonlinear Wheel Shimmy\u201d, J. Aircraft 39(2), 2002</h1>",
+        "<table class='counts'><tr>" + "".join(f"<th>{esc(k)}</th>" for k in _claims.VERDICTS)
+        + "<th>claims</th></tr><tr>"
+        + "".join(f"<td class='v-{k}'>{counts[k]}</td>" for k in _claims.VERDICTS)
         + f"<td>{len(rows)}</td></tr></table>",
-        "<p>As data: <a href='scorecard.csv'>scorecard.csv</a>.</p>",
+        "<p>Before the verdict rules of issue 7 (61 claims): "
+        + ", ".join(f"{k} {v}" for k, v in COUNTS_BEFORE_RULE_CHANGE.items() if k != "explained")
+        + ". The rules and their reasons are stated once, in <code>data/claims.toml</code> ([rules]); each claim links "
+        "to the notebook cell that asserts its value. As data: <a href='scorecard.csv'>scorecard.csv</a>.</p>",
+        f"<p class='stamp'>Built {esc(_dt.datetime.now().isoformat(timespec='seconds'))} from commit {esc(_git_commit())}.</p>",
     ]
     if missing:
-        parts.append(
-            f"<p><b>{len(missing)} claim(s) not evaluated</b> (their notebook ran with parameters other than the "
-            f"paper's, or did not evaluate them): {esc(', '.join(missing))}</p>"
-        )
-    parts.append(_claims.table_html(rows, _claims.SCORECARD_COLUMNS[:8] + ("our_value", "unit", "reason", "explanation")))
+        parts.append(f"<p><b>{len(missing)} claim(s) not evaluated</b> (their notebook ran with parameters other than the "
+                     f"paper's, or did not evaluate them): {esc(', '.join(missing))}</p>")
+    for fig in FIGURES:
+        fig_rows = [r for r in rows if r["figure"] == fig]
+        if not fig_rows and fig not in images:
+            continue
+        img = images.get(fig)
+        c = _claims.summary(fig_rows)
+        parts.append(f"<div class='group'><div class='fig'><h2>{esc(fig)}</h2>"
+                     + (f"<a href='{esc(img)}'><img src='{esc(img)}' alt='{esc(fig)}'></a>" if img else "<p>(no figure)</p>")
+                     + "</div><div class='claims'><p>" + ", ".join(f"{k} {v}" for k, v in c.items() if v) + "</p>"
+                     + _claims_table(fig_rows) + "</div></div>")
+    parts.append("<h2>Hypotheses for the discrepancies</h2>")
+    parts.append(_hypotheses_html(build, notebooks))
     parts.append("<h2>Notebooks</h2><table><tr><th>notebook</th><th>executed</th><th>run time</th><th>outputs</th></tr>")
     for nb in notebooks:
         out_dir = build / nb.stem
@@ -203,26 +296,17 @@ def _index_html(build, notebooks, rows, not_compared, missing, errata, timings):
         links = ", ".join(f"<a href='{esc(f)}'>{esc(Path(f).name)}</a>" for f in files)
         parts.append(
             f"<tr><td>{esc(nb.stem)}</td><td><a href='{esc(nb.stem)}.html'>HTML</a> · "
-            f"<a href='{esc(nb.name)}'>ipynb</a></td><td>{timings.get(nb.name, 0):.1f} s</td><td>{links}</td></tr>"
+            f"<a href='{esc(nb.name)}'>ipynb</a></td><td>{timings.get(nb.name, 0):.1f} s</td>"
+            f"<td><details><summary>{len(files)} files</summary>{links}</details></td></tr>"
         )
-    parts.append("</table><h2>Figures</h2><div class='figures'>")
-    for nb in notebooks:
-        out_dir = build / nb.stem
-        for png in sorted(out_dir.glob("*.png")) if out_dir.is_dir() else []:
-            rel = png.relative_to(build).as_posix()
-            parts.append(f"<a href='{esc(rel)}'><img src='{esc(rel)}' alt='{esc(rel)}'></a>")
-    parts.append("</div><h2>Errata of the printed formulas</h2>")
+    parts.append("</table><h2>Errata of the printed formulas</h2>")
     if errata:
         parts.append("<table><tr><th>id</th><th>equations</th><th>kind</th><th>printed</th><th>corrected</th><th>evidence</th></tr>")
         for e in errata:
-            parts.append(
-                "<tr>"
-                + "".join(
-                    f"<td>{esc(str(getattr(e, k, '')))}</td>"
-                    for k in ("id", "equations", "kind", "printed", "corrected", "evidence")
-                )
-                + "</tr>"
-            )
+            parts.append("<tr>" + "".join(
+                f"<td>{esc(str(getattr(e, k, '')))}</td>" if k != "evidence" else
+                f"<td><details><summary>evidence</summary>{esc(str(getattr(e, k, '')))}</details></td>"
+                for k in ("id", "equations", "kind", "printed", "corrected", "evidence")) + "</tr>")
         parts.append("</table>")
     else:
         parts.append("<p>No errata file (data/errata.toml) was found.</p>")
@@ -231,6 +315,28 @@ def _index_html(build, notebooks, rows, not_compared, missing, errata, timings):
         parts.append(_claims.table_html(not_compared, ("claim_id", "figure", "quantity", "speed_ratio", "perturbation_value", "exact_value")))
     parts.append("</body></html>")
     return "\n".join(parts)
+
+
+CHROMIUM = Path("/usr/bin/chromium")
+
+
+def render_png(index, target, chromium=CHROMIUM, timeout=120):
+    """Render ``index`` (an HTML file) headless to ``target`` (PNG) with Debian's chromium.
+
+    Returns
+    -------
+    str
+        What was done: the PNG written, or why it was skipped (chromium not installed).
+    """
+    chromium = Path(chromium)
+    if not chromium.is_file():
+        return f"index.png skipped: {chromium} is not installed"
+    with tempfile.TemporaryDirectory(prefix="shimmy-chromium-") as profile:
+        cmd = [str(chromium), "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+               "--disable-component-update", "--no-first-run", "--disable-sync", f"--user-data-dir={profile}",
+               "--window-size=1600,2400", f"--screenshot={target}", Path(index).resolve().as_uri()]
+        subprocess.run(cmd, capture_output=True, timeout=timeout, check=False)
+    return f"index.png written ({target})" if Path(target).is_file() else "index.png: chromium ran but wrote nothing"
 
 
 def _swap_in(build, output_dir):
@@ -320,6 +426,8 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
         (build / "index.html").write_text(
             _index_html(build, notebooks, rows, not_compared, missing, load_errata(), timings), encoding="utf-8"
         )
+        screenshot = render_png(build / "index.html", build / "index.png")
+        _progress(screenshot, progress)
         _swap_in(build, output_dir)
     except BaseException:
         shutil.rmtree(build, ignore_errors=True)
@@ -332,7 +440,8 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
         + (f"; {len(missing)} claim(s) not evaluated" if missing else ""),
         progress,
     )
-    return {"output_dir": output_dir, "scorecard": rows, "counts": counts, "not_evaluated": missing, "seconds": seconds}
+    return {"output_dir": output_dir, "scorecard": rows, "counts": counts, "not_evaluated": missing, "seconds": seconds,
+            "screenshot": screenshot}
 
 
 def main(argv=None):

@@ -24,6 +24,12 @@ row = {k: "" for k in claims.SCORECARD_COLUMNS}
 row.update(claim_id=c.id, figure=c.figure, verdict="reproduced")
 claims.write_scorecard([row], Path(output_dir) / "scorecard.csv")
 (Path(output_dir) / "x.txt").write_text(str(x))
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+fig = plt.figure(); plt.plot([0, 1]); fig.savefig(Path(output_dir) / "fig1.png")
+from IPython.display import Markdown, display
+display(Markdown(f'<a id="claim-{c.id}"></a>**{c.id}**'))
 """
 
 
@@ -83,3 +89,56 @@ def test_default_notebooks_are_the_numbered_ones():
     names = [p.name for p in report.default_notebooks()]
     assert names == sorted(names)
     assert all(n[:2].isdigit() for n in names)
+
+
+def _unresolved(out):
+    """Relative links and images of index.html that do not resolve (file, and #anchor in its target)."""
+    import re
+    from urllib.parse import unquote
+
+    index = (out / "index.html").read_text()
+    bad = []
+    for ref in re.findall(r"(?:href|src)='([^']+)'", index) + re.findall(r'(?:href|src)="([^"]+)"', index):
+        if re.match(r"^[a-z]+:", ref):
+            continue
+        path, _, anchor = unquote(ref).partition("#")
+        target = out / path if path else out / "index.html"
+        if not target.is_file():
+            bad.append(ref)
+        elif anchor and f'id="{anchor}"' not in target.read_text(errors="replace") and f"id='{anchor}'" not in target.read_text(errors="replace"):
+            bad.append(ref)
+    return bad
+
+
+def test_every_link_and_image_of_the_index_resolves(built):
+    root, good, out, result = built
+    index = (out / "index.html").read_text()
+    assert "<img" in index and "#claim-" in index and "<details>" in index
+    assert index.index("class='counts'") < index.index("<img")  # counts first, then the figures
+    assert not _unresolved(out), _unresolved(out)
+
+
+def test_a_broken_link_is_seen(built, tmp_path):
+    import shutil
+
+    root, good, out, result = built
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    (copy / "01_good" / "fig1.png").unlink()
+    assert _unresolved(copy)
+
+
+def test_the_screenshot_is_rendered_or_skipped_saying_so(built):
+    root, good, out, result = built
+    if report.CHROMIUM.is_file():
+        assert (out / "index.png").is_file(), result["screenshot"]
+    else:
+        assert "skipped" in result["screenshot"] and "chromium" in result["screenshot"]
+
+
+REPORTS = report.NOTEBOOKS_DIR.parent / "reports"
+
+
+@pytest.mark.skipif(not (REPORTS / "index.html").is_file(), reason="no report built (make report)")
+def test_the_built_report_resolves():
+    assert not _unresolved(REPORTS), _unresolved(REPORTS)

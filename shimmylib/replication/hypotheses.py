@@ -20,6 +20,9 @@ __all__ = [
     "transient_frequency",
     "whole_torque_dead_band_frequency",
     "HYPOTHESES",
+    "HYPOTHESIS_CLAIMS",
+    "whole_torque_dead_band_integration_frequency",
+    "hypotheses_for_figure",
     "VARIANT_COUNT",
     "hypotheses_table",
 ]
@@ -115,6 +118,40 @@ def whole_torque_dead_band_frequency(model, speed, amplitude):
     return w / (2 * math.pi)
 
 
+def whole_torque_dead_band_integration_frequency(model, speed, amplitude, duration=3.0):
+    """Settled frequency (Hz) of a generic integration with the dead band on the whole pivot torque.
+
+    Freeplay only: inside |theta| < theta_fp both the spring and the damper torque are off.
+    Integrated by :func:`scipy.integrate.solve_ivp` (RK45, rtol 1e-9, max step 1e-4 s) from
+    rest at theta = ``amplitude`` for ``duration`` s; the frequency is from the upward zero
+    crossings of theta over the last third (linear interpolation).
+    """
+    from scipy.integrate import solve_ivp
+
+    from ..model import ANGLE, RATE
+
+    M = model.mass_matrix()
+    K = model.stiffness_matrix(speed)
+    Minv = np.linalg.inv(M)
+    fp = model.nonlinear.freeplay
+    C = model.gear.torsional_damping
+
+    def rhs(t, q):
+        f = model.nonlinear_force(q)
+        if abs(q[ANGLE]) < fp:
+            f = f.copy()
+            f[0] += C * q[RATE]  # cancels the damper torque inside the band (torque row of M q' + K q = F)
+        return Minv @ (f - K @ q)
+
+    sol = solve_ivp(rhs, (0.0, duration), [0.0, float(amplitude), 0.0], method="RK45", rtol=1e-9, atol=1e-14,
+                    max_step=1e-4, dense_output=False)
+    t, th = sol.t, sol.y[ANGLE]
+    i = np.where((th[:-1] < 0) & (th[1:] >= 0))[0]
+    tc = t[i] - th[i] * (t[i + 1] - t[i]) / (th[i + 1] - th[i])
+    tc = tc[tc > duration * 2 / 3]
+    return float(1.0 / np.diff(tc).mean()) if len(tc) > 2 else float("nan")
+
+
 #: (key, description, applies to) of each hypothesis; "applies to" is "perturbation" (the
 #: Fig. 3 perturbation frequencies) or "integration" (the Fig. 2 integration frequency).
 HYPOTHESES = (
@@ -130,7 +167,15 @@ HYPOTHESES = (
     ("transient_from_rest", "a transient (periods 1-4) of a paper-style RK4 run released from rest at the perturbation amplitude", "integration"),
     ("transient_from_rest_2x", "the same, released at twice the perturbation amplitude", "integration"),
     ("paper_rk4_settled", "the settled cycle of a paper-style RK4 run (dt = 1e-5 s) from the exact cycle", "integration"),
+    ("whole_torque_dead_band_integration", "dead band on the whole pivot torque, integrated (solve_ivp RK45, 3 s from rest)", "integration"),
 )
+
+#: The claims the hypotheses are tried on, by figure: the two unexplained discrepancies and,
+#: to see what each hypothesis does to a reproduced value, the Fig. 2 perturbation frequency.
+HYPOTHESIS_CLAIMS = {
+    "Fig. 2": ("fig2-frequency-integration-0.2", "fig2-frequency-perturbation-0.2"),
+    "Fig. 3": ("fig3-frequency-perturbation-1.63", "fig3-frequency-perturbation-1.32", "fig3-frequency-perturbation-0.92"),
+}
 #: How many variants were tried in all (each hypothesis once per claim it applies to).
 VARIANT_COUNT = len(HYPOTHESES)
 
@@ -150,8 +195,6 @@ def _epsilon_in_per_s_frequency(model, speed, amplitude):
 
 
 def _perturbation_row(study, claim, key):
-    from ..claims import relative_difference  # noqa: F401  (same module family)
-
     r = claim.speed_ratio
     p = study.cycle(r, "perturbation", claim.cycle)
     e = study.cycle(r, "exact", claim.cycle)
@@ -198,6 +241,10 @@ def _integration_row(study, claim, key):
         return transient_frequency(study.model, V, 2 * p.amplitude), f"released at {2 * p.amplitude:.4g} rad"
     if key == "paper_rk4_settled":
         return paper_procedure_frequency(study.model, V, e.state), "2 s from the exact cycle"
+    if key == "whole_torque_dead_band_integration":
+        if study.model.nonlinear.has_friction:
+            return None, "freeplay only"
+        return whole_torque_dead_band_integration_frequency(study.model, V, e.amplitude), f"from rest at {e.amplitude:.4g} rad"
     return None, ""
 
 
@@ -229,6 +276,8 @@ def hypotheses_table(claims_and_studies, tolerance_of=None):
                 continue
             fn = _perturbation_row if side == "perturbation" else _integration_row
             value, note = fn(study, claim, key)
+            if value is None:
+                continue
             diff = value - claim.paper_value
             rows.append({
                 "claim_id": claim.id, "hypothesis": key, "description": desc, "paper_value": claim.paper_value,
@@ -236,3 +285,13 @@ def hypotheses_table(claims_and_studies, tolerance_of=None):
                 "reproduces": "yes" if abs(diff) <= tol + 1e-9 else "no", "note": note,
             })
     return rows
+
+
+def hypotheses_for_figure(claims, study, figure):
+    """The hypotheses table of one figure's claims (:data:`HYPOTHESIS_CLAIMS`), each against the
+    claim's allowed error by the value rule (:func:`shimmylib.claims.value_tolerance`)."""
+    from ..claims import value_tolerance
+
+    picked = [claims.by_id(i) for i in HYPOTHESIS_CLAIMS.get(figure, ())]
+    tol = {c.id: value_tolerance(c, study, claims.rules)[0] for c in picked}
+    return hypotheses_table([(c, study) for c in picked], tolerance_of=lambda c: tol[c.id])
