@@ -15,13 +15,35 @@ a failure, never a verdict. Whether a gear is the paper's is decided by
 """
 
 from .replication.checks import CHECKS
-from .replication.data import (CLAIMS_FILE, KINDS, NOT_COMPARED, SCORECARD_COLUMNS, VERDICTS, Claim, Claims,
-                               ClaimsFileError, NotAClaim, Setting, load_claims)
+from .replication.data import (
+                               CLAIMS_FILE,
+                               KINDS,
+                               NOT_COMPARED,
+                               SCORECARD_COLUMNS,
+                               VERDICTS,
+                               Claim,
+                               Claims,
+                               ClaimsFileError,
+                               NotAClaim,
+                               Setting,
+                               load_claims,
+)
 from .replication.procedures import PROCEDURES
 from .replication.rules import Verdict, relative_difference
-from .replication.scorecard import (assert_expected_verdicts, evaluate, expected_verdict_mismatches, paper_setting,
-                                    read_scorecard, scorecard, studies_for_figure, summary, table_html, value_tolerance,
-                                    verdict, write_scorecard)
+from .replication.scorecard import (
+                               assert_expected_verdicts,
+                               evaluate,
+                               expected_verdict_mismatches,
+                               paper_setting,
+                               read_scorecard,
+                               scorecard,
+                               studies_for_figure,
+                               summary,
+                               table_html,
+                               value_tolerance,
+                               verdict,
+                               write_scorecard,
+)
 from .replication.study import Study, distinct_cycles, paper_procedure_frequency, prefetch, select_cycle
 
 __all__ = [
