@@ -17,7 +17,8 @@ Two methods are offered by :func:`simulate`:
     monodromy matrix of a periodic orbit comes out exactly.
 
 ``"paper"``
-    The paper's procedure (Sec. V): classical fourth-order Runge-Kutta with the fixed
+    Our interpretation of the paper's procedure (Sec. V names "a variable-step Runge-Kutta
+    algorithm and a time step" of 1.0e-5 s): classical fourth-order Runge-Kutta with the fixed
     step ``dt = 1.0e-5 s``, the nonsmooth terms (``sgn`` of Eq. 99 and the clipped
     freeplay moment of Eq. 102) being evaluated at every stage, as a naive integrator
     does. It exists to reproduce the paper's numbers, not to be accurate.
