@@ -518,3 +518,12 @@ def test_the_paper_gear_in_si_units_is_the_paper_gear(si_gear_file):
     assert table_b2.is_paper_gear(load_gear(si_gear_file))
     s = claims.load_claims().settings["fig3"]
     assert claims.paper_setting(str(si_gear_file), s.coulomb_friction, s.freeplay) == "fig3"
+
+
+def test_other_parameters_compute_ours_and_skip_the_comparison(C):
+    """compare=False: a missing cycle is an answer (no raise), the verdict is not_compared."""
+    c = next(c for c in C if c.kind == "difference" and c.cycle == "stable")
+    study = _standin_study(lambda r: [_cycle(r, 1e-3, True, "perturbation")], lambda r: [])
+    row = claims.evaluate(c, {c.setting: study}, compare=False)
+    assert row["verdict"] == claims.NOT_COMPARED and row["exact_value"] == ""
+    assert row["perturbation_value"] == pytest.approx(1e-3)
