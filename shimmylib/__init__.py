@@ -3,15 +3,22 @@
 Modules follow the paper: :mod:`units`, :mod:`parameters` (Appendix B), :mod:`model`
 (Appendix A), :mod:`linear` (Sec. III.A), :mod:`multiple_scales` (Secs. II-IV),
 :mod:`closed_forms` (Sec. V), :mod:`integration`, :mod:`orbits`, :mod:`claims`,
-:mod:`figures`, :mod:`report`, :mod:`cli`.
+:mod:`figures`, :mod:`report`, :mod:`cli`; :mod:`api` is the one dispatch
+(:func:`critical_speeds`, :func:`limit_cycles`, :func:`branch`) they share.
 """
 
+from . import api
+from .api import branch, critical_speeds, limit_cycles
 from .errors import ShimmyInputError
 from .model import ShimmyModel
 from .parameters import GearParameters, Nonlinearities, appendix_b, load_gear, nonlinearities_from
 from .units import Q_, ureg
 
 __all__ = [
+    "api",
+    "critical_speeds",
+    "limit_cycles",
+    "branch",
     "ShimmyInputError",
     "ShimmyModel",
     "GearParameters",

@@ -11,6 +11,7 @@ import json
 import os
 import sys
 
+from . import api
 from .errors import ShimmyInputError
 from .units import Q_
 
@@ -63,14 +64,16 @@ def build_parser():
     where.add_argument("--speed-ratio", type=float, metavar="R", help="ground speed as V/V0")
     where.add_argument("--speed", metavar="Q", help="ground speed as a quantity, e.g. '200 in/s' or '5 m/s'")
     _nonlinear(p)
-    p.add_argument("--method", choices=("perturbation", "shooting", "integration"), default="perturbation")
+    p.add_argument("--method", choices=tuple(api.CYCLE_METHODS), default=api.DEFAULT_METHOD,
+                   help="how the cycles are found (default: %(default)s, the paper's multiple scales)")
 
     p = sub.add_parser("branch", help="a branch of limit cycles against ground speed, with turning points")
     _common(p)
     _nonlinear(p)
     p.add_argument("--from", dest="ratio_from", type=float, required=True, metavar="R1", help="lowest V/V0")
     p.add_argument("--to", dest="ratio_to", type=float, required=True, metavar="R2", help="highest V/V0")
-    p.add_argument("--method", choices=("perturbation", "shooting"), default="perturbation")
+    p.add_argument("--method", choices=tuple(api.BRANCH_METHODS), default=api.DEFAULT_METHOD,
+                   help="how the branch is found (default: %(default)s, the paper's multiple scales)")
 
     p = sub.add_parser("report", help="run every notebook into reports/ (what `make report` does)")
     p.add_argument("--output", default="reports", metavar="DIR", help="report directory (default reports/)")
@@ -97,7 +100,7 @@ def _positive_ratio(name, value):
 
 
 def _critical(args, out):
-    from .linear import critical_speeds
+    from .api import critical_speeds
 
     speeds = critical_speeds(_model(args))
     if args.json:
@@ -126,20 +129,7 @@ def _limit_cycles(args, out):
     else:
         ratio = _positive_ratio("speed-ratio", args.speed_ratio)
         speed = ratio * V0
-    if args.method == "perturbation":
-        from .multiple_scales import limit_cycles
-
-        cycles = limit_cycles(model, speed)
-    elif args.method == "shooting":
-        from .orbits import limit_cycles
-
-        cycles = limit_cycles(model, speed)
-    else:
-        from .integration import stable_limit_cycle
-
-        found = stable_limit_cycle(model, speed)
-        cycles = [] if found is None else [found]
-    cycles = sorted(cycles, key=lambda c: c.amplitude)
+    cycles = api.limit_cycles(model, speed, method=args.method)
     if args.json:
         json.dump({"speed_ratio": ratio, "limit_cycles": [c.as_dict() for c in cycles]}, out, indent=2)
         out.write("\n")
@@ -160,14 +150,7 @@ def _branch(args, out):
     if not r1 < r2:
         raise ShimmyInputError(f"to: got {r2!r}; expected a speed ratio above --from {r1!r}")
     V0 = linear_shimmy_speed(model).speed
-    if args.method == "perturbation":
-        from .multiple_scales import perturbation_branch
-
-        branch = perturbation_branch(model, r1 * V0, r2 * V0)
-    else:
-        from .orbits import continue_branch
-
-        branch = continue_branch(model, r1 * V0, r2 * V0)
+    branch = api.branch(model, r1 * V0, r2 * V0, method=args.method)
     data = branch.as_dict()
     if args.json:
         json.dump(data, out, indent=2)
