@@ -16,21 +16,62 @@ Speeds are SI floats (m/s) or pint strings / Quantities (``"20 m/s"``), converte
 edge.
 """
 
+import math
+from pathlib import Path
+
 from .errors import ShimmyInputError
-from .units import to_si
+from .units import Q_, to_si
 
 __all__ = [
     "critical_speeds",
+    "reference_speed",
     "limit_cycles",
     "branch",
+    "full_branch",
     "register_method",
+    "read_gear_file",
+    "system_from_file",
+    "perturbation_validity",
+    "in_model_range",
+    "integration_note",
     "CYCLE_METHODS",
     "BRANCH_METHODS",
     "DEFAULT_METHOD",
+    "VALIDITY_BOUNDS",
+    "VALIDITY_REASON",
+    "MODEL_ANGLE_LIMIT",
+    "MODEL_RANGE_REASON",
+    "GEAR_FILE_TABLES",
 ]
 
 #: The method used when none is named: the paper's (multiple time scales).
 DEFAULT_METHOD = "perturbation"
+
+#: Bounds past which a perturbation result should be checked by shooting:
+#: |V - V0|/V0 and |omega - omega0|/omega0.
+VALIDITY_BOUNDS = {"speed_offset": 0.2, "frequency_shift": 0.05}
+
+VALIDITY_REASON = (
+    "the multiple-scales expansion is first order in V - V0 and in the nonlinear forces about the linear "
+    "mode at V0 (Eqs. 17-18, 41), so it holds near V0 and near omega0; measured against shooting on "
+    "Appendix B and on the issue-12 nose gear, the amplitudes agreed within 11 % inside both bounds and "
+    "differed by up to 53 % outside them (stick-slip cycles far from omega0)"
+)
+
+#: Peak torsional angle (rad) past which a result is outside the model's range: 10 degrees.
+MODEL_ANGLE_LIMIT = math.radians(10.0)
+
+MODEL_RANGE_REASON = (
+    "the Appendix A model is linearised 'For small angles' (before Eq. A5); past 10 degrees "
+    "tan(theta)/theta - 1 exceeds 1 %"
+)
+
+#: The tables a gear file may hold, and what is done with each (none is ignored).
+GEAR_FILE_TABLES = {
+    "gear": "the linear gear (required)",
+    "nonlinear": "coulomb_friction and freeplay: the defaults of --coulomb and --freeplay",
+    "paper_si": "the SI values the paper prints: checked against [gear] and [nonlinear]",
+}
 
 
 def _speed(value, name):
@@ -43,10 +84,201 @@ def _speed(value, name):
     return to_si(value, "speed", name, strictly_positive=True)
 
 
+# ---- gear files -------------------------------------------------------------------------
+def read_gear_file(path=None):
+    """Read a TOML gear file; every value in it is used or refused, none ignored.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path, optional
+        Default: Appendix B (``data/appendix_b.toml``).
+
+    Returns
+    -------
+    gear : GearParameters
+        The ``[gear]`` table.
+    nonlinear : dict
+        ``coulomb_friction`` and ``freeplay`` of the ``[nonlinear]`` table as SI floats
+        (N*m, rad); only those the file gives.
+
+    Raises
+    ------
+    ShimmyInputError
+        For a table or key the file may not hold, or a bad value; the message names the
+        file (and the table and key).
+    """
+    import tomllib
+
+    from .parameters import APPENDIX_B_FILE, _SI_UNITS, load_gear
+
+    path = Path(path) if path is not None else APPENDIX_B_FILE
+    where = f"params '{path}'"
+    gear = load_gear(path)  # its own errors name the file (by name)
+    with path.open("rb") as fh:
+        doc = tomllib.load(fh)
+    unknown = sorted(set(doc) - set(GEAR_FILE_TABLES))
+    if unknown:
+        raise ShimmyInputError(
+            f"{where}: unknown table or key '{unknown[0]}'; a gear file holds only "
+            + ", ".join(f"[{t}]" for t in GEAR_FILE_TABLES)
+        )
+    table = doc.get("nonlinear", {})
+    if not isinstance(table, dict):
+        raise ShimmyInputError(f"{where}: 'nonlinear' must be a table ([nonlinear])")
+    kinds = {"coulomb_friction": "torque", "freeplay": "angle"}
+    extra = sorted(set(table) - set(kinds))
+    if extra:
+        raise ShimmyInputError(f"{where}: unknown [nonlinear] parameter '{extra[0]}'; expected coulomb_friction or freeplay")
+    nonlinear = {}
+    for name, value in table.items():
+        try:
+            nonlinear[name] = to_si(value, kinds[name], name, minimum=0.0)
+        except ShimmyInputError as exc:
+            raise ShimmyInputError(f"{where} [nonlinear] {exc}") from None
+    printed = doc.get("paper_si", {})
+    if not isinstance(printed, dict):
+        raise ShimmyInputError(f"{where}: 'paper_si' must be a table ([paper_si])")
+    values = {**{n: getattr(gear, n) for n in gear.__dataclass_fields__}, **nonlinear}
+    for name, text in printed.items():
+        if name not in values:
+            raise ShimmyInputError(f"{where}: [paper_si] {name} has no value in [gear] or [nonlinear] to check")
+        try:
+            paper = Q_(text).to(_SI_UNITS[name]).magnitude
+        except Exception:
+            raise ShimmyInputError(f"{where}: [paper_si] {name}: got {text!r}; expected a quantity in {_SI_UNITS[name]}") from None
+        if not math.isclose(paper, values[name], rel_tol=1e-3, abs_tol=0.0):  # the paper prints 5 digits
+            raise ShimmyInputError(
+                f"{where}: [paper_si] {name} = {text!r} disagrees with the file's value "
+                f"{values[name]:.6g} {_SI_UNITS[name]} by more than 0.1 %"
+            )
+    return gear, nonlinear
+
+
+def system_from_file(path=None, *, coulomb_friction=None, freeplay=None, friction_gated_by_freeplay=True):
+    """The system of a gear file, the file's ``[nonlinear]`` values as defaults, arguments overriding.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path, optional
+        Default: Appendix B.
+    coulomb_friction, freeplay : str or pint.Quantity, optional
+        Override the file; absent from both: zero.
+    friction_gated_by_freeplay : bool
+
+    Returns
+    -------
+    system : ShimmyModel
+    sources : dict
+        For ``coulomb_friction`` and ``freeplay``: where the value came from (``"given"``,
+        ``"[nonlinear] of <file>"`` or ``"default 0"``).
+    """
+    from .model import ShimmyModel
+    from .parameters import Nonlinearities
+
+    gear, from_file = read_gear_file(path)
+    label = Path(path).name if path is not None else "appendix_b.toml"
+    values, sources = {}, {}
+    for name, given, kind in (("coulomb_friction", coulomb_friction, "torque"), ("freeplay", freeplay, "angle")):
+        if given is not None:
+            values[name], sources[name] = to_si(given, kind, name, minimum=0.0), "given"
+        elif name in from_file:
+            values[name], sources[name] = from_file[name], f"[nonlinear] of {label}"
+        else:
+            values[name], sources[name] = 0.0, "default 0"
+    nonlinear = Nonlinearities(friction_gated_by_freeplay=friction_gated_by_freeplay, **values)
+    return ShimmyModel(gear, nonlinear), sources
+
+
+def reference_speed(system, speed_range=None):
+    """The paper's V0 (lowest destabilizing critical speed) as a CriticalSpeed, or None if the gear has none."""
+    from . import linear
+
+    for c in critical_speeds(system, speed_range):
+        if c.crossing == "destabilizing":
+            return c
+    return None
+
+
+# ---- what a result means: validity of the expansion, range of the model ------------------
+def perturbation_validity(cycle, critical):
+    """How far a perturbation result is from where the expansion holds (issue 12).
+
+    Parameters
+    ----------
+    cycle : LimitCycle or TurningPoint-like
+        Needs ``speed`` (m/s) and, for the frequency shift, ``omega`` (rad/s).
+    critical : CriticalSpeed
+        V0 and omega0.
+
+    Returns
+    -------
+    dict
+        ``speed_offset`` = |V - V0|/V0, ``frequency_shift`` = |omega - omega0|/omega0 (None
+        without omega), ``within_bounds`` (both at most :data:`VALIDITY_BOUNDS`), ``note``
+        (empty within bounds, else what to do).
+    """
+    speed_offset = abs(cycle.speed - critical.speed) / critical.speed
+    omega = getattr(cycle, "omega", None)
+    shift = None if omega is None else abs(omega - critical.omega) / critical.omega
+    past = []
+    if speed_offset > VALIDITY_BOUNDS["speed_offset"]:
+        past.append(f"|V - V0|/V0 = {speed_offset:.3g} > {VALIDITY_BOUNDS['speed_offset']:g}")
+    if shift is not None and shift > VALIDITY_BOUNDS["frequency_shift"]:
+        past.append(f"|omega - omega0|/omega0 = {shift:.3g} > {VALIDITY_BOUNDS['frequency_shift']:g}")
+    note = ("outside the perturbation expansion's range (" + ", ".join(past) + "): check with --method shooting"
+            if past else "")
+    return {"speed_offset": speed_offset, "frequency_shift": shift, "within_bounds": not past, "note": note}
+
+
+def in_model_range(amplitude):
+    """True if a peak torsional angle (rad) is within :data:`MODEL_ANGLE_LIMIT` (small angles, Appendix A)."""
+    return bool(abs(amplitude) <= MODEL_ANGLE_LIMIT)
+
+
+def integration_note(info):
+    """What an integration tried and what happened, in one sentence (from ``full_output`` info)."""
+    start = f"released at theta = {info['initial_amplitude']:.4g} rad on the linear mode"
+    what = {
+        "cycle": "settled on a stable limit cycle",
+        "rest": f"came to rest (stuck by friction) after {info['time']:.4g} s",
+        "decayed": f"decayed to zero after {info['time']:.4g} s",
+        "grew": f"grew past {info['bound']:.4g} rad after {info['time']:.4g} s",
+        "unsettled": (f"did not settle within T = {info['max_time']:.4g} s (relative tolerance {info['rtol']:g}; "
+                      f"last peak {info['last_peak']:.4g} rad)"),
+    }[info["outcome"]]
+    return (f"integration {start}: {what}; integration finds only stable cycles (an unstable cycle "
+            "separates starts that decay from starts that grow): try --method shooting or another --initial-amplitude")
+
+
+#: What :func:`shimmylib.linear.speed_range_stability` found, in words.
+STABILITY_WORDS = {
+    "stable": "stable at every speed scanned",
+    "unstable": "unstable at every speed scanned",
+    "mixed": "stable at some speeds and unstable at others, without an oscillatory pair crossing",
+}
+
+
 # ---- the methods: name -> function ------------------------------------------------------
+def _require_v0(system, method):
+    """The perturbation method expands about V0: a one-line error naming the method if there is none."""
+    from .linear import DEFAULT_SPEED_RANGE, speed_range_stability
+
+    crit = reference_speed(system)
+    if crit is None:
+        lo, hi = DEFAULT_SPEED_RANGE
+        raise ShimmyInputError(
+            f"method {method}: the perturbation method expands about a destabilizing critical speed V0, and this "
+            f"gear has none between {lo:g} and {hi:g} m/s (its linear gear is "
+            f"{STABILITY_WORDS[speed_range_stability(system, DEFAULT_SPEED_RANGE)]}); "
+            "use --method shooting or --method integration, which need no V0"
+        )
+    return crit
+
+
 def _cycles_perturbation(system, speed, **options):
     from .multiple_scales import limit_cycles as perturbation_cycles
 
+    _require_v0(system, "perturbation")
     return perturbation_cycles(system, speed, **options)
 
 
@@ -59,13 +291,14 @@ def _cycles_shooting(system, speed, **options):
 def _cycles_integration(system, speed, **options):
     from .integration import stable_limit_cycle
 
-    found = stable_limit_cycle(system, speed, **options)
-    return [] if found is None else [found]
+    found, info = stable_limit_cycle(system, speed, full_output=True, **options)
+    return ([] if found is None else [found]), [integration_note(info)]
 
 
 def _branch_perturbation(system, speed_from, speed_to, **options):
     from .multiple_scales import perturbation_branch
 
+    _require_v0(system, "perturbation")
     return perturbation_branch(system, speed_from, speed_to, **options)
 
 
@@ -130,7 +363,7 @@ def critical_speeds(system, speed_range=None, **options):
     return linear.critical_speeds(system, speed_range, **options)
 
 
-def limit_cycles(system, speed, method=DEFAULT_METHOD, **options):
+def limit_cycles(system, speed, method=DEFAULT_METHOD, *, full_output=False, **options):
     """Every limit cycle at one ground speed by ``method``, sorted by amplitude.
 
     Parameters
@@ -140,19 +373,26 @@ def limit_cycles(system, speed, method=DEFAULT_METHOD, **options):
         Ground speed V: a float in m/s, or a quantity (``"20 m/s"``).
     method : str
         A key of :data:`CYCLE_METHODS`: ``"perturbation"`` (multiple scales about V0,
-        Eqs. 39-41), ``"shooting"`` (exact periodic orbits, stable and unstable, with
-        Floquet stability) or ``"integration"`` (the stable cycle reached by long
-        integration from one start; it finds only stable cycles).
+        Eqs. 39-41; needs a destabilizing critical speed), ``"shooting"`` (exact periodic
+        orbits, stable and unstable, with Floquet stability) or ``"integration"`` (the
+        stable cycle reached by long integration from one start; it finds only stable
+        cycles). Shooting and integration need no V0.
+    full_output : bool
+        Also return a list of notes (what an integration tried and what happened).
     **options
-        Passed to the method's function.
+        Passed to the method's function (e.g. ``initial_amplitude`` for integration).
 
     Returns
     -------
     list of LimitCycle
+    notes : list of str
+        Only with ``full_output``.
     """
     f = _method(CYCLE_METHODS, method, "limit cycles")
-    cycles = f(system, _speed(speed, "speed"), **options)
-    return sorted(cycles, key=lambda c: c.amplitude)
+    result = f(system, _speed(speed, "speed"), **options)
+    cycles, notes = result if isinstance(result, tuple) else (result, [])
+    cycles = sorted(cycles, key=lambda c: c.amplitude)
+    return (cycles, list(notes)) if full_output else cycles
 
 
 def branch(system, speed_from, speed_to, method=DEFAULT_METHOD, **options):
@@ -175,3 +415,43 @@ def branch(system, speed_from, speed_to, method=DEFAULT_METHOD, **options):
     """
     f = _method(BRANCH_METHODS, method, "a branch")
     return f(system, _speed(speed_from, "from"), _speed(speed_to, "to"), **options)
+
+
+def full_branch(system, speed_from, speed_toward, method="shooting", *, speed_limits=None, **options):
+    """A branch continued from ``speed_from`` toward ``speed_toward`` and on through its folds until it ends.
+
+    Unlike :func:`branch`, which stops at the speed asked for, the branch runs on until it
+    folds back and ends (grazing, sticking, amplitude to zero or without bound) or leaves
+    ``speed_limits``; ``speed_toward`` only gives the direction. This is what a figure of
+    a gear's branch should draw: a fixed end hides a fold beyond it (issue 12: a fold at
+    V/V0 = 4.2 behind a figure that stopped at 2.0).
+
+    Parameters
+    ----------
+    system : ShimmyModel or a system with the same matrix protocol
+    speed_from, speed_toward : float or str or pint.Quantity
+        Start speed and a speed giving the direction (m/s or quantities).
+    method : str
+        ``"shooting"`` (continuation) or any key of :data:`BRANCH_METHODS`; the
+        perturbation branch V(A) is taken whole within ``speed_limits``.
+    speed_limits : (float, float), optional
+        m/s; default from a tenth of the lower to ten times the higher of the two speeds,
+        within the linear scan range 0.01-500 m/s.
+
+    Returns
+    -------
+    Branch
+    """
+    from .linear import DEFAULT_SPEED_RANGE
+
+    v1, v2 = _speed(speed_from, "from"), _speed(speed_toward, "to")
+    if speed_limits is None:
+        speed_limits = (max(DEFAULT_SPEED_RANGE[0], min(v1, v2) / 10), min(DEFAULT_SPEED_RANGE[1], 10 * max(v1, v2)))
+    lo, hi = (_speed(v, "speed_limits") for v in speed_limits)
+    if not lo <= v1 <= hi or not lo < hi:
+        raise ShimmyInputError(f"speed_limits: got {speed_limits!r}; expected low < high around the start {v1:g} m/s")
+    if method == "shooting":
+        from .orbits import continue_branch
+
+        return continue_branch(system, v1, hi if v2 > v1 else lo, speed_range=(lo, hi), **options)
+    return branch(system, lo, hi, method=method, **options)

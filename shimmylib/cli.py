@@ -8,19 +8,31 @@ standard error naming the parameter; never a traceback.
 
 import argparse
 import json
+import math
 import os
 import sys
 
 from . import api
 from .errors import ShimmyInputError
-from .units import Q_
+from .units import Q_, to_si
 
 __all__ = ["main", "build_parser"]
 
-_EPILOG = """examples:
+_EPILOG = """defaults (and where they come from):
+  --params      data/appendix_b.toml, the gear of Appendix B (Table B2) of the paper
+  --coulomb     the gear file's [nonlinear] coulomb_friction, else 0 (Appendix B's file: 100 lbf*in)
+  --freeplay    the gear file's [nonlinear] freeplay, else 0 (Appendix B's file gives none)
+  --method      perturbation (the paper's multiple scales; needs a destabilizing critical speed V0)
+  a gear file holds [gear] (required), [nonlinear] (the defaults above) and [paper_si] (printed SI
+  values, checked against the others); anything else in it is refused, nothing is ignored.
+  Speeds are absolute ('20 m/s') or ratios V/V0 where the gear has a V0.
+
+examples:
   shimmy critical --json
   shimmy limit-cycles --speed-ratio 1.32 --coulomb "100 lbf*in" --freeplay "1e-4 rad" --method perturbation
+  shimmy limit-cycles --params gear.toml --speed "20 m/s" --coulomb "5 N*m" --freeplay "2e-4 rad" --method shooting
   shimmy branch --coulomb "100 lbf*in" --freeplay "1e-4 rad" --from 0.5 --to 2.0 --method shooting --json
+  shimmy branch --params gear.toml --coulomb "5 N*m" --freeplay "2e-4 rad" --from "5 m/s" --to "40 m/s" --method shooting
   shimmy report
 """
 
@@ -31,13 +43,18 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _common(p):
-    p.add_argument("--params", metavar="FILE", default=None, help="TOML gear file (default: Appendix B of the paper)")
+    p.add_argument("--params", metavar="FILE", default=None,
+                   help="TOML gear file (default: data/appendix_b.toml, Appendix B of the paper)")
     p.add_argument("--json", action="store_true", help="print JSON (the stable contract) instead of a table")
 
 
-def _nonlinear(p, required=False):
-    p.add_argument("--coulomb", default="0 lbf*in", required=required, metavar="Q", help="Coulomb friction moment C_cf, e.g. '100 lbf*in' (default 0)")
-    p.add_argument("--freeplay", default="0 rad", required=required, metavar="Q", help="torsional freeplay theta_fp, e.g. '1e-4 rad' (default 0)")
+def _nonlinear(p):
+    p.add_argument("--coulomb", default=None, metavar="Q",
+                   help="Coulomb friction moment C_cf, e.g. '100 lbf*in' (default: [nonlinear] coulomb_friction "
+                        "of the gear file, else 0; Appendix B's file gives 100 lbf*in)")
+    p.add_argument("--freeplay", default=None, metavar="Q",
+                   help="torsional freeplay theta_fp, e.g. '1e-4 rad' (default: [nonlinear] freeplay of the gear "
+                        "file, else 0; Appendix B's file gives none)")
     p.add_argument(
         "--ungated-friction",
         action="store_true",
@@ -58,39 +75,87 @@ def build_parser():
     p = sub.add_parser("critical", help="every critical speed of the linear gear, with frequency and crossing")
     _common(p)
 
-    p = sub.add_parser("limit-cycles", help="all limit cycles at one ground speed")
+    p = sub.add_parser("limit-cycles", help="all limit cycles at one ground speed", epilog=_EPILOG,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     _common(p)
     where = p.add_mutually_exclusive_group(required=True)
-    where.add_argument("--speed-ratio", type=float, metavar="R", help="ground speed as V/V0")
-    where.add_argument("--speed", metavar="Q", help="ground speed as a quantity, e.g. '200 in/s' or '5 m/s'")
+    where.add_argument("--speed-ratio", type=float, metavar="R", help="ground speed as V/V0 (needs a gear with a V0)")
+    where.add_argument("--speed", metavar="Q", help="ground speed as a quantity, e.g. '200 in/s' or '20 m/s'")
     _nonlinear(p)
     p.add_argument("--method", choices=tuple(api.CYCLE_METHODS), default=api.DEFAULT_METHOD,
-                   help="how the cycles are found (default: %(default)s, the paper's multiple scales)")
+                   help="how the cycles are found (default: %(default)s, the paper's multiple scales; shooting "
+                        "finds stable and unstable cycles, integration only a stable one)")
+    p.add_argument("--initial-amplitude", default=None, metavar="Q",
+                   help="--method integration only: the start, peak theta on the linear mode, e.g. '1e-3 rad' "
+                        "(default: 10 x max(theta_fp, C_cf/k_theta), or 1e-3 rad for a linear gear)")
 
-    p = sub.add_parser("branch", help="a branch of limit cycles against ground speed, with turning points")
+    p = sub.add_parser("branch", help="a branch of limit cycles against ground speed, with turning points",
+                       epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     _common(p)
     _nonlinear(p)
-    p.add_argument("--from", dest="ratio_from", type=float, required=True, metavar="R1", help="lowest V/V0")
-    p.add_argument("--to", dest="ratio_to", type=float, required=True, metavar="R2", help="highest V/V0")
+    p.add_argument("--from", dest="speed_from", required=True, metavar="S1",
+                   help="start speed: a ratio V/V0 (e.g. 0.5) or a speed with units (e.g. '5 m/s')")
+    p.add_argument("--to", dest="speed_to", required=True, metavar="S2",
+                   help="end speed, above --from: a ratio V/V0 or a speed with units")
     p.add_argument("--method", choices=tuple(api.BRANCH_METHODS), default=api.DEFAULT_METHOD,
-                   help="how the branch is found (default: %(default)s, the paper's multiple scales)")
+                   help="how the branch is found (default: %(default)s, the paper's multiple scales; shooting "
+                        "continues exact orbits)")
 
     p = sub.add_parser("report", help="run every notebook into reports/ (what `make report` does)")
     p.add_argument("--output", default="reports", metavar="DIR", help="report directory (default reports/)")
     return parser
 
 
-def _model(args):
-    from .model import ShimmyModel
-    from .parameters import APPENDIX_B_FILE, load_gear, nonlinearities_from
+class _Context:
+    """The system of the command line, where its nonlinear values came from, and its V0 (or None)."""
 
-    gear = load_gear(args.params or APPENDIX_B_FILE)
-    nonlinear = nonlinearities_from(
-        getattr(args, "coulomb", "0 N*m"),
-        getattr(args, "freeplay", "0 rad"),
-        friction_gated_by_freeplay=not getattr(args, "ungated_friction", False),
-    )
-    return ShimmyModel(gear, nonlinear)
+    def __init__(self, args):
+        self.file = args.params
+        self.model, self.sources = api.system_from_file(
+            args.params,
+            coulomb_friction=getattr(args, "coulomb", None),
+            freeplay=getattr(args, "freeplay", None),
+            friction_gated_by_freeplay=not getattr(args, "ungated_friction", False),
+        )
+        self.critical = api.reference_speed(self.model)
+
+    @property
+    def v0(self):
+        return None if self.critical is None else self.critical.speed
+
+    def no_v0(self):
+        from .linear import DEFAULT_SPEED_RANGE, speed_range_stability
+
+        lo, hi = DEFAULT_SPEED_RANGE
+        state = api.STABILITY_WORDS[speed_range_stability(self.model, DEFAULT_SPEED_RANGE)]
+        return f"this gear has no destabilizing critical speed V0 between {lo:g} and {hi:g} m/s (the linear gear is {state})"
+
+    def ratio(self, speed):
+        return None if self.v0 is None else speed / self.v0
+
+    def speed(self, text, name):
+        """A speed argument: a plain number is a ratio V/V0, anything else a quantity; returns (m/s, label)."""
+        try:
+            r = float(text)
+        except ValueError:
+            v = to_si(text, "speed", name, strictly_positive=True)
+            return v, f"{text!r}"
+        if not (r == r and 0 < r < float("inf")):
+            raise ShimmyInputError(f"{name}: got {r!r}; expected a speed ratio V/V0 greater than zero, or a speed with units")
+        if self.v0 is None:
+            raise ShimmyInputError(f"{name}: got the ratio {r!r}, but {self.no_v0()}; give a speed with units, e.g. '20 m/s'")
+        return r * self.v0, f"{r!r}"
+
+    def header(self):
+        nl = self.model.nonlinear
+        name = self.file or "data/appendix_b.toml (Appendix B)"
+        return (f"gear: {name}; C_cf = {nl.coulomb_friction:.6g} N*m ({self.sources['coulomb_friction']}), "
+                f"theta_fp = {nl.freeplay:.6g} rad ({self.sources['freeplay']})\n")
+
+    def as_dict(self):
+        nl = self.model.nonlinear
+        return {"gear_file": self.file or "appendix_b.toml", "coulomb_friction_n_m": nl.coulomb_friction,
+                "freeplay_rad": nl.freeplay, "sources": dict(self.sources), "V0_m_s": self.v0}
 
 
 def _positive_ratio(name, value):
@@ -99,16 +164,60 @@ def _positive_ratio(name, value):
     return value
 
 
-def _critical(args, out):
-    from .api import critical_speeds
+def _speed_words(ctx, speed):
+    r = ctx.ratio(speed)
+    where = f"V = {speed:.6g} m/s = {Q_(speed, 'm/s').to('in/s').m:.6g} in/s"
+    return where + (f" (V/V0 = {r:.6g}, V0 = {ctx.v0:.6g} m/s)" if r is not None else " (no V0: absolute speed)")
 
-    speeds = critical_speeds(_model(args))
+
+def _annotate(ctx, cycle, method):
+    """The per-result notes of issue 12: model range for every method, validity for perturbation."""
+    d = {"speed_m_s": cycle.speed, "speed_ratio": ctx.ratio(cycle.speed), **cycle.as_dict(),
+         "in_model_range": api.in_model_range(cycle.amplitude)}
+    if method == "perturbation" and ctx.critical is not None:
+        d["validity"] = api.perturbation_validity(cycle, ctx.critical)
+    return d
+
+
+def _flags(d):
+    words = []
+    if not d["in_model_range"]:
+        words.append(f"outside the model's range (> {math.degrees(api.MODEL_ANGLE_LIMIT):g} deg)")
+    v = d.get("validity")
+    if v is not None:
+        words.append(f"|V-V0|/V0 {v['speed_offset']:.3g}, |w-w0|/w0 {v['frequency_shift']:.3g}"
+                     + ("" if v["within_bounds"] else ": check with --method shooting"))
+    return ("  [" + "; ".join(words) + "]") if words else ""
+
+
+def _legend(items, method, out):
+    if method == "perturbation" and any(not d["validity"]["within_bounds"] for d in items if "validity" in d):
+        b = api.VALIDITY_BOUNDS
+        out.write(f"validity: past |V-V0|/V0 = {b['speed_offset']:g} or |w-w0|/w0 = {b['frequency_shift']:g} a "
+                  f"perturbation result should be checked with --method shooting ({api.VALIDITY_REASON})\n")
+    if any(not d["in_model_range"] for d in items):
+        out.write(f"model range: results above {api.MODEL_ANGLE_LIMIT:.4g} rad are outside the model's range "
+                  f"({api.MODEL_RANGE_REASON})\n")
+
+
+def _critical(args, out):
+    from .linear import DEFAULT_SPEED_RANGE, speed_range_stability
+
+    ctx = _Context(args)
+    speeds = api.critical_speeds(ctx.model)
+    state = None if speeds else speed_range_stability(ctx.model, DEFAULT_SPEED_RANGE)
     if args.json:
-        json.dump({"critical_speeds": [c.as_dict() for c in speeds]}, out, indent=2)
+        data = {"critical_speeds": [c.as_dict() for c in speeds]}
+        if state is not None:  # with no crossing, say what the eigenvalues show
+            data["linear_gear"] = api.STABILITY_WORDS[state]
+        json.dump(data, out, indent=2)
         out.write("\n")
         return
     if not speeds:
-        out.write("no critical speed: the linear gear is stable at every speed scanned\n")
+        lo, hi = DEFAULT_SPEED_RANGE
+        out.write(f"no critical speed between {lo:g} and {hi:g} m/s: the linear gear is {api.STABILITY_WORDS[state]} "
+                  "(from its eigenvalues)\n")
+        return
     out.write(f"{'V (m/s)':>12} {'V (in/s)':>12} {'V (ft/s)':>12} {'omega (rad/s)':>14} {'f (Hz)':>9}  crossing\n")
     for c in speeds:
         out.write(
@@ -118,50 +227,80 @@ def _critical(args, out):
 
 
 def _limit_cycles(args, out):
-    from .linear import linear_shimmy_speed
-    from .units import to_si
-
-    model = _model(args)
-    V0 = linear_shimmy_speed(model).speed
+    ctx = _Context(args)
     if args.speed is not None:
         speed = to_si(args.speed, "speed", "speed", strictly_positive=True)
-        ratio = speed / V0
+        ratio = ctx.ratio(speed)
     else:
+        if ctx.v0 is None:
+            raise ShimmyInputError(f"speed-ratio: {ctx.no_v0()}; give --speed with units, e.g. '20 m/s'")
         ratio = _positive_ratio("speed-ratio", args.speed_ratio)
-        speed = ratio * V0
-    cycles = api.limit_cycles(model, speed, method=args.method)
+        speed = ratio * ctx.v0
+    options = {}
+    if args.initial_amplitude is not None:
+        if args.method != "integration":
+            raise ShimmyInputError(f"initial-amplitude: only --method integration starts from an amplitude (method {args.method})")
+        options["initial_amplitude"] = to_si(args.initial_amplitude, "angle", "initial-amplitude", strictly_positive=True)
+    cycles, notes = api.limit_cycles(ctx.model, speed, method=args.method, full_output=True, **options)
+    items = [_annotate(ctx, c, args.method) for c in cycles]
+    if not cycles and args.method != "integration":
+        notes.append(f"no limit cycle found by {args.method} at this speed")
     if args.json:
-        json.dump({"speed_ratio": ratio, "limit_cycles": [c.as_dict() for c in cycles]}, out, indent=2)
+        json.dump({"speed_ratio": ratio, "speed_m_s": speed, **ctx.as_dict(), "method": args.method,
+                   "limit_cycles": items, "notes": notes}, out, indent=2)
         out.write("\n")
         return
-    out.write(f"V/V0 = {ratio:.6g} (V = {speed:.6g} m/s = {Q_(speed, 'm/s').to('in/s').m:.6g} in/s), method: {args.method}\n")
+    out.write(ctx.header())
+    out.write(f"{_speed_words(ctx, speed)}, method: {args.method}\n")
     if not cycles:
         out.write("no limit cycle\n")
-    for c in cycles:
-        out.write(f"  theta peak {c.amplitude:.6g} rad   f {c.frequency_hz:.6g} Hz   {'stable' if c.stable else 'unstable'}\n")
+    for c, d in zip(cycles, items):
+        out.write(f"  theta peak {c.amplitude:.6g} rad   f {c.frequency_hz:.6g} Hz   "
+                  f"{'stable' if c.stable else 'unstable'}{_flags(d)}\n")
+    for n in notes:
+        out.write(n + "\n")
+    _legend(items, args.method, out)
 
 
 def _branch(args, out):
-    from .linear import linear_shimmy_speed
+    from types import SimpleNamespace
 
-    model = _model(args)
-    r1 = _positive_ratio("from", args.ratio_from)
-    r2 = _positive_ratio("to", args.ratio_to)
-    if not r1 < r2:
-        raise ShimmyInputError(f"to: got {r2!r}; expected a speed ratio above --from {r1!r}")
-    V0 = linear_shimmy_speed(model).speed
-    branch = api.branch(model, r1 * V0, r2 * V0, method=args.method)
-    data = branch.as_dict()
+    ctx = _Context(args)
+    v1, l1 = ctx.speed(args.speed_from, "from")
+    v2, l2 = ctx.speed(args.speed_to, "to")
+    if not v1 < v2:
+        raise ShimmyInputError(f"to: got {l2} (V = {v2:.6g} m/s); expected a speed above --from {l1} (V = {v1:.6g} m/s)")
+    branch = api.branch(ctx.model, v1, v2, method=args.method)
+    points = [_annotate(ctx, p, args.method) for p in branch.points]
+    turning = []
+    for t in branch.turning_points:
+        d = {"speed_m_s": t.speed, "speed_ratio": ctx.ratio(t.speed), "amplitude_rad": t.amplitude,
+             "in_model_range": api.in_model_range(t.amplitude)}
+        if args.method == "perturbation" and ctx.critical is not None:
+            from .multiple_scales import multiple_scales
+
+            omega = multiple_scales(ctx.model).frequency(t.amplitude / 2, t.speed)  # Eq. (41) at the fold
+            d["validity"] = api.perturbation_validity(SimpleNamespace(speed=t.speed, omega=omega), ctx.critical)
+        turning.append(d)
     if args.json:
-        json.dump(data, out, indent=2)
+        json.dump({"points": points, "turning_points": turning, "end_reason": branch.end_reason,
+                   "method": args.method, **ctx.as_dict()}, out, indent=2)
         out.write("\n")
         return
-    out.write(f"{len(data['points'])} points, method: {args.method}; {data.get('end_reason', '')}\n")
-    out.write(f"{'V/V0':>10} {'theta peak (rad)':>17} {'f (Hz)':>9}  stability\n")
-    for p in data["points"]:
-        out.write(f"{p['speed_ratio']:10.5f} {p['amplitude_rad']:17.6g} {p['frequency_hz']:9.5g}  {'stable' if p['stable'] else 'unstable'}\n")
-    for t in data["turning_points"]:
-        out.write(f"turning point: V/V0 = {t['speed_ratio']:.5f}, theta peak = {t['amplitude_rad']:.6g} rad\n")
+    out.write(ctx.header())
+    out.write(f"{len(points)} points, method: {args.method}; {branch.end_reason}\n")
+    if ctx.v0 is not None:
+        out.write(f"V0 = {ctx.v0:.6g} m/s\n")
+    out.write(f"{'V (m/s)':>10} {'V/V0':>9} {'theta peak (rad)':>17} {'f (Hz)':>9}  stability\n")
+    for p in points:
+        r = "" if p["speed_ratio"] is None else f"{p['speed_ratio']:.5f}"
+        out.write(f"{p['speed_m_s']:10.5g} {r:>9} {p['amplitude_rad']:17.6g} {p['frequency_hz']:9.5g}  "
+                  f"{'stable' if p['stable'] else 'unstable'}{_flags(p)}\n")
+    for t in turning:
+        r = "" if t["speed_ratio"] is None else f"V/V0 = {t['speed_ratio']:.5f}, "
+        out.write(f"turning point: {r}V = {t['speed_m_s']:.6g} m/s, theta peak = {t['amplitude_rad']:.6g} rad"
+                  f"{_flags(t)}\n")
+    _legend(points + turning, args.method, out)
 
 
 def _report(args, out):

@@ -781,7 +781,7 @@ def amplitude_scale(model):
 
 
 def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", rtol=None, n_cycles=5,
-                       max_periods=4000, dt=PAPER_TIME_STEP, growth_factor=1e3):
+                       max_periods=4000, dt=PAPER_TIME_STEP, growth_factor=1e3, full_output=False):
     """The stable limit cycle reached by long integration from a given initial amplitude.
 
     The gear is released at theta = ``initial_amplitude`` on the linear oscillatory
@@ -818,13 +818,21 @@ def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", 
     growth_factor : float
         Motion "grows without bound" when a peak exceeds this times the larger of the
         initial amplitude and the amplitude scale.
+    full_output : bool
+        Also return a dict saying what was tried and what happened (issue 12):
+        ``outcome`` (``"cycle"``, ``"rest"`` (came to rest, stuck), ``"decayed"`` (to zero),
+        ``"grew"`` (past ``bound``) or ``"unsettled"`` (no convergence within ``max_periods``;
+        then no ConvergenceError is raised)), ``initial_amplitude`` (rad), ``time`` (s
+        integrated), ``bound`` (rad), ``last_peak`` (rad), ``max_time`` (s), ``rtol``.
 
     Returns
     -------
     LimitCycle or None
         ``method="integration"``, amplitude = the largest |theta| over the last cycle,
         omega = 2 pi / T; None if the motion decays to rest (or to zero) or grows without
-        bound.
+        bound. Integration finds only stable cycles.
+    info : dict
+        Only with ``full_output``.
 
     Raises
     ------
@@ -849,6 +857,13 @@ def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", 
     zeros = []  # times of the upward crossings of theta = 0
     t_off = 0.0
     flow = _Flow(model, speed) if method == "exact" else None
+
+    def done(cycle, outcome, t_end=None):  # issue 12: say what was tried and what happened
+        if not full_output:
+            return cycle
+        last = max((abs(p) for _, p in extrema[-4:]), default=0.0)
+        return cycle, {"outcome": outcome, "initial_amplitude": a0, "time": t_off if t_end is None else t_end, "bound": big,
+                       "last_peak": float(last), "max_time": max_periods * period0, "rtol": rtol}
     while t_off < max_periods * period0:
         if method == "exact":
             res = flow.propagate(q, chunk, observe_zero=True, stop_on=("rest",), record=False)
@@ -859,7 +874,7 @@ def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", 
                     zeros.append(t_off + e.time)
             q = res["q"]
             if res["at_rest"]:
-                return None
+                return done(None, "rest", t_off + res["t"])
         else:
             times, states, _ = _rk4_paper(model, speed, q, chunk, dt, 1)
             th = states[:, ANGLE]
@@ -878,9 +893,9 @@ def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", 
         t_off += chunk
         recent = [abs(p) for _, p in extrema[-4:]]
         if recent and max(recent) > big:
-            return None
+            return done(None, "grew")
         if recent and max(recent) < 1e-9 * a0 and scale == 0:
-            return None
+            return done(None, "decayed")
         if len(zeros) > n_cycles + 3:
             # one cycle = from one upward crossing of theta = 0 to the next
             z = np.array(zeros[-(n_cycles + 3):])
@@ -889,9 +904,11 @@ def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", 
             ev = np.array([p for _, p in extrema])
             amp = np.array([np.max(np.abs(ev[(et >= a) & (et < b)]), initial=0.0) for a, b in zip(z[:-1], z[1:])])
             if np.all(amp > 0) and _converged(amp, rtol) and _converged(per, rtol):
-                return LimitCycle(speed=speed, amplitude=float(amp[-1]), omega=float(2 * np.pi / per[-1]),
-                                  stable=True, method="integration", multipliers=(),
-                                  state=tuple(float(x) for x in q))
+                return done(LimitCycle(speed=speed, amplitude=float(amp[-1]), omega=float(2 * np.pi / per[-1]),
+                                       stable=True, method="integration", multipliers=(),
+                                       state=tuple(float(x) for x in q)), "cycle")
+    if full_output:
+        return done(None, "unsettled")
     raise ConvergenceError(
         f"stable_limit_cycle: no convergence to rtol={rtol:g} within {max_periods} periods at V = {speed:g} m/s"
     )

@@ -23,6 +23,7 @@ __all__ = [
     "characteristic_matrix",
     "eigenvectors",
     "DEFAULT_SPEED_RANGE",
+    "speed_range_stability",
 ]
 
 #: Ground speeds (m/s) scanned for critical speeds unless told otherwise.
@@ -136,20 +137,46 @@ def critical_speeds(model, speed_range=DEFAULT_SPEED_RANGE, samples=600):
     return found
 
 
+def speed_range_stability(model, speed_range=DEFAULT_SPEED_RANGE, samples=600):
+    """What the eigenvalues say about the linear gear over a speed range (issue 12).
+
+    Every eigenvalue of ``-M^-1 K(V)`` is computed at each speed of the logarithmic grid
+    of :func:`critical_speeds`.
+
+    Returns
+    -------
+    str
+        ``"stable"`` if every eigenvalue has a negative real part at every speed of the
+        grid, ``"unstable"`` if at every speed some eigenvalue has a positive real part,
+        else ``"mixed"``.
+    """
+    lo, hi = speed_range
+    if not (0 < lo < hi):
+        raise ShimmyInputError(f"speed_range: got {speed_range!r}; expected 0 < low < high (m/s)")
+    unstable = [bool(np.max(eigenvalues(model, v).real) > 0) for v in np.geomspace(lo, hi, samples)]
+    if not any(unstable):
+        return "stable"
+    return "unstable" if all(unstable) else "mixed"
+
+
 def linear_shimmy_speed(model, speed_range=DEFAULT_SPEED_RANGE):
     """The paper's V0: the lowest destabilizing critical speed (Sec. II).
 
     Raises
     ------
     ShimmyInputError
-        If the gear has no destabilizing critical speed in ``speed_range``.
+        If the gear has no destabilizing critical speed in ``speed_range``; the message
+        says what the eigenvalues show instead (:func:`speed_range_stability`).
     """
     for c in critical_speeds(model, speed_range):
         if c.crossing == "destabilizing":
             return c
+    state = speed_range_stability(model, speed_range)
+    what = {"stable": "stable at every speed scanned", "unstable": "unstable at every speed scanned",
+            "mixed": "stable at some speeds and unstable at others, with no oscillatory pair crossing into instability"}
     raise ShimmyInputError(
         f"params: this gear has no destabilizing critical speed between {speed_range[0]:g} and "
-        f"{speed_range[1]:g} m/s; expected one for a limit-cycle analysis"
+        f"{speed_range[1]:g} m/s (the linear gear is {what[state]}); expected one for a limit-cycle analysis"
     )
 
 

@@ -368,16 +368,41 @@ class MultipleScales:
                 if lo_speed <= v <= hi_speed:
                     turning.append(TurningPoint(speed=float(v), amplitude=float(2 * res.x)))
         points = [self.limit_cycle(a, v) for a, v in zip(grid, speeds) if lo_speed <= v <= hi_speed]
+        low = "2A reaches theta_fp (the motion stays in the freeplay band below)" if kinks else f"2A = {2 * lo:.3g} rad"
         return Branch(
             points=points,
             turning_points=turning,
             end_reason=(
-                f"{'2A reaches theta_fp (the motion stays in the freeplay band below)' if kinks else f'2A = {2 * lo:.3g} rad'}"
-                f" at V/V0 = {speeds[0] / self.V0:.5g}; 2A = {2 * hi:.3g} rad, the largest searched, at V/V0 = "
-                f"{speeds[-1] / self.V0:.5g}; points kept in the speed range asked for"
+                f"{self._branch_end(grid, speeds, 0, low)}; "
+                f"{self._branch_end(grid, speeds, -1, f'2A = {2 * hi:.3g} rad, the largest searched,')}"
+                "; points kept in the speed range asked for"
             ),
             reference_speed=self.V0,
         )
+
+    # ---- issue 12: no negative speed ratio in a message --------------------------------
+    def _branch_end(self, grid, speeds, end, label):
+        """Where the sampled branch V(A) ends, in words that hold for V(A) <= 0 too.
+
+        V(A) = V0 - (gamma_R + delta_R)/(beta'_R A) of Eq. (39) is a first-order
+        extrapolation in V; it can fall through zero (e.g. as 2A -> theta_fp, where the
+        freeplay band takes away nearly all of k_theta, no small perturbation of the gear at
+        V0). A speed at or below zero is no ground speed, so the end is then given as the
+        amplitude at which V(A) crosses zero.
+        """
+        if speeds[end] > 0:
+            return f"{label} at V/V0 = {speeds[end] / self.V0:.5g}"
+        positive = np.flatnonzero(speeds > 0)
+        if len(positive) == 0:
+            return f"{label}, with V(A) of Eq. (39) at or below zero speed over the whole amplitude range"
+        j = positive[0] if end == 0 else positive[-1]
+        k = j - 1 if end == 0 else j + 1
+        a0 = brentq(self.branch_speed, *sorted((grid[j], grid[k])), xtol=1e-15 * grid[j], rtol=1e-13)
+        side = "below" if end == 0 else "above"
+        return (f"{label}; V(A) of Eq. (39) falls through zero speed at 2A = {2 * a0:.4g} rad and is no ground "
+                f"speed {side} it (a first-order extrapolation in V far outside its range: the nonlinear term is "
+                "no small perturbation there)")
+    # ---- end issue 12 ------------------------------------------------------------------
 
 
 @lru_cache(maxsize=128)

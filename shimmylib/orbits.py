@@ -685,7 +685,7 @@ class _Continuation:
 
 def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, ds=0.05, ds_min=1e-6,
                     ds_max=0.25, amplitude_max=None, amplitude_min=None, tol=1e-11, half_period=None,
-                    graze_tol=1e-4):
+                    graze_tol=1e-4, speed_range=None):
     """Pseudo-arclength continuation of a branch of limit cycles in ground speed.
 
     The branch is continued in the scaled unknowns ``z = (ln w, y0/(w ys), tau omega0/pi,
@@ -718,6 +718,14 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
     graze_tol : float
         The branch ends at a grazing when a :func:`grazing_margins` value falls below this;
         when the corrector fails, margins below 1e-2 name the cause.
+    speed_range : (float, float), optional
+        Ground speeds (m/s) the branch stays within; default ``(speed_from, speed_to)``.
+        A wider range lets the branch run on through a fold (issue 12: continue until the
+        branch folds or leaves the range).
+
+    Without a destabilizing critical speed (a gear stable at every speed) the unknowns are
+    scaled by ``speed_from`` and its linear frequency instead of V0, omega0, messages give
+    speeds in m/s, and ``reference_speed`` is NaN.
 
     Returns
     -------
@@ -740,8 +748,16 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
     if speed_from == speed_to:
         raise ShimmyInputError("speed_ratio: the branch needs two different speeds (from and to)")
     nl = model.nonlinear
-    crit = linear_shimmy_speed(model)
-    v0, omega0 = crit.speed, crit.omega
+    # ---- issue 12: a gear without V0 is continued at absolute speeds ------------------
+    try:
+        crit = linear_shimmy_speed(model)
+        v0, omega0, has_v0 = crit.speed, crit.omega, True
+    except ShimmyInputError:
+        v0, omega0, has_v0 = speed_from, float(abs(_oscillatory_eigenvector(model, speed_from)[0].imag)), False
+
+    def at(r):  # a scaled speed z[3] = V / v0 in words
+        return f"V/V0 = {r:.6g}" if has_v0 else f"V = {r * v0:.6g} m/s"
+    # ---- end issue 12 -----------------------------------------------------------------
     if not (nl.has_friction or nl.has_freeplay):
         raise ShimmyInputError("coulomb/freeplay: both are zero; a branch needs at least one nonlinearity")
     scale = amplitude_scale(model)
@@ -753,14 +769,14 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
         cycles = limit_cycles(model, speed_from)
         idx = 0 if start is None else int(start)
         if not cycles or not (-len(cycles) <= idx < len(cycles)):
-            raise ShimmyInputError(f"speed_ratio: no limit cycle to continue at V/V0 = {speed_from / v0:.6g}")
+            raise ShimmyInputError(f"speed_ratio: no limit cycle to continue at {at(speed_from / v0)}")
         lc0 = cycles[idx]
     else:
         try:
             lc0 = periodic_orbit(model, speed_from, start)
         except ConvergenceError:
             raise ShimmyInputError(
-                f"speed_ratio: no limit cycle to continue at V/V0 = {speed_from / v0:.6g} from the start given"
+                f"speed_ratio: no limit cycle to continue at {at(speed_from / v0)} from the start given"
             ) from None
     p0 = _Problem(model, v0, half=True)
     ys = p0.shape[TYRE] / p0.shape[RATE]
@@ -773,13 +789,13 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
     z = cont.z_of(np.array([q0[RATE], q0[TYRE], lc0.period / (2 if half_period else 1)]), speed_from)
     zc, J, _ = cont.correct(z, None, tol=tol, fixed_v=z[3])
     if zc is None:
-        raise ShimmyInputError(f"speed_ratio: no limit cycle to continue at V/V0 = {speed_from / v0:.6g}")
+        raise ShimmyInputError(f"speed_ratio: no limit cycle to continue at {at(speed_from / v0)}")
     z = zc
     t = cont.tangent(J)
     direction = 1.0 if speed_to > speed_from else -1.0
     if t[3] * direction < 0:
         t = -t
-    v_lo, v_hi = sorted((speed_from / v0, speed_to / v0))
+    v_lo, v_hi = sorted(np.array(speed_range if speed_range is not None else (speed_from, speed_to), float) / v0)
     v_target = speed_to / v0
     lc, info = cont.cycle(z)
     margins = grazing_margins(model, info["events"])
@@ -795,7 +811,7 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
         if zn is None:
             h *= 0.5
             if h < ds_min:
-                where = f"at V/V0 = {z[3]:.6g}, amplitude {points[-1].amplitude:.6g} rad"
+                where = f"at {at(z[3])}, amplitude {points[-1].amplitude:.6g} rad"
                 if margins["band"] < 1e-2:
                     end_reason = f"{END_GRAZING} ({where}; band margin {margins['band']:.2g})"
                 elif margins["stick"] < 1e-2:
@@ -813,7 +829,7 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
                 lc, _ = cont.cycle(zt)
                 points.append(lc)
             where = "reached" if edge == v_target else "left the range at"
-            end_reason = f"{END_RANGE} ({where} V/V0 = {edge:.6g})"
+            end_reason = f"{END_RANGE} ({where} {at(edge)})"
             break
         # ---- a fold between z and zn --------------------------------------------------
         if t[3] * tn[3] < 0:
@@ -826,23 +842,24 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
         z, t = zn, tn
         points.append(lc)
         if margins["band"] < graze_tol or (nl.has_freeplay and lc.amplitude <= nl.freeplay * (1 + graze_tol)):
-            end_reason = (f"{END_GRAZING} (amplitude {lc.amplitude:.6g} rad at V/V0 = {z[3]:.6g}; "
+            end_reason = (f"{END_GRAZING} (amplitude {lc.amplitude:.6g} rad at {at(z[3])}; "
                           f"band margin {margins['band']:.2g})")
             break
         if margins["stick"] < graze_tol:
-            end_reason = f"{END_STICKING} (amplitude {lc.amplitude:.6g} rad at V/V0 = {z[3]:.6g})"
+            end_reason = f"{END_STICKING} (amplitude {lc.amplitude:.6g} rad at {at(z[3])})"
             break
         if lc.amplitude >= amp_max:
-            end_reason = f"{END_AMPLITUDE_UNBOUNDED} (amplitude {lc.amplitude:.4g} rad at V/V0 = {z[3]:.6g})"
+            end_reason = f"{END_AMPLITUDE_UNBOUNDED} (amplitude {lc.amplitude:.4g} rad at {at(z[3])})"
             break
         if lc.amplitude <= amp_min:
-            end_reason = f"{END_AMPLITUDE_ZERO} (amplitude {lc.amplitude:.4g} rad at V/V0 = {z[3]:.6g})"
+            end_reason = f"{END_AMPLITUDE_ZERO} (amplitude {lc.amplitude:.4g} rad at {at(z[3])})"
             break
         if its <= 3:
             h = min(ds_max, h * 1.5)
         elif its >= 6:
             h = max(ds_min, h * 0.5)
-    return Branch(points=points, turning_points=turning, end_reason=end_reason, reference_speed=v0)
+    return Branch(points=points, turning_points=turning, end_reason=end_reason,
+                  reference_speed=v0 if has_v0 else float("nan"))
 
 
 def _locate_fold(cont, z, t, h, tol, max_iter=30):

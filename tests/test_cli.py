@@ -34,7 +34,8 @@ def test_limit_cycles_perturbation_json(capsys, case_model, V0):
     data = json.loads(out)
     assert data["speed_ratio"] == 1.32
     expected = [c.as_dict() for c in limit_cycles(case_model("both"), 1.32 * V0)]
-    assert data["limit_cycles"] == expected and len(expected) == 2
+    contract = [{k: c[k] for k in ("amplitude_rad", "frequency_hz", "stable")} for c in data["limit_cycles"]]
+    assert contract == expected and len(expected) == 2
     assert [c["amplitude_rad"] for c in data["limit_cycles"]] == sorted(c["amplitude_rad"] for c in data["limit_cycles"])
 
 
@@ -74,10 +75,11 @@ def test_branch_perturbation_turning_point(capsys, case_model, V0):
         (["limit-cycles", "--speed-ratio", "1", "--method", "magic"], "--method"),
         (["critical", "--params", "/no/such/gear.toml"], "params: no gear file"),
         (["branch", "--coulomb", "100 lbf*in", "--from", "2", "--to", "1"], "to: got 1.0"),
-        (["branch", "--from", "0.5", "--to", "2"], "both are zero"),
+        (["branch", "--coulomb", "0 lbf*in", "--from", "0.5", "--to", "2"], "both are zero"),
         (["bogus"], "invalid choice"),
-        (["branch", "--freeplay", "1e-4 rad", "--from", "1.2", "--to", "1.5"], "no perturbation limit cycle"),
-        (["branch", "--freeplay", "1e-4 rad", "--from", "1.2", "--to", "1.5", "--method", "shooting"], "no limit cycle to continue"),
+        (["branch", "--coulomb", "0 lbf*in", "--freeplay", "1e-4 rad", "--from", "1.2", "--to", "1.5"], "no perturbation limit cycle"),
+        (["branch", "--coulomb", "0 lbf*in", "--freeplay", "1e-4 rad", "--from", "1.2", "--to", "1.5", "--method", "shooting"],
+         "no limit cycle to continue"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, fragment):
@@ -95,7 +97,7 @@ def test_python_m_is_the_same_program():
 
 
 def test_shooting_and_integration_agree_on_a_stable_cycle(capsys):
-    args = ["limit-cycles", "--speed-ratio", "0.92", "--freeplay", "1e-4 rad", "--json", "--method"]
+    args = ["limit-cycles", "--speed-ratio", "0.92", "--coulomb", "0 lbf*in", "--freeplay", "1e-4 rad", "--json", "--method"]
     _, shooting, _ = run(capsys, *args, "shooting")
     _, integration, _ = run(capsys, *args, "integration")
     (s,) = json.loads(shooting)["limit_cycles"]
