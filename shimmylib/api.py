@@ -113,7 +113,13 @@ def read_gear_file(path=None):
 
     path = Path(path) if path is not None else APPENDIX_B_FILE
     where = f"params '{path}'"
-    gear = load_gear(path)  # its own errors name the file (by name)
+    try:
+        gear = load_gear(path)
+    except ShimmyInputError as exc:  # every error about a value in the file names the file
+        text = str(exc)
+        if path.name in text:
+            raise
+        raise ShimmyInputError(f"{where} [gear] {text}") from None
     with path.open("rb") as fh:
         doc = tomllib.load(fh)
     unknown = sorted(set(doc) - set(GEAR_FILE_TABLES))

@@ -7,10 +7,16 @@ and a second panel with the frequency (Hz) of the same cycles, which the paper g
 its text. The amplitude axis is logarithmic by default, because the amplitudes of one
 figure span several decades (Fig. 3: 1e-4 rad stable, 1e-2 rad unstable near V0).
 
+Any gear (issue 12): with ``v0=None`` (a gear without a destabilizing critical speed) the
+speed axis is the ground speed in m/s; with ``paper_gear=False`` the paper's figure names and
+marks are refused or left out (:func:`figure_title`); amplitudes past
+:data:`shimmylib.api.MODEL_ANGLE_LIMIT` lie in a shaded band marked outside the model's range.
+
 Matplotlib runs with the Agg backend (no display needed); figures are saved as PNG and
 SVG by :func:`save_figure`.
 """
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,7 +28,9 @@ if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.b
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .api import MODEL_ANGLE_LIMIT, in_model_range  # noqa: E402
 from .cycles import Branch  # noqa: E402
+from .errors import ShimmyInputError  # noqa: E402
 
 __all__ = [
     "Curve",
@@ -34,7 +42,40 @@ __all__ = [
     "METHOD_STYLE",
     "CURVE_COLUMNS",
     "write_curves_csv",
+    "figure_title",
+    "MODEL_RANGE_GID",
 ]
+
+#: ``gid`` of the shaded band of amplitudes outside the model's range (for tests and SVG readers).
+MODEL_RANGE_GID = "outside-model-range"
+
+_PAPER_NAME = re.compile(r"^\s*(Fig(ure)?\.?\s*\d)", re.IGNORECASE)
+
+
+def figure_title(description, *, paper_figure=None, paper_gear=True, gear_name=None):
+    """A figure title that names the paper's figure only for the paper's gear.
+
+    Parameters
+    ----------
+    description : str
+        What the figure shows, e.g. ``"limit-cycle amplitude vs taxi speed, Ccf = 10 N*m"``.
+    paper_figure : str, optional
+        The paper's figure it reproduces (``"Fig. 3"``), named only when ``paper_gear``.
+    paper_gear : bool
+        Whether the gear is the paper's (Appendix B).
+    gear_name : str, optional
+        How to name another gear (e.g. its file name); default ``"this gear"``.
+    """
+    if paper_gear:
+        return f"{paper_figure}: {description}" if paper_figure else description
+    return f"{gear_name or 'this gear'} (not the paper's gear): {description}"
+
+
+def _check_title(title, paper_gear):
+    if not paper_gear and title and _PAPER_NAME.match(title):
+        raise ShimmyInputError(
+            f"title: got {title!r}, which names a figure of the paper, but the gear is not the paper's; use figure_title"
+        )
 
 #: Colour and marker of each method: the perturbation solution and the exact numerics.
 METHOD_STYLE = {
@@ -105,13 +146,22 @@ def stability_segments(cycles):
     return out
 
 
+def _x(speeds, v0):
+    """The horizontal coordinate: V/V0, or V in m/s for a gear without V0 (``v0=None``)."""
+    speeds = np.asarray(speeds, dtype=float)
+    return speeds if v0 is None else speeds / v0
+
+
 def plot_curve(curve, v0, ax_amplitude, ax_frequency=None):
-    """Draw one :class:`Curve` on the amplitude (and frequency) axes; stable solid, unstable dashed."""
+    """Draw one :class:`Curve` on the amplitude (and frequency) axes; stable solid, unstable dashed.
+
+    ``v0=None``: the horizontal axis is the ground speed in m/s.
+    """
     labelled = False
     for stable, pts in stability_segments(curve.cycles):
         if not pts:
             continue
-        r = np.array([p.speed for p in pts]) / v0
+        r = _x([p.speed for p in pts], v0)
         a = np.array([p.amplitude for p in pts])
         f = np.array([p.frequency_hz for p in pts])
         style = dict(
@@ -129,8 +179,26 @@ def plot_curve(curve, v0, ax_amplitude, ax_frequency=None):
             ax_frequency.plot(r, f, **style)
 
 
-def _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range, legend_below=False):
-    ax_a.axvline(1.0, color="0.6", linewidth=0.8, linestyle=":")
+def _mark_model_range(ax_a, ax_f=None):
+    """Shade the amplitudes past MODEL_ANGLE_LIMIT when a curve reaches them (outside the model's range)."""
+    top = max((np.nanmax(line.get_ydata()) for line in ax_a.lines if len(line.get_ydata())), default=0.0)
+    if in_model_range(top):
+        return None
+    band = ax_a.axhspan(MODEL_ANGLE_LIMIT, top * 1.5, color="0.88", zorder=0, gid=MODEL_RANGE_GID,
+                        label=f"outside the model's range (> {np.degrees(MODEL_ANGLE_LIMIT):g} deg; small angles, App. A)")
+    if ax_f is not None:  # the frequency of those cycles: hatched where the amplitude is past the limit
+        for line in ax_a.lines:
+            x, y = np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float)
+            if np.any(y > MODEL_ANGLE_LIMIT):
+                lo, hi = np.min(x[y > MODEL_ANGLE_LIMIT]), np.max(x[y > MODEL_ANGLE_LIMIT])
+                ax_f.axvspan(lo, hi, color="0.92", zorder=0)
+    return band
+
+
+def _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range, legend_below=False, absolute=False):
+    _mark_model_range(ax_a, ax_f)
+    if not absolute:
+        ax_a.axvline(1.0, color="0.6", linewidth=0.8, linestyle=":")
     ax_a.set_ylabel(r"limit-cycle amplitude $\theta$ (rad)")
     if log_amplitude:
         ax_a.set_yscale("log")
@@ -146,16 +214,18 @@ def _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range, legend_bel
         ax_a.legend(handles, labels, fontsize=8, loc="best")
     if title:
         ax_a.set_title(title, fontsize=10)
+    xlabel = r"ground speed $V$ (m/s)" if absolute else r"ground-speed ratio $V/V_0$"
     if ax_f is not None:
-        ax_f.axvline(1.0, color="0.6", linewidth=0.8, linestyle=":")
+        if not absolute:
+            ax_f.axvline(1.0, color="0.6", linewidth=0.8, linestyle=":")
         if f0 is not None:
             ax_f.axhline(f0, color="0.6", linewidth=0.8, linestyle=":")
             ax_f.annotate(r"$\omega_0/2\pi$", (ax_f.get_xlim()[0], f0), fontsize=8, va="bottom", color="0.4")
         ax_f.set_ylabel("frequency (Hz)")
         ax_f.grid(True, alpha=0.3)
-        ax_f.set_xlabel(r"ground-speed ratio $V/V_0$")
+        ax_f.set_xlabel(xlabel)
     else:
-        ax_a.set_xlabel(r"ground-speed ratio $V/V_0$")
+        ax_a.set_xlabel(xlabel)
     if speed_range is not None:
         ax_a.set_xlim(*speed_range)
     rows = (len(labels) + 1) // 2
@@ -183,6 +253,7 @@ def limit_cycle_figure(
     log_amplitude=True,
     speed_range=None,
     marks=(),
+    paper_gear=True,
 ):
     """One of Figs. 1-3: amplitude theta against V/V0 by both methods, and a frequency panel.
 
@@ -192,9 +263,12 @@ def limit_cycle_figure(
         The perturbation solution and the exact numerics (either may be None or empty);
         a tuple is drawn as several curves in the method's style (e.g. a continued branch
         and cycles found by shooting where continuation does not reach).
-    v0 : float
-        The linear shimmy speed V0 (m/s) the speed ratios refer to.
+    v0 : float or None
+        The linear shimmy speed V0 (m/s) the speed ratios refer to; None for a gear without
+        one (the axis is then the ground speed in m/s).
     title : str
+        For another gear than the paper's it may not name a figure of the paper
+        (:func:`figure_title`).
     f0 : float, optional
         The linear shimmy frequency omega0/2pi (Hz), drawn in the frequency panel.
     frequency_panel : bool
@@ -202,12 +276,16 @@ def limit_cycle_figure(
     speed_range : (float, float), optional
         V/V0 limits of the horizontal axis.
     marks : sequence of float
-        Speed ratios at which the paper states a value, marked on the axis.
+        Speed ratios at which the paper states a value, marked on the axis (only for the
+        paper's gear).
+    paper_gear : bool
+        Whether the gear is the paper's; False leaves the paper's marks out.
 
     Returns
     -------
     matplotlib.figure.Figure
     """
+    _check_title(title, paper_gear)
     fig, ax_a, ax_f = _axes(frequency_panel)
     for cycles, method, label in (
         (perturbation, "perturbation", "perturbation (multiple scales)"),
@@ -222,11 +300,11 @@ def limit_cycle_figure(
                     Curve(part, label if i == 0 else "", **METHOD_STYLE[method], connect=i == 0 or isinstance(part, Branch)),
                     v0, ax_a, ax_f,
                 )
-    for r in marks:
+    for r in marks if paper_gear else ():
         ax_a.axvline(r, color="0.85", linewidth=0.6, zorder=0)
         if ax_f is not None:
             ax_f.axvline(r, color="0.85", linewidth=0.6, zorder=0)
-    _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range)
+    _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range, absolute=v0 is None)
     return fig
 
 
@@ -239,6 +317,7 @@ def variation_figure(
     frequency_panel=True,
     log_amplitude=True,
     speed_range=None,
+    paper_gear=True,
 ):
     """Figs. 4-5: limit cycles of several settings (friction or freeplay levels) together.
 
@@ -248,13 +327,16 @@ def variation_figure(
         For each setting a label (``"Ccf = 25 lbf*in"``) and its two solutions (Branch,
         list of LimitCycle, or None). The perturbation solution is drawn as a line, the
         exact numerics as a thin line with dots, in the setting's colour.
-    v0 : float
-        V0 (m/s); the settings share the gear, hence V0.
+    v0 : float or None
+        V0 (m/s); the settings share the gear, hence V0 (None: the axis is V in m/s).
+    paper_gear : bool
+        Whether the gear is the paper's (the title may name a figure of the paper only then).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
+    _check_title(title, paper_gear)
     fig, ax_a, ax_f = _axes(frequency_panel)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, (label, pert, exact) in enumerate(settings):
@@ -264,7 +346,7 @@ def variation_figure(
         if exact is not None:
             plot_curve(Curve(exact, f"{label}, exact", colour, ".", 0.8), v0, ax_a, ax_f)
     fig.set_size_inches(7, 8.5)
-    _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range, legend_below=True)
+    _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range, legend_below=True, absolute=v0 is None)
     return fig
 
 
@@ -287,7 +369,8 @@ def save_figure(fig, path, formats=("png", "svg"), dpi=150):
 
 
 #: Columns of the CSV table of a figure's curves (:func:`write_curves_csv`).
-CURVE_COLUMNS = ("curve", "method", "speed_ratio", "amplitude_rad", "frequency_hz", "stable")
+CURVE_COLUMNS = ("curve", "method", "speed_ratio", "amplitude_rad", "frequency_hz", "stable", "speed_m_s",
+                 "in_model_range")
 
 
 def write_curves_csv(path, curves, v0):
@@ -298,8 +381,8 @@ def write_curves_csv(path, curves, v0):
     path : str or pathlib.Path
     curves : sequence of (name, method, cycles)
         ``cycles`` a Branch or a list of LimitCycle (None or empty: no rows).
-    v0 : float
-        V0 (m/s) for the speed ratios.
+    v0 : float or None
+        V0 (m/s) for the speed ratios (None: the speed_ratio column is left empty).
 
     Returns
     -------
@@ -319,5 +402,7 @@ def write_curves_csv(path, curves, v0):
             points = [p for part in parts if part is not None
                       for p in (part.points if isinstance(part, Branch) else part)]
             for p in points:
-                w.writerow([name, method, repr(p.speed / v0), repr(p.amplitude), repr(p.frequency_hz), bool(p.stable)])
+                ratio = "" if v0 is None else repr(p.speed / v0)
+                w.writerow([name, method, ratio, repr(p.amplitude), repr(p.frequency_hz), bool(p.stable),
+                            repr(p.speed), in_model_range(p.amplitude)])
     return path
