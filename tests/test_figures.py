@@ -10,6 +10,7 @@ import pytest  # noqa: E402
 
 from shimmylib import figures  # noqa: E402
 from shimmylib.cycles import Branch, LimitCycle, TurningPoint  # noqa: E402
+from shimmylib.errors import ShimmyInputError  # noqa: E402
 
 V0 = 5.0
 
@@ -68,3 +69,49 @@ def test_curves_csv(tmp_path, fold):
     assert tuple(rows[0]) == figures.CURVE_COLUMNS
     assert len(rows) == len(fold.points)
     assert float(rows[0]["speed_ratio"]) == pytest.approx(0.5)
+
+
+# ---- issue 12: the model's range, another gear, a gear without V0 ----------------------
+def _bands(ax):
+    return [p for p in ax.patches if p.get_gid() == figures.MODEL_RANGE_GID]
+
+
+def test_amplitudes_past_ten_degrees_are_shaded_outside_the_model(fold):
+    from shimmylib.api import MODEL_ANGLE_LIMIT
+
+    big = Branch([_c(r, a, False) for r, a in ((1.001, 0.6), (1.01, 0.06), (1.1, 6e-3))], [], "range", V0)
+    fig = figures.limit_cycle_figure(big, None, V0)
+    (band,) = _bands(fig.axes[0])
+    y = band.get_path().transformed(band.get_patch_transform()).vertices[:, 1]
+    assert min(y) == pytest.approx(MODEL_ANGLE_LIMIT) and max(y) > 0.6
+    assert any("outside the model's range" in t.get_text() for t in fig.axes[0].get_legend().get_texts())
+    assert _bands(figures.limit_cycle_figure(fold, None, V0).axes[0]) == []  # all within 10 degrees: no band
+    assert _bands(figures.variation_figure([("a", big, None)], V0).axes[0])
+
+
+def test_another_gear_gets_no_paper_names_or_marks(fold):
+    fig = figures.limit_cycle_figure(fold, None, V0, marks=(0.92, 1.32), paper_gear=True, frequency_panel=False)
+    assert sum(1 for line in fig.axes[0].lines if list(line.get_xdata()) == [0.92, 0.92]) == 1
+    fig = figures.limit_cycle_figure(fold, None, V0, marks=(0.92, 1.32), paper_gear=False, frequency_panel=False,
+                                     title=figures.figure_title("amplitude vs speed", paper_figure="Fig. 3",
+                                                                paper_gear=False, gear_name="nose_gear.toml"))
+    assert not any(list(line.get_xdata()) == [0.92, 0.92] for line in fig.axes[0].lines)
+    assert fig.axes[0].get_title() == "nose_gear.toml (not the paper's gear): amplitude vs speed"
+    assert figures.figure_title("amplitude vs speed", paper_figure="Fig. 3") == "Fig. 3: amplitude vs speed"
+    with pytest.raises(ShimmyInputError, match="names a figure of the paper"):
+        figures.limit_cycle_figure(fold, None, V0, title="Fig. 3: limit-cycle amplitude", paper_gear=False)
+    with pytest.raises(ShimmyInputError, match="names a figure of the paper"):
+        figures.variation_figure([("a", fold, None)], V0, title="Figure 4", paper_gear=False)
+
+
+def test_a_gear_without_v0_is_drawn_at_absolute_speeds(tmp_path, fold):
+    fig = figures.limit_cycle_figure(fold, None, None)
+    ax_a, ax_f = fig.axes
+    assert "m/s" in ax_f.get_xlabel() and "V_0" not in ax_f.get_xlabel()
+    xs = [x for line in ax_a.lines for x in line.get_xdata()]
+    assert max(xs) == pytest.approx(1.6 * V0)  # speeds, not ratios
+    assert not any(list(line.get_xdata()) == [1.0, 1.0] for line in ax_a.lines)  # no V/V0 = 1 line
+    path = figures.write_curves_csv(tmp_path / "d.csv", [("b", "exact", fold)], None)
+    rows = list(csv.DictReader(path.open()))
+    assert rows[0]["speed_ratio"] == "" and float(rows[0]["speed_m_s"]) == pytest.approx(0.5 * V0)
+    assert rows[0]["in_model_range"] == "True"
