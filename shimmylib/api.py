@@ -28,6 +28,8 @@ __all__ = [
     "limit_cycles",
     "branch",
     "full_branch",
+    "exact_branches",
+    "with_parameter",
     "register_method",
     "read_gear_file",
     "system_from_file",
@@ -461,3 +463,80 @@ def full_branch(system, speed_from, speed_toward, method="shooting", *, speed_li
 
         return continue_branch(system, v1, hi if v2 > v1 else lo, speed_range=(lo, hi), **options)
     return branch(system, lo, hi, method=method, **options)
+
+
+def _on_branch(cycle, branch, rel=1e-2):
+    """Whether ``cycle`` lies on ``branch``: some segment of the branch spans its speed at its amplitude."""
+    pts = branch.points
+    for a, b in zip(pts[:-1], pts[1:]):
+        lo, hi = sorted((a.speed, b.speed))
+        if not lo <= cycle.speed <= hi:
+            continue
+        t = 0.0 if hi == lo else (cycle.speed - a.speed) / (b.speed - a.speed)
+        amp = math.exp((1 - t) * math.log(a.amplitude) + t * math.log(b.amplitude))
+        if abs(amp / cycle.amplitude - 1) <= rel:
+            return True
+    return any(abs(p.speed / cycle.speed - 1) <= 1e-9 and abs(p.amplitude / cycle.amplitude - 1) <= rel for p in pts)
+
+
+def exact_branches(system, speed_from, speed_to, *, seeds=3, speed_limits=None, **options):
+    """Every exact branch met between two speeds, each continued both ways until it ends.
+
+    At ``seeds`` speeds (geometric from ``speed_from`` to ``speed_to``) every cycle found by
+    shooting that lies on no branch found so far is continued up and down with
+    :func:`full_branch`, so the branches' starts and ends follow the gear (its folds,
+    grazings, range) rather than a fixed V/V0 (issue 12, notebooks on another gear).
+
+    Returns
+    -------
+    list of Branch
+        Two per continued cycle (up, down), in the order found.
+    """
+    v1, v2 = _speed(speed_from, "from"), _speed(speed_to, "to")
+    if not v1 < v2:
+        raise ShimmyInputError(f"to: got {v2:g} m/s; expected a speed above from ({v1:g} m/s)")
+    if not (isinstance(seeds, int) and seeds >= 1):
+        raise ShimmyInputError(f"seeds: got {seeds!r}; expected a whole number of at least 1")
+    if speed_limits is None:
+        from .linear import DEFAULT_SPEED_RANGE
+
+        speed_limits = (max(DEFAULT_SPEED_RANGE[0], v1 / 10), min(DEFAULT_SPEED_RANGE[1], 10 * v2))
+    found = []
+    for v in [v1 * (v2 / v1) ** (k / max(seeds - 1, 1)) for k in range(seeds)]:
+        for cycle in limit_cycles(system, v, method="shooting"):
+            if any(_on_branch(cycle, b) for b in found):
+                continue
+            for toward in (speed_limits[1], speed_limits[0]):
+                try:
+                    found.append(full_branch(system, v, toward, method="shooting", speed_limits=speed_limits,
+                                             start=cycle, **options))
+                except ShimmyInputError:
+                    continue  # the cycle does not continue that way (e.g. it sits at the edge of the range)
+    return found
+
+
+def with_parameter(system, name, value):
+    """The same system with one named parameter replaced (a gear parameter, ``coulomb_friction`` or ``freeplay``).
+
+    Parameters
+    ----------
+    system : ShimmyModel
+    name : str
+        A field of :class:`shimmylib.parameters.GearParameters` (e.g. ``"torsional_damping"``),
+        or ``"coulomb_friction"`` / ``"freeplay"``.
+    value : str or pint.Quantity
+        In any units pint reads (``"150 N*m*s/rad"``).
+    """
+    from dataclasses import replace
+
+    from .parameters import nonlinearities_from
+
+    nl = system.nonlinear
+    if name in ("coulomb_friction", "freeplay"):
+        values = {"coulomb_friction": Q_(nl.coulomb_friction, "N*m"), "freeplay": Q_(nl.freeplay, "rad"), name: value}
+        return system.with_nonlinear(nonlinearities_from(**values, friction_gated_by_freeplay=nl.friction_gated_by_freeplay))
+    if name not in system.gear.__dataclass_fields__:
+        raise ShimmyInputError(
+            f"name: got {name!r}; expected coulomb_friction, freeplay or one of {', '.join(system.gear.__dataclass_fields__)}"
+        )
+    return replace(system, gear=system.gear.with_values(**{name: value}))

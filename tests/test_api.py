@@ -47,3 +47,29 @@ def test_a_registered_method_is_dispatched(case_model, monkeypatch):
     api.register_method("probe", cycles=lambda system, speed, **o: calls.append((speed, o)) or [])
     assert api.limit_cycles(case_model("both"), "2 m/s", method="probe", tol=1) == []
     assert calls == [(2.0, {"tol": 1})]
+
+
+def test_exact_branches_follow_the_gear_to_its_folds(case_model, V0):
+    """Fig. 3's fold found from seeds alone, equal to a continuation started by hand at 0.92."""
+    from shimmylib.orbits import continue_branch
+
+    m = case_model("both")
+    branches = api.exact_branches(m, 0.5 * V0, 2.0 * V0)
+    folds = [t for b in branches for t in b.turning_points]
+    (expected,) = continue_branch(m, 0.9 * V0, 2.0 * V0).turning_points
+    assert len(folds) == 1
+    assert folds[0].speed == pytest.approx(expected.speed, rel=1e-6)
+    assert folds[0].amplitude == pytest.approx(expected.amplitude, rel=1e-6)
+    assert all(b.end_reason for b in branches)
+
+
+def test_with_parameter_varies_any_named_parameter(case_model):
+    m = case_model("both")
+    d = api.with_parameter(m, "torsional_damping", "300 N*m*s/rad")
+    assert d.gear.torsional_damping == 300.0 and d.nonlinear == m.nonlinear
+    assert d.gear.torsional_stiffness == m.gear.torsional_stiffness
+    assert api.reference_speed(d).speed > api.reference_speed(m).speed  # more damping, higher V0
+    f = api.with_parameter(m, "freeplay", "2e-4 rad")
+    assert f.nonlinear.freeplay == 2e-4 and f.nonlinear.coulomb_friction == m.nonlinear.coulomb_friction
+    with pytest.raises(ShimmyInputError, match="name: got 'stiffness'"):
+        api.with_parameter(m, "stiffness", "1 N*m/rad")
