@@ -100,6 +100,9 @@ def build_parser():
     p.add_argument("--method", choices=tuple(api.BRANCH_METHODS), default=api.DEFAULT_METHOD,
                    help="how the branch is found (default: %(default)s, the paper's multiple scales; shooting "
                         "continues exact orbits)")
+    p.add_argument("--to-end", action="store_true",
+                   help="continue on past --to and through every fold until the branch ends, within 0.1 x --from "
+                        "to 10 x --to (default: stop at --to)")
 
     p = sub.add_parser("report", help="run every notebook into reports/ (what `make report` does)")
     p.add_argument("--output", default="reports", metavar="DIR", help="report directory (default reports/)")
@@ -270,7 +273,10 @@ def _branch(args, out):
     v2, l2 = ctx.speed(args.speed_to, "to")
     if not v1 < v2:
         raise ShimmyInputError(f"to: got {l2} (V = {v2:.6g} m/s); expected a speed above --from {l1} (V = {v1:.6g} m/s)")
-    branch = api.branch(ctx.model, v1, v2, method=args.method)
+    if args.to_end:
+        branch = api.full_branch(ctx.model, v1, v2, method=args.method, speed_limits=(v1 / 10, 10 * v2))
+    else:
+        branch = api.branch(ctx.model, v1, v2, method=args.method)
     points = [_annotate(ctx, p, args.method) for p in branch.points]
     turning = []
     for t in branch.turning_points:

@@ -421,3 +421,15 @@ def test_limit_cycles_json_gives_speed_and_v0(capsys, V0):
     data = json.loads(out)
     assert data["V0_m_s"] == V0 and data["speed_m_s"] == pytest.approx(1.32 * V0, rel=1e-15)
     assert data["limit_cycles"][0]["speed_m_s"] == pytest.approx(1.32 * V0, rel=1e-15)
+
+
+def test_branch_to_end_runs_past_to_through_the_fold(capsys, nose):
+    args = ["branch", "--params", nose(100), "--coulomb", "10 N*m", "--freeplay", "2e-4 rad", "--from", "1.05", "--to", "2.0",
+            "--method", "shooting", "--json"]
+    _, stops, _ = run(capsys, *args)
+    assert json.loads(stops)["turning_points"] == [] and max(p["speed_ratio"] for p in json.loads(stops)["points"]) == 2.0
+    status, out, _ = run(capsys, *args, "--to-end")
+    data = json.loads(out)
+    assert status == 0 and data["end_reason"].startswith("grazing the freeplay band")
+    (tp,) = data["turning_points"]
+    assert tp["speed_ratio"] == pytest.approx(4.204, abs=1e-3)
