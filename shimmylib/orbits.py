@@ -832,12 +832,20 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
             end_reason = f"{END_RANGE} ({where} {at(edge)})"
             break
         # ---- a fold between z and zn --------------------------------------------------
+        n_turning = len(turning)
         if t[3] * tn[3] < 0:
             zf = _locate_fold(cont, z, t, h, tol)
             if zf is not None:
                 lcf, _ = cont.cycle(zf)
                 turning.append(TurningPoint(speed=lcf.speed, amplitude=lcf.amplitude))
         lc, info = cont.cycle(zn)
+        # ---- issue 12: a step that lands inside the freeplay band found no isolated cycle ----
+        if nl.has_freeplay and lc.amplitude < nl.freeplay * (1 - graze_tol):
+            del turning[n_turning:]  # a fold "found" on the way there is no fold of the branch
+            end_reason = (f"{END_GRAZING} (amplitude {points[-1].amplitude:.6g} rad at {at(z[3])}; the next step "
+                          f"fell inside the freeplay band)")
+            break
+        # ---- end issue 12 -------------------------------------------------------------
         margins = grazing_margins(model, info["events"])
         z, t = zn, tn
         points.append(lc)
