@@ -181,13 +181,14 @@ def plot_curve(curve, v0, ax_amplitude, ax_frequency=None):
 
 def _mark_model_range(ax_a, ax_f=None):
     """Shade the amplitudes past MODEL_ANGLE_LIMIT when a curve reaches them (outside the model's range)."""
-    top = max((np.nanmax(line.get_ydata()) for line in ax_a.lines if len(line.get_ydata())), default=0.0)
+    curves = [line for line in ax_a.lines if line.get_transform() == ax_a.transData and len(line.get_ydata())]
+    top = max((np.nanmax(np.asarray(line.get_ydata(), float)) for line in curves), default=0.0)
     if in_model_range(top):
         return None
     band = ax_a.axhspan(MODEL_ANGLE_LIMIT, top * 1.5, color="0.88", zorder=0, gid=MODEL_RANGE_GID,
                         label=f"outside the model's range (> {np.degrees(MODEL_ANGLE_LIMIT):g} deg; small angles, App. A)")
     if ax_f is not None:  # the frequency of those cycles: hatched where the amplitude is past the limit
-        for line in ax_a.lines:
+        for line in curves:
             x, y = np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float)
             if np.any(y > MODEL_ANGLE_LIMIT):
                 lo, hi = np.min(x[y > MODEL_ANGLE_LIMIT]), np.max(x[y > MODEL_ANGLE_LIMIT])

@@ -86,6 +86,7 @@ def test_amplitudes_past_ten_degrees_are_shaded_outside_the_model(fold):
     assert min(y) == pytest.approx(MODEL_ANGLE_LIMIT) and max(y) > 0.6
     assert any("outside the model's range" in t.get_text() for t in fig.axes[0].get_legend().get_texts())
     assert _bands(figures.limit_cycle_figure(fold, None, V0).axes[0]) == []  # all within 10 degrees: no band
+    assert _bands(figures.limit_cycle_figure(fold, None, V0, marks=(0.92,)).axes[0]) == []  # a mark is no curve
     assert _bands(figures.variation_figure([("a", big, None)], V0).axes[0])
 
 
