@@ -248,6 +248,11 @@ def _limit_cycles(args, out):
     items = [_annotate(ctx, c, args.method) for c in cycles]
     if not cycles and args.method != "integration":
         notes.append(f"no limit cycle found by {args.method} at this speed")
+    if not cycles and args.method == "perturbation":  # "no cycle" is a perturbation result too
+        offset = abs(speed - ctx.v0) / ctx.v0
+        if offset > api.VALIDITY_BOUNDS["speed_offset"]:
+            notes.append(f"|V - V0|/V0 = {offset:.3g} > {api.VALIDITY_BOUNDS['speed_offset']:g}, outside the perturbation "
+                         "expansion's range: check with --method shooting")
     if args.json:
         json.dump({"speed_ratio": ratio, "speed_m_s": speed, **ctx.as_dict(), "method": args.method,
                    "limit_cycles": items, "notes": notes}, out, indent=2)

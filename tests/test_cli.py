@@ -433,3 +433,12 @@ def test_branch_to_end_runs_past_to_through_the_fold(capsys, nose):
     assert status == 0 and data["end_reason"].startswith("grazing the freeplay band")
     (tp,) = data["turning_points"]
     assert tp["speed_ratio"] == pytest.approx(4.204, abs=1e-3)
+
+
+def test_no_perturbation_cycle_far_from_v0_says_to_check_by_shooting(capsys, nose):
+    args = ["limit-cycles", "--params", nose(100), "--speed-ratio", "2.0", "--coulomb", "10 N*m", "--freeplay", "2e-4 rad", "--json"]
+    _, out, _ = run(capsys, *args)
+    data = json.loads(out)
+    assert data["limit_cycles"] == [] and any("|V - V0|/V0 = 1 > 0.2" in n and "--method shooting" in n for n in data["notes"])
+    _, out, _ = run(capsys, *args, "--method", "shooting")
+    assert [c["stable"] for c in json.loads(out)["limit_cycles"]] == [True, False]  # the issue: both exist at 2.0
