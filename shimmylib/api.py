@@ -17,6 +17,7 @@ edge.
 """
 
 import math
+from functools import lru_cache
 from pathlib import Path
 
 from .errors import ShimmyInputError
@@ -198,9 +199,19 @@ def system_from_file(path=None, *, coulomb_friction=None, freeplay=None, frictio
 
 
 def reference_speed(system, speed_range=None):
-    """The paper's V0 (lowest destabilizing critical speed) as a CriticalSpeed, or None if the gear has none."""
-    from . import linear
+    """The paper's V0 (lowest destabilizing critical speed) as a CriticalSpeed, or None if the gear has none.
 
+    Computed once per (hashable, frozen) system and speed range.
+    """
+    key = None if speed_range is None else tuple(speed_range)
+    try:
+        return _reference_speed(system, key)
+    except TypeError:  # an unhashable system: no cache
+        return _reference_speed.__wrapped__(system, key)
+
+
+@lru_cache(maxsize=128)
+def _reference_speed(system, speed_range):
     for c in critical_speeds(system, speed_range):
         if c.crossing == "destabilizing":
             return c
