@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from shimmylib import ShimmyModel, api, load_gear, nonlinearities_from
 from shimmylib.cli import main
@@ -442,3 +444,24 @@ def test_no_perturbation_cycle_far_from_v0_says_to_check_by_shooting(capsys, nos
     assert data["limit_cycles"] == [] and any("|V - V0|/V0 = 1 > 0.2" in n and "--method shooting" in n for n in data["notes"])
     _, out, _ = run(capsys, *args, "--method", "shooting")
     assert [c["stable"] for c in json.loads(out)["limit_cycles"]] == [True, False]  # the issue: both exist at 2.0
+
+
+@settings(max_examples=15, deadline=None)
+@given(ratio=st.floats(0.3, 3.0), unit=st.sampled_from(["m/s", "in/s", "km/h", "ft/s"]))
+def test_a_speed_with_units_is_the_same_speed_as_its_ratio(ratio, unit):
+    """For all ratios and units: --speed '<ratio * V0 in unit>' gives what --speed-ratio gives."""
+    import io
+
+    from shimmylib.linear import linear_shimmy_speed as v0_of
+    from shimmylib.parameters import appendix_b
+
+    V0 = v0_of(ShimmyModel(appendix_b())).speed
+    common = ["limit-cycles", "--coulomb", "0 lbf*in", "--freeplay", "1e-4 rad", "--json"]
+    a, b = io.StringIO(), io.StringIO()
+    assert main(common + ["--speed-ratio", repr(ratio)], out=a) == 0
+    assert main(common + ["--speed", f"{Q_(ratio * V0, 'm/s').to(unit).m!r} {unit}"], out=b) == 0
+    a, b = json.loads(a.getvalue()), json.loads(b.getvalue())
+    assert b["speed_ratio"] == pytest.approx(ratio, rel=1e-12) and b["speed_m_s"] == pytest.approx(a["speed_m_s"], rel=1e-12)
+    assert len(a["limit_cycles"]) == len(b["limit_cycles"])
+    for x, y in zip(a["limit_cycles"], b["limit_cycles"]):
+        assert y["amplitude_rad"] == pytest.approx(x["amplitude_rad"], rel=1e-8)
