@@ -1,0 +1,767 @@
+"""Harmonic balance (first harmonic, describing function) at the true speed.
+
+The multiple-scales solution (:mod:`shimmylib.multiple_scales`) expands the linear part
+about V0 and omega0. Harmonic balance keeps the whole linear part ``L(s, V) = s M + K(V)``
+at the true speed V and truncates only the higher harmonics of the motion (the
+Krylov-Bogoliubov / describing-function method of the paper's introduction).
+
+The first-harmonic balance
+--------------------------
+A cycle is approximated by ``q(t) = Re[X u e^{i omega t}]`` with ``u`` normalised so that
+the output coordinate (theta) is ``X cos(omega t)``: ``X`` is its peak. Substituted in
+``M q' + K(V) q = F(q)`` (Eq. 1) and keeping the ``e^{i omega t}`` terms,
+
+    (i omega M + K(V)) X u = F1(X u),     F1(Q) = (1/pi) int_0^{2 pi} F(Re[Q e^{i psi}]) e^{-i psi} d psi
+
+``F1`` is twice the Fourier coefficient f^(+1) of Eqs. (24)-(25) along ``q0 = Re[Q e^{i psi}]``
+and is computed by the same switching-phase quadrature as the multiple-scales method
+(:func:`shimmylib.multiple_scales.fourier_coefficient`, here batched over many phasors:
+:func:`first_harmonics`), generic for any term, the Eq. (99) gating included (it is in
+the terms' forces and switching surfaces).
+
+When every nonlinear force acts in one row ``r`` of the equations (the torque row of the
+Appendix A gear; "single input"), the other rows are linear and fix ``u`` from omega
+alone: ``u(s) = L(s)^-1 e_r / G(s)`` with ``G(s) = e_out^T L(s)^-1 e_r`` the transfer
+function from the force row to the output. The balance is then one complex equation,
+
+    D(X, s) = 1 / G(s) + N(X, s) = 0  at s = i omega,     N(X, s) = -e_r^T F1(X u(s)) / X
+
+(equivalently ``det(L(i omega, V) + N e_r e_out^T) = 0``), with ``N`` the describing
+function of all the terms together (the torque per unit peak output, with its phase).
+Its roots (X, omega) are found by a method that cannot miss a close pair: for each X
+on a logarithmic grid (with points on both sides of every switching amplitude, where N
+has a kink) the frequency equation Re D = 0 is solved for every omega in a frequency
+range (sign changes on a grid, Brent), and the amplitude equation g(X) = Im D(X, i omega(X))
+is bracketed in X by sign changes and by its extrema between grid points, as
+:meth:`shimmylib.multiple_scales.MultipleScales.amplitude_roots` does.
+
+Stability (generalised Loeb criterion)
+--------------------------------------
+The quasi-static characteristic equation of the describing-function system is
+``D(X, s) = 0`` with ``s = sigma + i omega``; a cycle is the root with sigma = 0. Perturb the
+amplitude, X -> X + dX: the root moves by (d sigma, d omega) with
+``D_sigma d sigma + D_omega d omega = -D_X dX``, so
+
+    d sigma / dX = -det[D_X, D_omega] / det[D_sigma, D_omega],    det[a, b] = Im(conj(a) b)
+
+and the cycle is stable when ``d sigma / dX < 0`` (a larger amplitude decays, a smaller one
+grows). This is Loeb's criterion (J. M. Loeb, "Advances in nonlinear servo theory", in
+*Frequency Response*, R. Oldenburger ed., Macmillan 1956; A. Gelb and W. E. Vander Velde,
+*Multiple-Input Describing Functions and Nonlinear System Design*, McGraw-Hill 1968,
+Sec. 2.6: for N analytic in s it reads ``U_X W_omega - U_omega W_X > 0`` with D = U + i W).
+Here N is not analytic in s (the friction term's first harmonic follows the phase of
+theta_dot, ``N ~ s / |s|``), so ``D_sigma`` is computed from its definition: N at complex s is
+the first harmonic along the motion with phasor ``u(s)`` (theta_dot's phasor is ``s X``), by
+central differences. The criterion speaks only for the cycle's own mode; the cycle is also
+called unstable if another eigenvalue of the equivalent linear system (N frozen at the
+cycle as stiffness Re N and viscous damping Im N / omega on the output) lies in the right
+half-plane.
+
+Closed forms for the Appendix A gear
+------------------------------------
+Both built-in terms act in the torque row on theta and theta_dot, so N = N(X) only:
+
+* freeplay (Eq. 3): the net spring k_theta (theta - clip(theta)) is a dead zone of half width
+  theta_fp: :func:`dead_zone_describing_function`; the term's own N is that minus k_theta
+  (K(V) holds the full k_theta).
+* gated Coulomb friction (Eqs. 2, 99): with theta = X cos psi, theta_dot = -X omega sin psi and
+  the friction on only where |cos psi| >= r = theta_fp / X, the first harmonic of the torque
+  ``-C sgn(theta_dot)`` is ``-i (C/pi) int sgn(sin psi) sin psi [|cos psi| >= r] d psi =
+  -i (4 C / pi) (1 - r)``: an equivalent viscous damping
+  ``c_eq = 4 C (1 - theta_fp / X) / (pi X omega)`` (:func:`coulomb_equivalent_damping`);
+  without gating (or without freeplay) r = 0, the classical ``4 C / (pi X omega)``.
+"""
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import scipy.linalg
+from scipy.optimize import brentq, minimize_scalar, root
+
+from .cycles import Branch, LimitCycle, TurningPoint
+from .errors import ShimmyInputError
+
+__all__ = [
+    "METHOD",
+    "HarmonicBalance",
+    "system_terms",
+    "output_index",
+    "first_harmonics",
+    "harmonic_balance",
+    "limit_cycles",
+    "harmonic_balance_branch",
+    "dead_zone_describing_function",
+    "coulomb_equivalent_damping",
+    "gear_describing_function",
+    "claim_value",
+    "control_loop",
+    "DEFAULT_AMPLITUDE_RANGE",
+]
+
+#: The method name in results, the CLI and the JSON.
+METHOD = "harmonic-balance"
+
+#: Peak amplitudes X (rad) searched for cycles unless told otherwise (as the perturbation method).
+DEFAULT_AMPLITUDE_RANGE = (1e-9, 1.0)
+
+_GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(24)  # as multiple_scales.fourier_coefficient
+
+
+# ------------------------------------------------------------------------------------------
+# the adapter to the one gear definition (switching to ShimmySystem: change these two)
+# ------------------------------------------------------------------------------------------
+def system_terms(system):
+    """The nonlinear terms of ``system`` (each with ``.force(Q)`` and ``.surfaces``)."""
+    from .multiple_scales import model_terms
+
+    return tuple(model_terms(system))
+
+
+def output_index(system):
+    """The index of the reported output coordinate (theta) in the state vector."""
+    from .model import ANGLE
+
+    return ANGLE
+
+
+# ------------------------------------------------------------------------------------------
+# first harmonics by switching-phase quadrature
+# ------------------------------------------------------------------------------------------
+def first_harmonics(force, phasors, surfaces=()):
+    """First-harmonic coefficients F1 of a force along the motions ``Re[Q e^{i psi}]``.
+
+    ``F1(Q) = (1/pi) int_0^{2 pi} F(Re[Q e^{i psi}]) e^{-i psi} d psi``, i.e. twice the f^(+1) of
+    Eqs. (24)-(25) with ``2 A u = Q``. The same quadrature as
+    :func:`shimmylib.multiple_scales.fourier_coefficient` (the integral split at the
+    switching phases of every surface, found in closed form, and each piece by 24-point
+    Gauss-Legendre), batched over many phasors: surfaces a motion does not reach give
+    empty pieces of zero weight.
+
+    Parameters
+    ----------
+    force : callable
+        Vectorised force, ``force(Q)`` for states of shape (N, n) returns (N, n).
+    phasors : array_like (complex), shape (B, n) or (n,)
+    surfaces : sequence of (c, d)
+
+    Returns
+    -------
+    numpy.ndarray (complex), shape (B, n) (or (n,) for one phasor)
+    """
+    Q = np.asarray(phasors, dtype=complex)
+    single = Q.ndim == 1
+    Q = np.atleast_2d(Q)
+    B, n = Q.shape
+    breaks = [np.zeros(B), np.full(B, 2 * np.pi)]
+    for c, d in surfaces:
+        cq = Q @ np.asarray(c, dtype=float)
+        radius = np.abs(cq)
+        reach = (radius > 0) & (abs(d) <= radius)
+        phi = np.angle(cq)
+        half = np.arccos(np.clip(d / np.where(radius > 0, radius, 1.0), -1.0, 1.0))
+        breaks += [np.where(reach, (-phi + half) % (2 * np.pi), 0.0), np.where(reach, (-phi - half) % (2 * np.pi), 0.0)]
+    breaks = np.sort(np.column_stack(breaks), axis=1)
+    a, b = breaks[:, :-1], breaks[:, 1:]
+    half = 0.5 * (b - a)
+    half = np.where(b - a > 1e-15, half, 0.0)
+    psi = (0.5 * (a + b))[..., None] + half[..., None] * _GAUSS_NODES  # (B, pieces, 24)
+    w = (half[..., None] * _GAUSS_WEIGHTS).reshape(B, -1)
+    psi = psi.reshape(B, -1)
+    e = np.exp(1j * psi)
+    q = np.real(Q[:, None, :] * e[..., None])  # (B, P, n)
+    F = np.asarray(force(q.reshape(-1, n)), dtype=float).reshape(B, -1, n)
+    out = np.einsum("bp,bpn->bn", w * np.conj(e), F) / np.pi
+    return out[0] if single else out
+
+
+# ------------------------------------------------------------------------------------------
+# the describing-function system
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Cycle:
+    amplitude: float
+    omega: float
+
+
+class HarmonicBalance:
+    """First-harmonic balance of a system ``M q' + K(V) q = sum of terms`` (see the module).
+
+    Parameters
+    ----------
+    system : object
+        Provides ``mass_matrix()`` and ``stiffness_matrix(V)``.
+    terms : sequence
+        Nonlinear terms with ``.force(Q)`` (vectorised, (N, n) -> (N, n)) and ``.surfaces``.
+    output : int
+        Index of the output coordinate whose peak is the amplitude X (theta).
+    frequency_range : (float, float), optional
+        omega (rad/s) searched for the frequency equation. Default: 1e-2 to 1e2 times the
+        largest eigenvalue modulus of the linear system at the speed asked for.
+    frequency_points : int
+        Grid points of the frequency scan.
+
+    Raises
+    ------
+    ShimmyInputError
+        If the nonlinear forces act in more than one row (the method needs a single input).
+    """
+
+    def __init__(self, system, terms, output, frequency_range=None, frequency_points=64):
+        self.system = system
+        self.terms = tuple(terms)
+        self.output = int(output)
+        self.frequency_range = frequency_range
+        self.frequency_points = int(frequency_points)
+        self.M = np.asarray(system.mass_matrix(), dtype=float)
+        self.n = self.M.shape[0]
+        self.input_row = self._input_row()
+
+    def _input_row(self):
+        """The one row in which the nonlinear forces act (found by sampling states)."""
+        if not self.terms:
+            return None
+        rng = np.random.default_rng(12345)
+        q = rng.standard_normal((400, self.n)) * np.geomspace(1e-9, 1e2, 400)[:, None]
+        rows = set()
+        for t in self.terms:
+            F = np.asarray(t.force(q))
+            rows |= set(np.flatnonzero(np.any(F != 0, axis=0)).tolist())
+        if len(rows) > 1:
+            raise ShimmyInputError(
+                f"method: harmonic balance needs the nonlinear forces in one row of the equations; "
+                f"they act in rows {sorted(rows)}"
+            )
+        return rows.pop() if rows else None
+
+    @cached_property
+    def surfaces(self):
+        """Every switching surface (c, d) of the terms, each once."""
+        seen = []
+        for t in self.terms:
+            for c, d in t.surfaces:
+                if not any(np.array_equal(c, c2) and d == d2 for c2, d2 in seen):
+                    seen.append((np.asarray(c, dtype=float), float(d)))
+        return seen
+
+    # ---- linear part ---------------------------------------------------------------------
+    def linear_response(self, s, speed):
+        """(1/G(s), u(s)): ``G = e_out^T L(s)^-1 e_r`` and ``u = L^-1 e_r / G`` (u[out] = 1), vectorised in s."""
+        s = np.atleast_1d(np.asarray(s, dtype=complex))
+        K = np.asarray(self.system.stiffness_matrix(speed), dtype=float)
+        L = s[:, None, None] * self.M + K
+        e = np.zeros((len(s), self.n, 1), dtype=complex)
+        e[:, self.input_row, 0] = 1.0
+        x = np.linalg.solve(L, e)[..., 0]
+        g = x[:, self.output]
+        return 1.0 / g, x / g[:, None]
+
+    # ---- describing function and the balance ----------------------------------------------
+    def describing_function(self, amplitude, s, speed):
+        """N(X, s) = -e_r^T F1(X u(s)) / X, all terms together, vectorised in s."""
+        _, u = self.linear_response(s, speed)
+        return self._df(amplitude, u)
+
+    def _force(self, q):
+        return sum(t.force(q) for t in self.terms)
+
+    def _df(self, amplitude, u):
+        # one quadrature for all terms, split at the switching phases of every surface (each
+        # piece stays smooth for every term, so the sum is integrated as each term alone)
+        F1 = first_harmonics(self._force, amplitude * u, self.surfaces)
+        return -F1[:, self.input_row] / amplitude
+
+    def balance(self, amplitude, s, speed):
+        """D(X, s) = 1/G(s) + N(X, s); a cycle is a root at s = i omega (vectorised in s)."""
+        inv_g, u = self.linear_response(s, speed)
+        return inv_g + self._df(amplitude, u)
+
+    def _d(self, amplitude, omega, speed):
+        return complex(self.balance(amplitude, 1j * omega, speed)[0])
+
+    # ---- frequency equation -----------------------------------------------------------------
+    def frequency_grid(self, speed):
+        """The omega grid (rad/s) of the frequency scan at ``speed``."""
+        if self.frequency_range is not None:
+            lo, hi = self.frequency_range
+        else:
+            K = np.asarray(self.system.stiffness_matrix(speed), dtype=float)
+            lam = scipy.linalg.eigvals(-K, self.M)
+            lam = lam[np.isfinite(lam)]
+            ref = float(np.max(np.abs(lam))) if lam.size and np.max(np.abs(lam)) > 0 else 1.0
+            lo, hi = 1e-2 * ref, 1e2 * ref
+        return np.geomspace(lo, hi, self.frequency_points)
+
+    def frequency_roots(self, amplitude, speed, grid=None):
+        """Every omega in the scanned range with Re D(X, i omega) = 0 (ascending)."""
+        grid = self.frequency_grid(speed) if grid is None else grid
+        re = self.balance(amplitude, 1j * grid, speed).real
+        roots = []
+        for i in range(len(grid) - 1):
+            if re[i] == 0.0:
+                roots.append(grid[i])
+            elif re[i] * re[i + 1] < 0:
+                roots.append(self._omega_in(amplitude, speed, grid[i], grid[i + 1]))
+        return np.array(roots)
+
+    def _omega_in(self, amplitude, speed, lo, hi):
+        return brentq(lambda w: self._d(amplitude, w, speed).real, lo, hi, xtol=1e-14 * lo, rtol=1e-15, maxiter=200)
+
+    def _omega_near(self, amplitude, speed, guess, grid):
+        """The root of Re D nearest ``guess`` (searched in the grid cells around it first)."""
+        j = int(np.clip(np.searchsorted(grid, guess), 1, len(grid) - 1))
+        for width in (1, 3, len(grid)):
+            lo_i, hi_i = max(j - width, 0), min(j + width, len(grid) - 1)
+            sub = grid[lo_i : hi_i + 1]
+            roots = self.frequency_roots(amplitude, speed, sub)
+            if roots.size:
+                return float(roots[np.argmin(abs(np.log(roots / guess)))])
+        raise RuntimeError(f"harmonic balance: no frequency root at X = {amplitude:.6g} rad")
+
+    # ---- amplitude equation and all roots ----------------------------------------------------
+    def _kinks(self, grid, omegas, speed):
+        """Amplitudes where X |c . u(i omega(X))| = |d| for a surface with d != 0 (N has a kink)."""
+        kinks = []
+        for c, d in self.surfaces:
+            if d == 0:
+                continue
+            h = []
+            for x, w in zip(grid, omegas):
+                if w is None:
+                    h.append(np.nan)
+                    continue
+                _, u = self.linear_response(1j * w, speed)
+                h.append(x * abs(complex(u[0] @ c)) - abs(d))
+            for i in range(len(grid) - 1):
+                if h[i] * h[i + 1] < 0:
+                    w0 = omegas[i]
+                    c_u = abs(complex(self.linear_response(1j * w0, speed)[1][0] @ c))
+                    kinks.append(abs(d) / c_u if omegas[i] == omegas[i + 1] else self._kink_refine(c, d, grid[i], grid[i + 1], w0, speed))
+        return sorted(set(kinks))
+
+    def _kink_refine(self, c, d, a, b, w0, speed):
+        fgrid = self.frequency_grid(speed)
+
+        def h(x):
+            w = self._omega_near(x, speed, w0, fgrid)
+            return x * abs(complex(self.linear_response(1j * w, speed)[1][0] @ c)) - abs(d)
+
+        return brentq(h, a, b, xtol=1e-15 * a, rtol=1e-14)
+
+    def _amplitude_grid(self, amplitude_range, points_per_decade):
+        lo, hi = amplitude_range
+        n = max(int(np.ceil(np.log10(hi / lo) * points_per_decade)), 8)
+        return np.geomspace(lo, hi, n)
+
+    def _scan(self, speed, grid):
+        fgrid = self.frequency_grid(speed)
+        return [self.frequency_roots(x, speed, fgrid) for x in grid]
+
+    def roots(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60):
+        """All roots (X, omega) of D(X, i omega) = 0 at ``speed``, X ascending.
+
+        Parameters
+        ----------
+        speed : float
+            V, m/s.
+        amplitude_range : (float, float)
+            Peak amplitudes X searched, rad.
+        points_per_decade : int
+
+        Returns
+        -------
+        list of (float, float)
+            (X, omega) in rad and rad/s, each root once.
+        """
+        if self.input_row is None:
+            return []
+        lo, hi = amplitude_range
+        if not (0 < lo < hi):
+            raise ShimmyInputError(f"amplitude_range: got {amplitude_range!r}; expected 0 < low < high (rad)")
+        fgrid = self.frequency_grid(speed)
+        grid = self._amplitude_grid(amplitude_range, points_per_decade)
+        omegas = self._scan(speed, grid)
+        first = [w[0] if w.size == 1 else None for w in omegas]
+        kinks = [k for k in self._kinks(grid, first, speed) if lo < k < hi]
+        if kinks:  # N has a kink there: put points on both sides
+            extra = np.array([k * f for k in kinks for f in (1 - 1e-12, 1 + 1e-12)])
+            grid = np.r_[grid, extra]
+            omegas = omegas + self._scan(speed, extra)
+            order = np.argsort(grid)
+            grid, omegas = grid[order], [omegas[i] for i in order]
+        found = []
+        i = 0
+        while i < len(grid) - 1:  # runs of grid points with the same number of frequency roots
+            j = i
+            while j + 1 < len(grid) and omegas[j + 1].size == omegas[i].size:
+                j += 1
+            for k in range(omegas[i].size):
+                xs = grid[i : j + 1]
+                ws = np.array([omegas[m][k] for m in range(i, j + 1)])
+                found += self._roots_on_branch(speed, xs, ws, fgrid)
+            i = j + 1 if j > i else i + 1
+        roots = []
+        for x, w in sorted(found):
+            if not any(abs(x - x2) <= 1e-10 * x2 and abs(w - w2) <= 1e-8 * w2 for x2, w2 in roots):
+                roots.append((float(x), float(w)))
+        return roots
+
+    def _roots_on_branch(self, speed, xs, ws, fgrid):
+        """Roots of g(X) = Im D(X, i omega_k(X)) along one branch omega_k of the frequency equation."""
+        if len(xs) < 2:
+            return []
+        g = np.array([self._d(x, w, speed).imag for x, w in zip(xs, ws)])
+
+        def omega_at(x):
+            return self._omega_near(x, speed, float(np.exp(np.interp(np.log(x), np.log(xs), np.log(ws)))), fgrid)
+
+        def gfun(x):
+            return self._d(x, omega_at(x), speed).imag
+
+        brackets = []
+        for i in range(len(xs) - 1):
+            if g[i] == 0.0:
+                brackets.append((xs[i], xs[i]))
+            elif g[i] * g[i + 1] < 0:
+                brackets.append((xs[i], xs[i + 1]))
+        noise = 1e-13 * np.max(np.abs(g))  # where N does not depend on X (e.g. inside the freeplay band) g is flat
+        for i in range(1, len(xs) - 1):  # an extremum that keeps the grid sign may hide two roots
+            lower = g[i] < min(g[i - 1], g[i + 1]) - noise
+            upper = g[i] > max(g[i - 1], g[i + 1]) + noise
+            if not ((lower and g[i] > 0) or (upper and g[i] < 0)):
+                continue
+            sign = 1.0 if lower else -1.0
+            res = minimize_scalar(
+                lambda x: sign * gfun(x), bounds=(xs[i - 1], xs[i + 1]), method="bounded", options={"xatol": 1e-14 * xs[i]}
+            )
+            if sign * res.fun * g[i] < 0:
+                brackets += [(xs[i - 1], res.x), (res.x, xs[i + 1])]
+        out = []
+        for a, b in brackets:
+            x = a if a == b else brentq(gfun, a, b, xtol=1e-15 * a, rtol=1e-14, maxiter=200)
+            out.append((x, omega_at(x)))
+        return out
+
+    # ---- stability ------------------------------------------------------------------------
+    def growth_slope(self, amplitude, omega, speed, rel_step=1e-6):
+        """d sigma / dX of the generalised Loeb criterion (see the module); < 0 is stable."""
+        hx, hw = rel_step * amplitude, rel_step * omega
+        s = 1j * omega
+        dx = (self.balance(amplitude + hx, s, speed)[0] - self.balance(amplitude - hx, s, speed)[0]) / (2 * hx)
+        pair = self.balance(amplitude, np.array([s + 1j * hw, s - 1j * hw, s + hw, s - hw]), speed)
+        dw = (pair[0] - pair[1]) / (2 * hw)
+        dsig = (pair[2] - pair[3]) / (2 * hw)
+        return -np.imag(np.conj(dx) * dw) / np.imag(np.conj(dsig) * dw)
+
+    def equivalent_eigenvalues(self, amplitude, omega, speed):
+        """Eigenvalues of the equivalent linear system, N frozen at the cycle (Re N stiffness, Im N / omega damping)."""
+        N = complex(self.describing_function(amplitude, 1j * omega, speed)[0])
+        E = np.zeros((self.n, self.n))
+        E[self.input_row, self.output] = 1.0
+        K = np.asarray(self.system.stiffness_matrix(speed), dtype=float) + N.real * E
+        M = self.M + (N.imag / omega) * E
+        lam = scipy.linalg.eigvals(-K, M)
+        return lam[np.isfinite(lam)]
+
+    def is_stable(self, amplitude, omega, speed):
+        """Loeb: d sigma/dX < 0, and every other equivalent-linear eigenvalue in the left half-plane."""
+        if not self.growth_slope(amplitude, omega, speed) < 0:
+            return False
+        lam = list(self.equivalent_eigenvalues(amplitude, omega, speed))
+        for target in (1j * omega, -1j * omega):  # the cycle's own pair
+            if lam:
+                lam.pop(int(np.argmin([abs(x - target) for x in lam])))
+        return all(x.real < -1e-9 * omega for x in lam)
+
+    def limit_cycle(self, amplitude, omega, speed):
+        """The LimitCycle of a root: peak X of the output, frequency omega, Loeb stability."""
+        return LimitCycle(
+            speed=float(speed),
+            amplitude=float(amplitude),
+            omega=float(omega),
+            stable=bool(self.is_stable(amplitude, omega, speed)),
+            method=METHOD,
+        )
+
+    def limit_cycles(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60):
+        """Every harmonic-balance cycle at ``speed`` (list of LimitCycle, by amplitude)."""
+        return [self.limit_cycle(x, w, speed) for x, w in self.roots(speed, amplitude_range, points_per_decade)]
+
+    # ---- branch in speed ----------------------------------------------------------------------
+    def solve_speed(self, amplitude, speed_guess, omega_guess):
+        """(V, omega) with D(X, i omega; V) = 0 at fixed X, by Newton-type iteration from a guess."""
+        scale = float(np.max(np.abs(self.system.stiffness_matrix(speed_guess))))
+
+        def f(z):
+            v, w = z[0] * speed_guess, z[1] * omega_guess
+            if v <= 0 or w <= 0:
+                return [1e3, 1e3]
+            d = self._d(amplitude, w, v) / scale
+            return [d.real, d.imag]
+
+        sol = root(f, [1.0, 1.0], method="hybr", options={"xtol": 1e-13})
+        r = np.abs(f(sol.x))
+        if not sol.success and not np.all(r < 1e-11):
+            return None
+        if not np.all(r < 1e-9):
+            return None
+        return float(sol.x[0] * speed_guess), float(sol.x[1] * omega_guess)
+
+
+def harmonic_balance(system, frequency_range=None):
+    """The :class:`HarmonicBalance` of a system of the one gear definition."""
+    return HarmonicBalance(system, system_terms(system), output_index(system), frequency_range)
+
+
+def _check_speed(name, v):
+    if not (isinstance(v, (int, float)) and v == v and 0 < v < float("inf")):
+        raise ShimmyInputError(f"{name}: got {v!r} m/s; expected a ground speed greater than zero")
+    return float(v)
+
+
+def limit_cycles(system, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
+    """All harmonic-balance limit cycles of a system at ground speed ``speed`` (m/s).
+
+    Returns
+    -------
+    list of LimitCycle
+        Sorted by amplitude (peak theta, rad), ``method="harmonic-balance"``; empty if none
+        (and for the linear gear).
+    """
+    speed = _check_speed("speed", speed)
+    return harmonic_balance(system).limit_cycles(speed, amplitude_range)
+
+
+def harmonic_balance_branch(system, speed_from, speed_to, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60,
+                            seeds=5):
+    """The harmonic-balance branch between two speeds, with its turning points.
+
+    The branch is traced as V(X): at each X of a logarithmic grid (of X - X_kink above the
+    largest switching amplitude, as :meth:`MultipleScales.branch`) the balance
+    D(X, i omega; V) = 0 is solved for (V, omega), starting from the previous point. The
+    curves are seeded by the cycles :func:`limit_cycles` finds at ``seeds`` speeds evenly
+    spaced over the range (a curve is traced once however many seeds lie on it). Turning
+    points are the extrema of V(X), refined by Brent's method in X.
+
+    Returns
+    -------
+    Branch
+        ``reference_speed`` is the linear shimmy speed V0. An empty branch (no cycle in the
+        range) is an answer.
+    """
+    from .linear import linear_shimmy_speed
+
+    v_from, v_to = sorted((_check_speed("from", speed_from), _check_speed("to", speed_to)))
+    hb = harmonic_balance(system)
+    v0 = linear_shimmy_speed(system).speed
+    if hb.input_row is None:
+        return Branch(points=[], end_reason="no nonlinear term: no isolated cycle", reference_speed=v0)
+    lo, hi = amplitude_range
+    kink = max([abs(d) for c, d in hb.surfaces if d != 0 and abs(c[hb.output]) > 0 and np.count_nonzero(c) == 1] or [0.0])
+    if lo < kink < hi:
+        grid = kink * (1 + np.geomspace(1e-9, hi / kink - 1, max(int((9 + np.log10(hi / kink)) * points_per_decade), 16)))
+    else:
+        grid = np.geomspace(lo, hi, max(int(np.log10(hi / lo) * points_per_decade), 16))
+    curves = []
+    for v in np.linspace(v_from, v_to, seeds):
+        for cyc in hb.limit_cycles(float(v), amplitude_range):
+            if any(_on_curve(curve, cyc.amplitude, cyc.speed) for curve in curves):
+                continue
+            curves.append(_trace(hb, grid, cyc))
+    points, turning, reasons = [], [], []
+    for curve in curves:
+        xs = np.array([p[0] for p in curve])
+        vs = np.array([p[1] for p in curve])
+        for i in range(1, len(curve) - 1):
+            d1, d2 = vs[i] - vs[i - 1], vs[i + 1] - vs[i]
+            if d1 * d2 < 0:
+                tp = _turning_point(hb, curve, i, 1.0 if d1 < 0 else -1.0)
+                if tp is not None and v_from <= tp.speed <= v_to:
+                    turning.append(tp)
+        for x, v, w in curve:
+            if v_from <= v <= v_to:
+                points.append(hb.limit_cycle(x, w, v))
+        reasons.append(
+            f"X = {xs[0]:.4g} rad at V/V0 = {vs[0] / v0:.5g} to X = {xs[-1]:.4g} rad at V/V0 = {vs[-1] / v0:.5g}"
+        )
+    return Branch(
+        points=points,
+        turning_points=sorted(turning, key=lambda t: t.speed),
+        end_reason=("; ".join(f"curve {k + 1} traced from {r}" for k, r in enumerate(reasons)) or "no cycle at the seed speeds")
+        + "; points kept in the speed range asked for",
+        reference_speed=v0,
+    )
+
+
+def _on_curve(curve, amplitude, speed):
+    xs = np.array([p[0] for p in curve])
+    if not (xs.min() <= amplitude <= xs.max()):
+        return False
+    i = int(np.argmin(abs(np.log(xs / amplitude))))
+    window = curve[max(i - 2, 0) : i + 3]
+    return any(abs(v - speed) <= 1e-3 * speed for _, v, _ in window)
+
+
+def _trace(hb, grid, cycle):
+    """Points (X, V, omega) of the curve through ``cycle``, along the grid of X both ways."""
+    start = int(np.searchsorted(grid, cycle.amplitude))
+    seed = (cycle.amplitude, cycle.speed, cycle.omega)
+    sides = []
+    for idx in (range(start, len(grid)), range(start - 1, -1, -1)):
+        pts, (v, w) = [], (cycle.speed, cycle.omega)
+        for i in idx:
+            sol = hb.solve_speed(float(grid[i]), v, w)
+            if sol is None:
+                break
+            v, w = sol
+            pts.append((float(grid[i]), v, w))
+        sides.append(pts)
+    return sides[1][::-1] + [seed] + sides[0]
+
+
+def _turning_point(hb, curve, i, sign):
+    x0, v0, w0 = curve[i]
+    cache = {}
+
+    def speed_at(x):
+        sol = hb.solve_speed(x, v0, w0)
+        if sol is None:
+            return np.inf
+        cache[x] = sol
+        return sign * sol[0]
+
+    res = minimize_scalar(speed_at, bounds=(curve[i - 1][0], curve[i + 1][0]), method="bounded", options={"xatol": 1e-13 * x0})
+    if not np.isfinite(res.fun):
+        return None
+    return TurningPoint(speed=float(sign * res.fun), amplitude=float(res.x))
+
+
+# ------------------------------------------------------------------------------------------
+# closed-form describing functions of the built-in terms
+# ------------------------------------------------------------------------------------------
+def dead_zone_describing_function(amplitude, stiffness, half_width):
+    """The standard dead-zone describing function: spring ``k (x - clip(x, -a, a))`` at peak X.
+
+    ``N = k [1 - (2/pi) (asin(a/X) + (a/X) sqrt(1 - (a/X)^2))]`` for X > a, else 0.
+    Vectorised over ``amplitude``.
+    """
+    X = np.asarray(amplitude, dtype=float)
+    r = np.clip(half_width / X, 0.0, 1.0) if half_width > 0 else np.zeros_like(X)
+    return stiffness * (1 - (2 / np.pi) * (np.arcsin(r) + r * np.sqrt(1 - r**2)))
+
+
+def coulomb_equivalent_damping(amplitude, omega, friction, freeplay=0.0, gated=True):
+    """Equivalent viscous damping of Coulomb friction C sgn(theta_dot), gated by freeplay (Eq. 99).
+
+    ``c_eq = 4 C (1 - theta_fp / X) / (pi X omega)`` for X > theta_fp (gated), 0 for X <= theta_fp;
+    ``4 C / (pi X omega)`` without gating (see the module docstring for the derivation).
+    """
+    X = np.asarray(amplitude, dtype=float)
+    r = np.clip(freeplay / X, 0.0, 1.0) if (gated and freeplay > 0) else np.zeros_like(X)
+    return 4 * friction * (1 - r) / (np.pi * X * omega)
+
+
+def gear_describing_function(model, amplitude, omega):
+    """Closed-form N(X, omega) of the Appendix A gear's terms, in the convention of :meth:`HarmonicBalance.balance`.
+
+    ``N = [N_dz(X) - k_theta] + i omega c_eq(X, omega)`` when freeplay acts (K(V) holds k_theta),
+    ``i omega c_eq`` with friction only.
+    """
+    nl = model.nonlinear
+    N = 0.0 + 0.0j
+    if nl.has_freeplay:
+        k = model.gear.torsional_stiffness
+        N = N + dead_zone_describing_function(amplitude, k, nl.freeplay) - k
+    if nl.has_friction:
+        c = coulomb_equivalent_damping(amplitude, omega, nl.coulomb_friction, nl.freeplay, nl.friction_gated_by_freeplay)
+        N = N + 1j * omega * c
+    return N
+
+
+# ------------------------------------------------------------------------------------------
+# for the scorecard and for python-control
+# ------------------------------------------------------------------------------------------
+def claim_value(system, speed, stability, quantity):
+    """The harmonic-balance value of a claim: the amplitude (rad) or frequency (Hz) of a cycle.
+
+    Parameters
+    ----------
+    system : ShimmyModel
+    speed : float
+        V, m/s (V/V0 times the study's V0).
+    stability : {"stable", "unstable"}
+        Which cycle (the largest of that stability, as :func:`shimmylib.claims.select_cycle`
+        does without a partner).
+    quantity : {"amplitude", "frequency"}
+
+    Returns
+    -------
+    float or None
+        None if harmonic balance finds no cycle of that stability.
+    """
+    want = stability == "stable"
+    cycles = [c for c in limit_cycles(system, speed) if c.stable == want]
+    if not cycles:
+        return None
+    c = max(cycles, key=lambda c: c.amplitude)
+    return c.amplitude if quantity == "amplitude" else c.frequency_hz
+
+
+def control_loop(model, speed):
+    """The Appendix A gear as a python-control describing-function loop at speed V.
+
+    Returns ``(H, F)``: ``H`` the state-space system from the torque row to theta with the
+    torsional spring k_theta taken out of K(V) (k1 -> k2), and ``F`` a
+    :class:`control.DescribingFunctionNonlinearity` for the torque ``k_theta dz(theta) +
+    C sgn(theta_dot) [|theta| >= theta_fp]`` fed back negatively (``u = -F(theta)``), so that
+    python-control's ``H(i omega) N(X) = -1`` is this gear's first-harmonic balance.
+
+    The Coulomb term depends on theta_dot, not on theta alone. For a sinusoidal theta,
+    sgn(theta_dot) is the direction in which theta moves, so ``F`` is a memory nonlinearity
+    of theta (like python-control's backlash): its ``__call__`` remembers the last input to
+    know that direction, and its describing function is complex,
+    ``N = N_dz(X) + i 4 C (1 - theta_fp / X) / (pi X)``: independent of omega, the phase of the
+    Coulomb term being that of theta_dot whatever omega (equivalently: the equivalent damping
+    c_eq of :func:`coulomb_equivalent_damping` times i omega).
+    """
+    import control
+
+    nl = model.nonlinear
+    k_theta = model.gear.torsional_stiffness
+    K = np.array(model.stiffness_matrix(speed), dtype=float)
+    out = output_index(model)
+    K[0, out] -= k_theta if nl.has_freeplay else 0.0
+    M = np.asarray(model.mass_matrix(), dtype=float)
+    A = -np.linalg.solve(M, K)
+    B = np.linalg.solve(M, np.eye(3)[:, [0]])
+    C = np.eye(3)[[out], :]
+    H = control.ss(A, B, C, np.zeros((1, 1)))
+
+    class GearNonlinearity(control.DescribingFunctionNonlinearity):
+        """Dead-zone torsional spring plus Coulomb friction gated by the freeplay band (Eq. 99)."""
+
+        def __init__(self):
+            super().__init__()
+            self.previous = 0.0
+
+        def __call__(self, x):
+            direction = np.sign(x - self.previous)
+            self.previous = x
+            fp = nl.freeplay
+            spring = k_theta * (x - np.clip(x, -fp, fp)) if nl.has_freeplay else 0.0
+            on = abs(x) >= fp if (nl.friction_gated_by_freeplay and nl.has_freeplay) else True
+            return spring + (nl.coulomb_friction * direction if on else 0.0)
+
+        def _isstatic(self):
+            return False
+
+        def describing_function(self, a):
+            if a < 0:
+                raise ValueError("cannot evaluate describing function for A < 0")
+            n = dead_zone_describing_function(a, k_theta, nl.freeplay) if nl.has_freeplay else 0.0
+            if nl.has_friction and a > 0:  # i omega c_eq(X, omega): omega cancels
+                n = n + 1j * float(coulomb_equivalent_damping(a, 1.0, nl.coulomb_friction, nl.freeplay,
+                                                              nl.friction_gated_by_freeplay))
+            return complex(n)
+
+    return H, GearNonlinearity()
