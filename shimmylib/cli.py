@@ -63,14 +63,14 @@ def build_parser():
     where.add_argument("--speed-ratio", type=float, metavar="R", help="ground speed as V/V0")
     where.add_argument("--speed", metavar="Q", help="ground speed as a quantity, e.g. '200 in/s' or '5 m/s'")
     _nonlinear(p)
-    p.add_argument("--method", choices=("perturbation", "shooting", "integration"), default="perturbation")
+    p.add_argument("--method", choices=("perturbation", "shooting", "integration", "harmonic-balance"), default="perturbation")
 
     p = sub.add_parser("branch", help="a branch of limit cycles against ground speed, with turning points")
     _common(p)
     _nonlinear(p)
     p.add_argument("--from", dest="ratio_from", type=float, required=True, metavar="R1", help="lowest V/V0")
     p.add_argument("--to", dest="ratio_to", type=float, required=True, metavar="R2", help="highest V/V0")
-    p.add_argument("--method", choices=("perturbation", "shooting"), default="perturbation")
+    p.add_argument("--method", choices=("perturbation", "shooting", "harmonic-balance"), default="perturbation")
 
     p = sub.add_parser("report", help="run every notebook into reports/ (what `make report` does)")
     p.add_argument("--output", default="reports", metavar="DIR", help="report directory (default reports/)")
@@ -134,6 +134,10 @@ def _limit_cycles(args, out):
         from .orbits import limit_cycles
 
         cycles = limit_cycles(model, speed)
+    elif args.method == "harmonic-balance":
+        from .harmonic_balance import limit_cycles
+
+        cycles = limit_cycles(model, speed)
     else:
         from .integration import stable_limit_cycle
 
@@ -164,6 +168,10 @@ def _branch(args, out):
         from .multiple_scales import perturbation_branch
 
         branch = perturbation_branch(model, r1 * V0, r2 * V0)
+    elif args.method == "harmonic-balance":
+        from .harmonic_balance import harmonic_balance_branch
+
+        branch = harmonic_balance_branch(model, r1 * V0, r2 * V0)
     else:
         from .orbits import continue_branch
 

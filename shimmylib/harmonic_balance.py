@@ -533,7 +533,7 @@ def limit_cycles(system, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
 
 
 def harmonic_balance_branch(system, speed_from, speed_to, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60,
-                            seeds=5):
+                            seeds=3):
     """The harmonic-balance branch between two speeds, with its turning points.
 
     The branch is traced as V(X): at each X of a logarithmic grid (of X - X_kink above the
@@ -565,11 +565,11 @@ def harmonic_balance_branch(system, speed_from, speed_to, amplitude_range=DEFAUL
     curves = []
     for v in np.linspace(v_from, v_to, seeds):
         for cyc in hb.limit_cycles(float(v), amplitude_range):
-            if any(_on_curve(curve, cyc.amplitude, cyc.speed) for curve in curves):
+            if any(_on_curve(hb, curve[0], cyc) for curve in curves):
                 continue
             curves.append(_trace(hb, grid, cyc))
     points, turning, reasons = [], [], []
-    for curve in curves:
+    for curve, end_low, end_high in curves:
         xs = np.array([p[0] for p in curve])
         vs = np.array([p[1] for p in curve])
         for i in range(1, len(curve) - 1):
@@ -577,12 +577,15 @@ def harmonic_balance_branch(system, speed_from, speed_to, amplitude_range=DEFAUL
             if d1 * d2 < 0:
                 tp = _turning_point(hb, curve, i, 1.0 if d1 < 0 else -1.0)
                 if tp is not None and v_from <= tp.speed <= v_to:
-                    turning.append(tp)
+                    if not any(abs(tp.speed - t.speed) <= 1e-9 * t.speed and abs(tp.amplitude - t.amplitude) <= 1e-6 * t.amplitude
+                               for t in turning):
+                        turning.append(tp)
         for x, v, w in curve:
             if v_from <= v <= v_to:
                 points.append(hb.limit_cycle(x, w, v))
         reasons.append(
-            f"X = {xs[0]:.4g} rad at V/V0 = {vs[0] / v0:.5g} to X = {xs[-1]:.4g} rad at V/V0 = {vs[-1] / v0:.5g}"
+            f"X = {xs[0]:.4g} rad at V/V0 = {vs[0] / v0:.5g} ({end_low}) to X = {xs[-1]:.4g} rad at V/V0 = "
+            f"{vs[-1] / v0:.5g} ({end_high})"
         )
     return Branch(
         points=points,
@@ -593,30 +596,37 @@ def harmonic_balance_branch(system, speed_from, speed_to, amplitude_range=DEFAUL
     )
 
 
-def _on_curve(curve, amplitude, speed):
+def _on_curve(hb, curve, cycle):
+    """Whether ``cycle`` lies on a traced curve: V solved at its X from the nearest curve point."""
     xs = np.array([p[0] for p in curve])
-    if not (xs.min() <= amplitude <= xs.max()):
+    if not (xs.min() <= cycle.amplitude <= xs.max()):
         return False
-    i = int(np.argmin(abs(np.log(xs / amplitude))))
-    window = curve[max(i - 2, 0) : i + 3]
-    return any(abs(v - speed) <= 1e-3 * speed for _, v, _ in window)
+    near = np.argsort(abs(np.log(xs / cycle.amplitude)))[:2]
+    for i in near:
+        sol = hb.solve_speed(cycle.amplitude, curve[i][1], curve[i][2])
+        if sol is not None and abs(sol[0] - cycle.speed) <= 1e-7 * cycle.speed and abs(sol[1] - cycle.omega) <= 1e-6 * cycle.omega:
+            return True
+    return False
 
 
 def _trace(hb, grid, cycle):
-    """Points (X, V, omega) of the curve through ``cycle``, along the grid of X both ways."""
+    """Points (X, V, omega) of the curve through ``cycle`` along the grid of X both ways, and why each end ends."""
     start = int(np.searchsorted(grid, cycle.amplitude))
     seed = (cycle.amplitude, cycle.speed, cycle.omega)
-    sides = []
+    sides, ends = [], []
     for idx in (range(start, len(grid)), range(start - 1, -1, -1)):
         pts, (v, w) = [], (cycle.speed, cycle.omega)
+        end = "the end of the amplitude grid"
         for i in idx:
             sol = hb.solve_speed(float(grid[i]), v, w)
             if sol is None:
+                end = f"no solution for V at the next X = {grid[i]:.4g} rad (the curve may fold in X)"
                 break
             v, w = sol
             pts.append((float(grid[i]), v, w))
         sides.append(pts)
-    return sides[1][::-1] + [seed] + sides[0]
+        ends.append(end)
+    return sides[1][::-1] + [seed] + sides[0], ends[1], ends[0]
 
 
 def _turning_point(hb, curve, i, sign):
