@@ -96,6 +96,7 @@ __all__ = [
     "gear_describing_function",
     "claim_value",
     "control_loop",
+    "control_intersections",
     "DEFAULT_AMPLITUDE_RANGE",
 ]
 
@@ -717,20 +718,29 @@ def claim_value(system, speed, stability, quantity):
     return c.amplitude if quantity == "amplitude" else c.frequency_hz
 
 
-def control_loop(model, speed):
-    """The Appendix A gear as a python-control describing-function loop at speed V.
+def control_loop(model, speed, gain=1.0):
+    """The Appendix A gear as a nondimensional python-control describing-function loop at speed V.
 
-    Returns ``(H, F)``: ``H`` the state-space system from the torque row to theta with the
+    Returns ``(H, F, theta_ref, omega_ref)``. The loop is written in the units ``theta_ref``
+    (theta_fp, or C_cf / k_theta without freeplay) for theta, ``k_theta theta_ref`` for the torque
+    and ``1 / omega_ref`` (omega_ref = sqrt(k_theta / I_theta)) for time, so its numbers are of
+    order one: python-control's intersection search rejects segments whose cross product is
+    below an absolute 1e-8, which the dimensional compliances (~1e-5 rad per N m) never
+    exceed, and its refinement (BFGS on |1 + H N|^2, gradient tolerance 1e-5) is accurate
+    only for variables of order one. ``H`` is the state-space system from the torque row to theta with the
     torsional spring k_theta taken out of K(V) (k1 -> k2), and ``F`` a
-    :class:`control.DescribingFunctionNonlinearity` for the torque ``k_theta dz(theta) +
-    C sgn(theta_dot) [|theta| >= theta_fp]`` fed back negatively (``u = -F(theta)``), so that
-    python-control's ``H(i omega) N(X) = -1`` is this gear's first-harmonic balance.
+    ``control.DescribingFunctionNonlinearity`` for the torque ``dz(x) + c sgn(x') [|x| >= 1]``
+    (x = theta / theta_ref, c = C_cf / (k_theta theta_ref)) fed back negatively (``u = -F(x)``), so that
+    python-control's ``H(i w) N(a) = -1`` is this gear's first-harmonic balance, with
+    X = a theta_ref and omega = w omega_ref. ``gain`` multiplies H and divides F (the torque
+    unit is ``k_theta theta_ref / gain``): the balance H N = -1 is unchanged, the curves
+    python-control intersects are scaled by ``gain``.
 
     The Coulomb term depends on theta_dot, not on theta alone. For a sinusoidal theta,
     sgn(theta_dot) is the direction in which theta moves, so ``F`` is a memory nonlinearity
     of theta (like python-control's backlash): its ``__call__`` remembers the last input to
     know that direction, and its describing function is complex,
-    ``N = N_dz(X) + i 4 C (1 - theta_fp / X) / (pi X)``: independent of omega, the phase of the
+    ``N = N_dz(a) + i 4 c (1 - 1 / a) / (pi a)``: independent of omega, the phase of the
     Coulomb term being that of theta_dot whatever omega (equivalently: the equivalent damping
     c_eq of :func:`coulomb_equivalent_damping` times i omega).
     """
@@ -738,17 +748,25 @@ def control_loop(model, speed):
 
     nl = model.nonlinear
     k_theta = model.gear.torsional_stiffness
-    K = np.array(model.stiffness_matrix(speed), dtype=float)
+    theta_ref = nl.freeplay if nl.has_freeplay else nl.coulomb_friction / k_theta
+    if not theta_ref > 0:
+        raise ShimmyInputError("coulomb/freeplay: both are zero; a describing-function loop needs a nonlinearity")
+    fp = 1.0 if nl.has_freeplay else 0.0  # band half width in units of theta_ref
+    c = nl.coulomb_friction / (k_theta * theta_ref)
+    gated = nl.friction_gated_by_freeplay and nl.has_freeplay
     out = output_index(model)
-    K[0, out] -= k_theta if nl.has_freeplay else 0.0
+    K = np.array(model.stiffness_matrix(speed), dtype=float)
+    if nl.has_freeplay:
+        K[0, out] -= k_theta
     M = np.asarray(model.mass_matrix(), dtype=float)
-    A = -np.linalg.solve(M, K)
-    B = np.linalg.solve(M, np.eye(3)[:, [0]])
-    C = np.eye(3)[[out], :]
+    omega_ref = float(np.sqrt(k_theta / model.gear.moment_of_inertia))  # time in units of 1 / omega_ref
+    A = -np.linalg.solve(M, K) / omega_ref
+    B = np.linalg.solve(M, np.eye(3)[:, [0]]) * (k_theta * theta_ref * gain / omega_ref)  # input: torque / (k_theta theta_ref / gain)
+    C = np.eye(3)[[out], :] / theta_ref  # output: theta / theta_ref
     H = control.ss(A, B, C, np.zeros((1, 1)))
 
     class GearNonlinearity(control.DescribingFunctionNonlinearity):
-        """Dead-zone torsional spring plus Coulomb friction gated by the freeplay band (Eq. 99)."""
+        """Dead-zone torsional spring plus Coulomb friction gated by the freeplay band (Eq. 99), nondimensional."""
 
         def __init__(self):
             super().__init__()
@@ -757,10 +775,9 @@ def control_loop(model, speed):
         def __call__(self, x):
             direction = np.sign(x - self.previous)
             self.previous = x
-            fp = nl.freeplay
-            spring = k_theta * (x - np.clip(x, -fp, fp)) if nl.has_freeplay else 0.0
-            on = abs(x) >= fp if (nl.friction_gated_by_freeplay and nl.has_freeplay) else True
-            return spring + (nl.coulomb_friction * direction if on else 0.0)
+            spring = x - np.clip(x, -fp, fp) if fp > 0 else 0.0
+            on = abs(x) >= fp if gated else True
+            return (spring + (c * direction if on else 0.0)) / gain
 
         def _isstatic(self):
             return False
@@ -768,10 +785,58 @@ def control_loop(model, speed):
         def describing_function(self, a):
             if a < 0:
                 raise ValueError("cannot evaluate describing function for A < 0")
-            n = dead_zone_describing_function(a, k_theta, nl.freeplay) if nl.has_freeplay else 0.0
-            if nl.has_friction and a > 0:  # i omega c_eq(X, omega): omega cancels
-                n = n + 1j * float(coulomb_equivalent_damping(a, 1.0, nl.coulomb_friction, nl.freeplay,
-                                                              nl.friction_gated_by_freeplay))
-            return complex(n)
+            n = dead_zone_describing_function(a, 1.0, fp) if fp > 0 else 0.0
+            if c > 0 and a > 0:  # i omega c_eq(X, omega): omega cancels
+                n = n + 1j * float(coulomb_equivalent_damping(a, 1.0, c, fp, gated))
+            return complex(n) / gain
 
-    return H, GearNonlinearity()
+    return H, GearNonlinearity(), theta_ref, omega_ref
+
+
+def control_intersections(model, speed, amplitudes=None, frequencies=None, window=0.01, points=201, gain=1e4):
+    """The (X, omega) of python-control's ``describing_function_response`` on :func:`control_loop`.
+
+    python-control intersects the Nyquist curve H(i w) with -1/N(a) segment by segment on the
+    grids given and refines each crossing with BFGS; with the default gradient tolerance the
+    refinement stops at about 1e-4 relative here. So the search is done twice, both times by
+    python-control alone: on the coarse grids given, then on fine grids (``points`` values
+    over +-``window`` relative) around each crossing the first pass found, whose segment
+    intersection is accurate to O((window / points)^2). The loop is built with ``gain``
+    (:func:`control_loop`) so that python-control's absolute 1e-8 threshold on the cross
+    product of two segments stays far below the products of these short segments.
+
+    Parameters
+    ----------
+    model : ShimmyModel
+    speed : float
+        V, m/s.
+    amplitudes, frequencies : array_like, optional
+        Coarse grids, in units of theta_ref and omega_ref (default: 1.0001 to 1e3 and 0.02 to
+        20, logarithmic).
+
+    Returns
+    -------
+    list of (float, float)
+        Peak theta X (rad) and omega (rad/s), ascending in X.
+    """
+    import warnings
+
+    import control
+
+    H, F, theta_ref, omega_ref = control_loop(model, speed, gain)
+    lo = 1.0001 if model.nonlinear.has_freeplay else 1e-2
+    A = np.geomspace(lo, 1e3, 240) if amplitudes is None else np.asarray(amplitudes, dtype=float)
+    W = np.geomspace(0.02, 20, 480) if frequencies is None else np.asarray(frequencies, dtype=float)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        coarse = control.describing_function_response(H, F, A, W).intersections
+        found = []
+        for a, w in coarse:
+            fine = control.describing_function_response(
+                H, F, np.linspace(a * (1 - window), a * (1 + window), points),
+                np.linspace(w * (1 - window), w * (1 + window), points), refine=False,
+            ).intersections
+            if fine:
+                a, w = min(fine, key=lambda p: abs(p[0] - a) + abs(p[1] - w))
+            found.append((float(a * theta_ref), float(w * omega_ref)))
+    return sorted(found)
