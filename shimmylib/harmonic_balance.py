@@ -323,21 +323,22 @@ class HarmonicBalance:
     def _kinks(self, grid, omegas, speed):
         """Amplitudes where X |c . u(i omega(X))| = |d| for a surface with d != 0 (N has a kink)."""
         kinks = []
+        ok = np.array([w is not None for w in omegas])
+        if not ok.any():
+            return kinks
+        xs = grid[ok]
+        ws = np.array([w for w in omegas if w is not None])
+        _, u = self.linear_response(1j * ws, speed)
         for c, d in self.surfaces:
             if d == 0:
                 continue
-            h = []
-            for x, w in zip(grid, omegas):
-                if w is None:
-                    h.append(np.nan)
-                    continue
-                _, u = self.linear_response(1j * w, speed)
-                h.append(x * abs(complex(u[0] @ c)) - abs(d))
-            for i in range(len(grid) - 1):
-                if h[i] * h[i + 1] < 0:
-                    w0 = omegas[i]
-                    c_u = abs(complex(self.linear_response(1j * w0, speed)[1][0] @ c))
-                    kinks.append(abs(d) / c_u if omegas[i] == omegas[i + 1] else self._kink_refine(c, d, grid[i], grid[i + 1], w0, speed))
+            cu = np.abs(u @ c)
+            h = xs * cu - abs(d)
+            for i in np.flatnonzero(h[:-1] * h[1:] < 0):
+                if abs(cu[i] - cu[i + 1]) <= 1e-12 * cu[i]:  # c . u does not depend on omega (a surface on the output)
+                    kinks.append(abs(d) / cu[i])
+                else:
+                    kinks.append(self._kink_refine(c, d, xs[i], xs[i + 1], ws[i], speed))
         return sorted(set(kinks))
 
     def _kink_refine(self, c, d, a, b, w0, speed):
@@ -354,9 +355,50 @@ class HarmonicBalance:
         n = max(int(np.ceil(np.log10(hi / lo) * points_per_decade)), 8)
         return np.geomspace(lo, hi, n)
 
-    def _scan(self, speed, grid):
+    def _scan(self, speed, grid, chunk=64, tol=1e-14, max_iter=60):
+        """Every root omega of Re D(X, i omega) = 0 for each X of ``grid`` (a list of arrays).
+
+        The same sign-change search as :meth:`frequency_roots`, batched: D on the whole
+        (X, omega) grid at once, then every bracket refined together by the Illinois
+        variant of regula falsi to ``tol`` relative in omega.
+        """
         fgrid = self.frequency_grid(speed)
-        return [self.frequency_roots(x, speed, fgrid) for x in grid]
+        inv_g, u = self.linear_response(1j * fgrid, speed)
+        re = np.empty((len(grid), len(fgrid)))
+        for k in range(0, len(grid), chunk):
+            xs = grid[k : k + chunk]
+            Q = (xs[:, None, None] * u[None, :, :]).reshape(-1, self.n)
+            F1 = first_harmonics(self._force, Q, self.surfaces)[:, self.input_row].reshape(len(xs), -1)
+            re[k : k + chunk] = (inv_g[None, :] - F1 / xs[:, None]).real
+        ix, jw = np.nonzero(re[:, :-1] * re[:, 1:] < 0)
+        exact = [np.flatnonzero(re[i, :-1] == 0.0) for i in range(len(grid))]
+        a, b = fgrid[jw].copy(), fgrid[jw + 1].copy()
+        fa, fb = re[ix, jw].copy(), re[ix, jw + 1].copy()
+        xs = grid[ix]
+        w = a.copy()
+        active = np.ones(len(a), dtype=bool)
+        for _ in range(max_iter):  # Illinois: b is the newest point, a the other end of the bracket
+            if not active.any():
+                break
+            k = np.flatnonzero(active)
+            c = (a[k] * fb[k] - b[k] * fa[k]) / (fb[k] - fa[k])
+            fc = self._re_d(xs[k], c, speed)
+            flip = fc * fb[k] < 0
+            a[k] = np.where(flip, b[k], a[k])
+            fa[k] = np.where(flip, fb[k], 0.5 * fa[k])
+            b[k], fb[k] = c, fc
+            done = (np.abs(c - w[k]) <= tol * c) | (fc == 0)
+            w[k] = c
+            active[k[done]] = False
+        out = [list(fgrid[e]) for e in exact]
+        for i, r in zip(ix, w):
+            out[i].append(float(r))
+        return [np.array(sorted(o)) for o in out]
+
+    def _re_d(self, xs, ws, speed):
+        inv_g, u = self.linear_response(1j * ws, speed)
+        F1 = first_harmonics(self._force, xs[:, None] * u, self.surfaces)[:, self.input_row]
+        return (inv_g - F1 / xs).real
 
     def roots(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60):
         """All roots (X, omega) of D(X, i omega) = 0 at ``speed``, X ascending.
