@@ -33,7 +33,11 @@ on a logarithmic grid (with points on both sides of every switching amplitude, w
 has a kink) the frequency equation Re D = 0 is solved for every omega in a frequency
 range (sign changes on a grid, Brent), and the amplitude equation g(X) = Im D(X, i omega(X))
 is bracketed in X by sign changes and by its extrema between grid points, as
-:meth:`shimmylib.multiple_scales.MultipleScales.amplitude_roots` does.
+:meth:`shimmylib.multiple_scales.MultipleScales.amplitude_roots` does. Each branch
+omega_k(X) of the frequency equation is followed over the runs of grid points with the same
+number of frequency roots; in a grid cell where that number changes (a fold of the
+frequency curve) no root is sought. The Appendix A gear has one frequency root at every X
+(Re D = k1 - I omega^2 + ... falls monotonically with omega; tested).
 
 Stability (generalised Loeb criterion)
 --------------------------------------
@@ -72,7 +76,6 @@ Both built-in terms act in the torque row on theta and theta_dot, so N = N(X) on
   without gating (or without freeplay) r = 0, the classical ``4 C / (pi X omega)``.
 """
 
-from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
@@ -179,12 +182,6 @@ def first_harmonics(force, phasors, surfaces=()):
 # ------------------------------------------------------------------------------------------
 # the describing-function system
 # ------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class _Cycle:
-    amplitude: float
-    omega: float
-
-
 class HarmonicBalance:
     """First-harmonic balance of a system ``M q' + K(V) q = sum of terms`` (see the module).
 
@@ -583,7 +580,9 @@ def harmonic_balance_branch(system, speed_from, speed_to, amplitude_range=DEFAUL
     largest switching amplitude, as :meth:`MultipleScales.branch`) the balance
     D(X, i omega; V) = 0 is solved for (V, omega), starting from the previous point. The
     curves are seeded by the cycles :func:`limit_cycles` finds at ``seeds`` speeds evenly
-    spaced over the range (a curve is traced once however many seeds lie on it). Turning
+    spaced over the range, and if none has a cycle at ``seeds + 1`` speeds between those (a
+    curve is traced once however many seeds lie on it; a curve that lies in the range only
+    between the seed speeds is missed). Turning
     points are the extrema of V(X), refined by Brent's method in X.
 
     Returns
@@ -606,7 +605,11 @@ def harmonic_balance_branch(system, speed_from, speed_to, amplitude_range=DEFAUL
     else:
         grid = np.geomspace(lo, hi, max(int(np.log10(hi / lo) * points_per_decade), 16))
     curves = []
-    for v in np.linspace(v_from, v_to, seeds):
+    tried = np.linspace(v_from, v_to, seeds)
+    more = np.linspace(v_from, v_to, 2 * seeds + 1)[1::2]  # if the first seeds find nothing: between them
+    for k, v in enumerate(np.r_[tried, more]):
+        if k >= len(tried) and curves:
+            break
         for cyc in hb.limit_cycles(float(v), amplitude_range):
             if any(_on_curve(hb, curve[0], cyc) for curve in curves):
                 continue
@@ -633,7 +636,8 @@ def harmonic_balance_branch(system, speed_from, speed_to, amplitude_range=DEFAUL
     return Branch(
         points=points,
         turning_points=sorted(turning, key=lambda t: t.speed),
-        end_reason=("; ".join(f"curve {k + 1} traced from {r}" for k, r in enumerate(reasons)) or "no cycle at the seed speeds")
+        end_reason=("; ".join(f"curve {k + 1} traced from {r}" for k, r in enumerate(reasons))
+                    or f"no cycle at the {len(tried) + len(more)} seed speeds")
         + "; points kept in the speed range asked for",
         reference_speed=v0,
     )

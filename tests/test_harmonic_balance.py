@@ -270,3 +270,28 @@ def test_cli_limit_cycles_and_branch(both, v0):
     data = json.loads(out.getvalue())
     assert len(data["turning_points"]) == 1 and data["points"]
     assert set(data["points"][0]) == {"speed_ratio", "amplitude_rad", "frequency_hz", "stable"}
+
+
+@settings(deadline=None, max_examples=3)
+@given(k=st.floats(0.2, 8.0), ratio=st.sampled_from([0.92, 1.32]))
+def test_similarity_law(k, ratio):
+    """The gear is piecewise linear and homogeneous: friction and freeplay scaled by k scale every
+    harmonic-balance amplitude by k and leave frequencies and stability unchanged."""
+    a = _model("100 lbf*in", "1e-4 rad")
+    b = ShimmyModel(appendix_b(), dataclasses.replace(a.nonlinear, coulomb_friction=k * a.nonlinear.coulomb_friction,
+                                                     freeplay=k * a.nonlinear.freeplay))
+    V = ratio * linear_shimmy_speed(a).speed
+    ca, cb = hbm.limit_cycles(a, V), hbm.limit_cycles(b, V)
+    assert [c.stable for c in ca] == [c.stable for c in cb]
+    for x, y in zip(ca, cb):
+        assert y.amplitude == pytest.approx(k * x.amplitude, rel=1e-9)
+        assert y.omega == pytest.approx(x.omega, rel=1e-9)
+
+
+@pytest.mark.parametrize("ratio", [0.2, 0.92, 1.63])
+def test_one_frequency_root_at_every_amplitude(both, v0, ratio):
+    """The premise of following one frequency branch: Re D(X, i omega) = 0 has one root at each X."""
+    hb = hbm.harmonic_balance(both)
+    grid = np.geomspace(1e-9, 1.0, 200)
+    counts = [len(w) for w in hb._scan(ratio * v0, grid)]
+    assert counts == [1] * len(grid)
