@@ -31,7 +31,7 @@ function of all the terms together (the torque per unit peak output, with its ph
 Its roots (X, omega) are found by a method that cannot miss a close pair: for each X
 on a logarithmic grid (with points on both sides of every switching amplitude, where N
 has a kink) the frequency equation Re D = 0 is solved for every omega in a frequency
-range (sign changes on a grid, Brent), and the amplitude equation g(X) = Im D(X, i omega(X))
+range (sign changes and extrema on a grid, Brent), and the amplitude equation g(X) = Im D(X, i omega(X))
 is bracketed in X by sign changes and by its extrema between grid points, as
 :meth:`shimmylib.multiple_scales.MultipleScales.amplitude_roots` does. Each branch
 omega_k(X) of the frequency equation is followed over the runs of grid points with the same
@@ -170,12 +170,12 @@ def first_harmonics(force, phasors, surfaces=()):
     half = 0.5 * (b - a)
     half = np.where(b - a > 1e-15, half, 0.0)
     psi = (0.5 * (a + b))[..., None] + half[..., None] * _GAUSS_NODES  # (B, pieces, 24)
-    w = (half[..., None] * _GAUSS_WEIGHTS).reshape(B, -1)
+    w = (half[..., None] * _GAUSS_WEIGHTS).reshape(B, -1) / np.pi
     psi = psi.reshape(B, -1)
-    e = np.exp(1j * psi)
-    q = np.real(Q[:, None, :] * e[..., None])  # (B, P, n)
+    cos, sin = np.cos(psi), np.sin(psi)
+    q = Q.real[:, None, :] * cos[..., None] - Q.imag[:, None, :] * sin[..., None]  # Re[Q e^{i psi}], (B, P, n)
     F = np.asarray(force(q.reshape(-1, n)), dtype=float).reshape(B, -1, n)
-    out = np.einsum("bp,bpn->bn", w * np.conj(e), F) / np.pi
+    out = np.einsum("bp,bpn->bn", w * cos, F) - 1j * np.einsum("bp,bpn->bn", w * sin, F)
     return out[0] if single else out
 
 
@@ -197,7 +197,8 @@ class HarmonicBalance:
         omega (rad/s) searched for the frequency equation. Default: 1e-2 to 1e2 times the
         largest eigenvalue modulus of the linear system at the speed asked for.
     frequency_points : int
-        Grid points of the frequency scan.
+        Grid points of the frequency scan (logarithmic; two roots between grid points are
+        caught by the extremum check, as in amplitude).
 
     Raises
     ------
@@ -205,7 +206,7 @@ class HarmonicBalance:
         If the nonlinear forces act in more than one row (the method needs a single input).
     """
 
-    def __init__(self, system, terms, output, frequency_range=None, frequency_points=64):
+    def __init__(self, system, terms, output, frequency_range=None, frequency_points=32):
         self.system = system
         self.terms = tuple(terms)
         self.output = int(output)
@@ -300,7 +301,27 @@ class HarmonicBalance:
                 roots.append(grid[i])
             elif re[i] * re[i + 1] < 0:
                 roots.append(self._omega_in(amplitude, speed, grid[i], grid[i + 1]))
-        return np.array(roots)
+        roots += self._hidden_pairs(amplitude, speed, grid, re)
+        return np.array(sorted(roots))
+
+    def _hidden_pairs(self, amplitude, speed, grid, re):
+        """Two close roots of Re D between grid points: an extremum that keeps the grid sign but
+        dips through zero (found by minimising |Re D| there, then Brent on each side)."""
+        found = []
+        noise = 1e-13 * np.max(np.abs(re))
+        for j in range(1, len(grid) - 1):
+            lower = re[j] < min(re[j - 1], re[j + 1]) - noise
+            upper = re[j] > max(re[j - 1], re[j + 1]) + noise
+            if not ((lower and re[j] > 0) or (upper and re[j] < 0)):
+                continue
+            sign = 1.0 if lower else -1.0
+            res = minimize_scalar(
+                lambda w: sign * self._d(amplitude, w, speed).real,
+                bounds=(grid[j - 1], grid[j + 1]), method="bounded", options={"xatol": 1e-14 * grid[j]},
+            )
+            if sign * res.fun * re[j] < 0:
+                found += [self._omega_in(amplitude, speed, grid[j - 1], res.x), self._omega_in(amplitude, speed, res.x, grid[j + 1])]
+        return found
 
     def _omega_in(self, amplitude, speed, lo, hi):
         return brentq(lambda w: self._d(amplitude, w, speed).real, lo, hi, xtol=1e-14 * lo, rtol=1e-15, maxiter=200)
@@ -390,6 +411,13 @@ class HarmonicBalance:
         out = [list(fgrid[e]) for e in exact]
         for i, r in zip(ix, w):
             out[i].append(float(r))
+        # interior extrema that keep the sign of the grid values may hide two close roots
+        inner = re[:, 1:-1]
+        noise = 1e-13 * np.max(np.abs(re), axis=1, keepdims=True)
+        lower = (inner < np.minimum(re[:, :-2], re[:, 2:]) - noise) & (inner > 0)
+        upper = (inner > np.maximum(re[:, :-2], re[:, 2:]) + noise) & (inner < 0)
+        for i in np.flatnonzero(np.any(lower | upper, axis=1)):
+            out[i] += self._hidden_pairs(float(grid[i]), speed, fgrid, re[i])
         return [np.array(sorted(o)) for o in out]
 
     def _re_d(self, xs, ws, speed):
