@@ -111,6 +111,10 @@ DEFAULT_AMPLITUDE_RANGE = (1e-9, 1.0)
 
 _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(24)  # as multiple_scales.fourier_coefficient
 
+#: A sign change of Re D whose converged |Re D| is above this fraction of the bracket's end
+#: values is a pole of 1/G (a zero of the transfer function on the axis), not a root.
+_POLE_TOL = 1e-6
+
 
 # ------------------------------------------------------------------------------------------
 # the adapter to the one gear definition (switching to ShimmySystem: change these two)
@@ -289,7 +293,24 @@ class HarmonicBalance:
             lam = lam[np.isfinite(lam)]
             ref = float(np.max(np.abs(lam))) if lam.size and np.max(np.abs(lam)) > 0 else 1.0
             lo, hi = 1e-2 * ref, 1e2 * ref
-        return np.geomspace(lo, hi, self.frequency_points)
+        grid = np.geomspace(lo, hi, self.frequency_points)
+        for w in self.transfer_zeros(speed):  # 1/G has a pole there: a sign change of Re D that is no root
+            if w.imag > 0 and lo < w.imag < hi:
+                h = max(2 * abs(w.real) / abs(w), 1e-9)
+                grid = np.r_[grid, w.imag * (1 - h), w.imag * (1 + h)]
+        return np.unique(grid)
+
+    def transfer_zeros(self, speed):
+        """Zeros s of G(s) (force row -> output): det [[s M + K, e_r], [e_out^T, 0]] = 0."""
+        n = self.n
+        A = np.zeros((n + 1, n + 1))
+        B = np.zeros((n + 1, n + 1))
+        A[:n, :n] = np.asarray(self.system.stiffness_matrix(speed), dtype=float)
+        A[self.input_row, n] = 1.0
+        A[n, self.output] = 1.0
+        B[:n, :n] = self.M
+        z = scipy.linalg.eigvals(-A, B)
+        return z[np.isfinite(z)]
 
     def frequency_roots(self, amplitude, speed, grid=None):
         """Every omega in the scanned range with Re D(X, i omega) = 0 (ascending)."""
@@ -302,7 +323,7 @@ class HarmonicBalance:
             elif re[i] * re[i + 1] < 0:
                 roots.append(self._omega_in(amplitude, speed, grid[i], grid[i + 1]))
         roots += self._hidden_pairs(amplitude, speed, grid, re)
-        return np.array(sorted(roots))
+        return np.array(sorted(r for r in roots if r is not None))
 
     def _hidden_pairs(self, amplitude, speed, grid, re):
         """Two close roots of Re D between grid points: an extremum that keeps the grid sign but
@@ -321,10 +342,13 @@ class HarmonicBalance:
             )
             if sign * res.fun * re[j] < 0:
                 found += [self._omega_in(amplitude, speed, grid[j - 1], res.x), self._omega_in(amplitude, speed, res.x, grid[j + 1])]
-        return found
+        return [w for w in found if w is not None]
 
     def _omega_in(self, amplitude, speed, lo, hi):
-        return brentq(lambda w: self._d(amplitude, w, speed).real, lo, hi, xtol=1e-14 * lo, rtol=1e-15, maxiter=200)
+        """The root of Re D in [lo, hi] (a sign change), or None if the change is a pole (a zero of G)."""
+        f = lambda w: self._d(amplitude, w, speed).real  # noqa: E731
+        w = brentq(f, lo, hi, xtol=1e-14 * lo, rtol=1e-15, maxiter=200)
+        return w if abs(f(w)) <= _POLE_TOL * max(abs(f(lo)), abs(f(hi))) else None
 
     def _omega_near(self, amplitude, speed, guess, grid):
         """The root of Re D nearest ``guess`` (searched in the grid cells around it first)."""
@@ -394,6 +418,8 @@ class HarmonicBalance:
         fa, fb = re[ix, jw].copy(), re[ix, jw + 1].copy()
         xs = grid[ix]
         w = a.copy()
+        end_size = np.maximum(np.abs(fa), np.abs(fb))
+        f_last = np.full(len(a), np.inf)
         active = np.ones(len(a), dtype=bool)
         for _ in range(max_iter):  # Illinois: b is the newest point, a the other end of the bracket
             if not active.any():
@@ -406,11 +432,12 @@ class HarmonicBalance:
             fa[k] = np.where(flip, fb[k], 0.5 * fa[k])
             b[k], fb[k] = c, fc
             done = (np.abs(c - w[k]) <= tol * c) | (fc == 0)
-            w[k] = c
+            w[k], f_last[k] = c, fc
             active[k[done]] = False
         out = [list(fgrid[e]) for e in exact]
-        for i, r in zip(ix, w):
-            out[i].append(float(r))
+        for i, r, f, e in zip(ix, w, f_last, end_size):
+            if abs(f) <= _POLE_TOL * e:  # else a pole of 1/G, not a root
+                out[i].append(float(r))
         # interior extrema that keep the sign of the grid values may hide two close roots
         inner = re[:, 1:-1]
         noise = 1e-13 * np.max(np.abs(re), axis=1, keepdims=True)

@@ -295,3 +295,48 @@ def test_one_frequency_root_at_every_amplitude(both, v0, ratio):
     grid = np.geomspace(1e-9, 1.0, 200)
     counts = [len(w) for w in hb._scan(ratio * v0, grid)]
     assert counts == [1] * len(grid)
+
+
+class _TwoMasses:
+    """Another system: two coupled masses, negative viscous damping on the first (self-excited),
+    cubic damping -c3 v1^3 as the nonlinear term. State (v1, x1, v2, x2); the force acts in row 0.
+    The transfer function force -> x1 has a zero at omega^2 = (k2 + kc)/m2 = 1.1 on the axis."""
+
+    c, c3, kc = -0.02, 0.5, 0.1
+
+    def mass_matrix(self):
+        return np.diag([1.0, 1.0, 1.0, 1.0])
+
+    def stiffness_matrix(self, V):
+        kc = self.kc
+        return np.array([[self.c, 1 + kc, 0, -kc], [-1, 0, 0, 0], [0, -kc, 0, 1 + kc], [0, 0, -1, 0]], dtype=float)
+
+
+def test_general_method_on_another_system():
+    """HB of any single-input system: both cycles of the two-mass system, in closed form.
+
+    Re D = 1.1 - w^2 - 0.01/(1.1 - w^2) = 0 at w^2 = 1.0 and 1.2 (not at the pole w^2 = 1.1);
+    Im D = w (c + 3/4 c3 w^2 X^2) = 0 at X = sqrt(-4c / (3 c3 w^2))."""
+    sys = _TwoMasses()
+
+    class Cubic:
+        surfaces = ()
+
+        @staticmethod
+        def force(q):
+            out = np.zeros_like(q)
+            out[:, 0] = -sys.c3 * q[:, 0] ** 3
+            return out
+
+    hb = hbm.HarmonicBalance(sys, [Cubic()], output=1, frequency_range=(0.1, 10.0))
+    assert hb.input_row == 0
+    roots = hb.roots(1.0, amplitude_range=(1e-3, 10.0))
+    expected = sorted((np.sqrt(-4 * sys.c / (3 * sys.c3 * w2)), np.sqrt(w2)) for w2 in (1.0, 1.2))
+    assert len(roots) == 2
+    for (X, w), (X_ref, w_ref) in zip(roots, expected):
+        assert X == pytest.approx(X_ref, rel=1e-10)
+        assert w == pytest.approx(w_ref, rel=1e-12)
+    # the frequency scan never returns the pole of 1/G at w^2 = 1.1, on a coarse grid or a fine one
+    for points in (7, 32, 1000):
+        coarse = hbm.HarmonicBalance(sys, [Cubic()], output=1, frequency_range=(0.1, 10.0), frequency_points=points)
+        assert coarse.frequency_roots(0.3, 1.0) == pytest.approx([1.0, np.sqrt(1.2)], rel=1e-12)
