@@ -255,21 +255,30 @@ def test_claim_value(both, v0):
 
 
 def test_cli_limit_cycles_and_branch(both, v0):
+    """--method harmonic-balance answers with the same JSON (the same keys) as the other methods
+    (the perturbation method adds its own "validity" note)."""
     from shimmylib.cli import main
 
-    out = io.StringIO()
-    args = ["--coulomb", "100 lbf*in", "--freeplay", "1e-4 rad", "--method", "harmonic-balance", "--json"]
-    assert main(["limit-cycles", "--speed-ratio", "1.32", *args], out=out) == 0
-    data = json.loads(out.getvalue())
+    def run(*argv):
+        out = io.StringIO()
+        assert main(list(argv), out=out) == 0
+        return json.loads(out.getvalue())
+
+    nl = ["--coulomb", "100 lbf*in", "--freeplay", "1e-4 rad", "--json"]
+    data = run("limit-cycles", "--speed-ratio", "1.32", *nl, "--method", "harmonic-balance")
+    ref = run("limit-cycles", "--speed-ratio", "1.32", *nl, "--method", "perturbation")
     ours = hbm.limit_cycles(both, 1.32 * v0)
     assert data["speed_ratio"] == 1.32
+    assert set(data) == set(ref)
+    assert [set(c) for c in data["limit_cycles"]] == [set(c) - {"validity"} for c in ref["limit_cycles"]]
     assert [c["stable"] for c in data["limit_cycles"]] == [True, False]
     assert [c["amplitude_rad"] for c in data["limit_cycles"]] == pytest.approx([c.amplitude for c in ours], rel=1e-12)
-    out = io.StringIO()
-    assert main(["branch", "--from", "1.5", "--to", "1.75", *args], out=out) == 0
-    data = json.loads(out.getvalue())
+    data = run("branch", "--from", "1.5", "--to", "1.75", *nl, "--method", "harmonic-balance")
+    ref = run("branch", "--from", "1.5", "--to", "1.9", *nl, "--method", "perturbation")
     assert len(data["turning_points"]) == 1 and data["points"]
-    assert set(data["points"][0]) == {"speed_ratio", "amplitude_rad", "frequency_hz", "stable"}
+    assert set(data) == set(ref)
+    assert set(data["points"][0]) == set(ref["points"][0]) - {"validity"}
+    assert set(data["turning_points"][0]) == set(ref["turning_points"][0]) - {"validity"}
 
 
 @settings(deadline=None, max_examples=3)
