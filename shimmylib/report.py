@@ -255,6 +255,23 @@ def _hypotheses_html(build, notebooks):
     return "\n".join(parts)
 
 
+def _round_speeds_html(build, notebooks):
+    esc = html.escape
+    rows = []
+    for nb in notebooks:
+        path = build / nb.stem / "round_speeds.csv"
+        if path.is_file():
+            rows += _claims.read_scorecard(path)
+    if not rows:
+        return "<p>Not evaluated (parameters other than the paper's).</p>"
+    changed = [r for r in rows if r["verdict at printed"] != r["verdict at round"]]
+    cols = list(rows[0])
+    body = "".join("<tr>" + "".join(f"<td>{esc(_cell(r[k]))}</td>" for k in cols) + "</tr>" for r in rows)
+    return (f"<p>{len(rows)} claims; the verdict changes at the round speed for {len(changed)}.</p><details><summary>"
+            "the table</summary><table><tr>" + "".join(f"<th>{esc(k)}</th>" for k in cols) + "</tr>" + body
+            + "</table></details>")
+
+
 def _index_html(build, notebooks, rows, not_compared, missing, errata, timings):
     counts = _claims.summary(rows)
     esc = html.escape
@@ -289,6 +306,8 @@ def _index_html(build, notebooks, rows, not_compared, missing, errata, timings):
                      + _claims_table(fig_rows) + "</div></div>")
     parts.append("<h2>Hypotheses for the discrepancies</h2>")
     parts.append(_hypotheses_html(build, notebooks))
+    parts.append("<h2>Lead (a): each claim at the round speed its V/V0 rounds from</h2>")
+    parts.append(_round_speeds_html(build, notebooks))
     parts.append("<h2>Notebooks</h2><table><tr><th>notebook</th><th>executed</th><th>run time</th><th>outputs</th></tr>")
     for nb in notebooks:
         out_dir = build / nb.stem

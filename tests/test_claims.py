@@ -527,3 +527,38 @@ def test_other_parameters_compute_ours_and_skip_the_comparison(C):
     row = claims.evaluate(c, {c.setting: study}, compare=False)
     assert row["verdict"] == claims.NOT_COMPARED and row["exact_value"] == ""
     assert row["perturbation_value"] == pytest.approx(1e-3)
+
+
+# ---------------------------------------------------------------------------------------
+# hypotheses (shimmylib.replication.hypotheses)
+# ---------------------------------------------------------------------------------------
+def test_lead_a_every_printed_ratio_is_a_round_speed(C, V0):
+    """Lead (a): each speed ratio of the claims is, to two decimals, V/V0 of a multiple of 10 in/s."""
+    from shimmylib.replication.hypotheses import round_speed_ratio
+
+    ratios = {c.speed_ratio for c in C if c.speed_ratio is not None}
+    assert len(ratios) >= 10
+    for r in ratios:
+        rr, vin = round_speed_ratio(r, V0)
+        assert round(rr, 2) == pytest.approx(r) and vin % 10 == 0, (r, rr, vin)
+
+
+def test_frequency_variant_baseline_is_eq41(case_model, V0):
+    from shimmylib.multiple_scales import limit_cycles
+    from shimmylib.replication.hypotheses import frequency_variant
+
+    m = case_model("both")
+    for c in limit_cycles(m, 1.32 * V0):
+        assert frequency_variant(m, c.amplitude, c.speed) == pytest.approx(c.frequency_hz, rel=1e-12)
+        f2 = frequency_variant(m, c.amplitude, c.speed, over_2a=True)
+        assert f2 != pytest.approx(c.frequency_hz, rel=1e-3)  # the variant is a different number
+
+
+def test_epsilon_in_inches_is_the_same_as_epsilon_one(case_model, V0):
+    """The paper's first convention (epsilon = |V - V0| in in/s, V1 = +-1 in/s) gives our frequency: a finding."""
+    from shimmylib.multiple_scales import limit_cycles
+    from shimmylib.replication.hypotheses import _epsilon_in_per_s_frequency
+
+    m = case_model("both")
+    c = limit_cycles(m, 0.92 * V0)[0]
+    assert _epsilon_in_per_s_frequency(m, c.speed, c.amplitude) == pytest.approx(c.frequency_hz, rel=1e-12)

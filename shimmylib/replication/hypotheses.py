@@ -23,6 +23,7 @@ __all__ = [
     "HYPOTHESIS_CLAIMS",
     "whole_torque_dead_band_integration_frequency",
     "hypotheses_for_figure",
+    "round_speed_table",
     "VARIANT_COUNT",
     "hypotheses_table",
 ]
@@ -295,3 +296,46 @@ def hypotheses_for_figure(claims, study, figure):
     picked = [claims.by_id(i) for i in HYPOTHESIS_CLAIMS.get(figure, ())]
     tol = {c.id: value_tolerance(c, study, claims.rules)[0] for c in picked}
     return hypotheses_table([(c, study) for c in picked], tolerance_of=lambda c: tol[c.id])
+
+
+def round_speed_table(claims, study, figure):
+    """Lead (a) for every quantitative claim of ``figure`` at a speed ratio: ours at the printed
+    V/V0 and at the round speed (in/s) it rounds from, each judged by the same rule.
+
+    For a point value the allowed error is the claim's (:func:`shimmylib.claims.value_tolerance`
+    at the printed ratio); for a per-cent claim the about-band or the bound.
+
+    Returns
+    -------
+    list of dict
+        claim_id, kind, paper_value, printed V/V0, round speed (in/s), its V/V0, ours at the
+        printed ratio, ours at the round speed, and the rule's verdict at each.
+    """
+    from ..claims import relative_difference, value_tolerance
+    from .scorecard import _point
+    from . import rules as R
+
+    rows = []
+    for c in claims.for_figure(figure):
+        if c.kind == "qualitative" or c.speed_ratio is None or c.quantity == "turning_point":
+            continue
+        rr, vin = round_speed_ratio(c.speed_ratio, study.v0)
+        out = {"claim_id": c.id, "kind": c.kind, "paper_value": c.paper_value, "printed V/V0": c.speed_ratio,
+               "round speed (in/s)": vin, "its V/V0": rr}
+        for label, r in (("printed", c.speed_ratio), ("round", rr)):
+            p = _point(study, c, "perturbation", r)
+            e = _point(study, c, "exact", r)
+            if p is None or e is None:
+                out[f"ours at {label}"], out[f"verdict at {label}"] = float("nan"), "no cycle"
+                continue
+            if c.kind == "value":
+                tol, _ = value_tolerance(c, study, claims.rules)
+                ours = p if c.compare == "perturbation" else e
+                v = R.value_verdict(c.paper_value, ours, c.unit, tol)
+            else:
+                ours = relative_difference(p, e)
+                v = (R.difference_verdict if c.kind == "difference" else R.bound_verdict)(
+                    claims.rules, c.paper_value, c.direction, ours)
+            out[f"ours at {label}"], out[f"verdict at {label}"] = ours, v.verdict
+        rows.append(out)
+    return rows

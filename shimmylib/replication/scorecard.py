@@ -91,7 +91,15 @@ def value_tolerance(claim, study, rules, procedure=None):
     over the Table B2 parameters of the change of our value when each moves by half a unit
     of its last printed digit (one-sided). For turning points (iii) is computed with the
     perturbation branch for both methods (8 exact continuations would take minutes).
+    Cached in ``study.extra`` (by claim and procedure).
     """
+    key = ("value_tolerance", claim.id, procedure.name if procedure is not None else "")
+    if key not in study.extra:
+        study.extra[key] = _value_tolerance(claim, study, rules, procedure)
+    return study.extra[key]
+
+
+def _value_tolerance(claim, study, rules, procedure):
     method = claim.compare
     x0 = _point(study, claim, method, procedure=procedure)
     if x0 is None:
