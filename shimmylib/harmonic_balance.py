@@ -39,6 +39,13 @@ number of frequency roots; in a grid cell where that number changes (a fold of t
 frequency curve) no root is sought. The Appendix A gear has one frequency root at every X
 (Re D = k1 - I omega^2 + ... falls monotonically with omega; tested).
 
+Cost: the root search evaluates D on the imaginary axis only (:meth:`HarmonicBalance.axis_balance`),
+where a term may supply its describing function in closed form (:func:`term_closed_forms`:
+the built-in freeplay and gated Coulomb terms do); the other terms go through the
+quadrature, the linear part is solved once per frequency for the whole amplitude grid.
+Stability (below) and :meth:`HarmonicBalance.balance` always use the quadrature, which the
+tests hold the closed forms and the roots against.
+
 Stability (generalised Loeb criterion)
 --------------------------------------
 The quasi-static characteristic equation of the describing-function system is
@@ -91,6 +98,7 @@ __all__ = [
     "system_terms",
     "output_index",
     "first_harmonics",
+    "term_closed_forms",
     "harmonic_balance",
     "limit_cycles",
     "harmonic_balance_branch",
@@ -131,6 +139,36 @@ def output_index(system):
     from .model import ANGLE
 
     return ANGLE
+
+
+def term_closed_forms(system, terms):
+    """Closed-form describing functions of the built-in terms, one per term (None: use the quadrature).
+
+    A closed form is ``N_term(X, omega)``, vectorised (broadcast), valid on the imaginary axis
+    s = i omega, in the convention of :meth:`HarmonicBalance.balance` (the term's torque per
+    unit peak theta, ``-e_r^T F1 / X``): the freeplay term (Eq. 3) gives
+    ``N_dz(X) - k_theta`` (:func:`dead_zone_describing_function`; K(V) holds k_theta), the
+    gated Coulomb friction (Eqs. 2, 99) ``i omega c_eq(X, omega)``
+    (:func:`coulomb_equivalent_damping`). A term that is not one of these bound methods of
+    ``system`` gets None.
+    """
+    out = []
+    for t in terms:
+        f = None
+        if t.force == getattr(system, "freeplay_force", None):
+            k, fp = system.gear.torsional_stiffness, system.nonlinear.freeplay
+
+            def f(X, omega, k=k, fp=fp):
+                return np.broadcast_to(dead_zone_describing_function(X, k, fp) - k, np.broadcast_shapes(np.shape(X), np.shape(omega)))
+
+        elif t.force == getattr(system, "friction_force", None):
+            nl = system.nonlinear
+
+            def f(X, omega, c=nl.coulomb_friction, fp=nl.freeplay, gated=nl.friction_gated_by_freeplay):
+                return 1j * omega * coulomb_equivalent_damping(X, omega, c, fp, gated)
+
+        out.append(f)
+    return out
 
 
 # ------------------------------------------------------------------------------------------
@@ -210,9 +248,15 @@ class HarmonicBalance:
         If the nonlinear forces act in more than one row (the method needs a single input).
     """
 
-    def __init__(self, system, terms, output, frequency_range=None, frequency_points=32):
+    def __init__(self, system, terms, output, frequency_range=None, frequency_points=32, closed_forms=None):
         self.system = system
         self.terms = tuple(terms)
+        closed = list(closed_forms) if closed_forms is not None else [None] * len(self.terms)
+        if len(closed) != len(self.terms):
+            raise ValueError("closed_forms: one entry (a callable or None) per term")
+        self._closed = [f for f in closed if f is not None]
+        self._generic = tuple(t for t, f in zip(self.terms, closed) if f is None)
+        self._generic_surfaces = _unique_surfaces(self._generic)
         self.output = int(output)
         self.frequency_range = frequency_range
         self.frequency_points = int(frequency_points)
@@ -240,12 +284,7 @@ class HarmonicBalance:
     @cached_property
     def surfaces(self):
         """Every switching surface (c, d) of the terms, each once."""
-        seen = []
-        for t in self.terms:
-            for c, d in t.surfaces:
-                if not any(np.array_equal(c, c2) and d == d2 for c2, d2 in seen):
-                    seen.append((np.asarray(c, dtype=float), float(d)))
-        return seen
+        return _unique_surfaces(self.terms)
 
     # ---- linear part ---------------------------------------------------------------------
     def linear_response(self, s, speed):
@@ -279,8 +318,34 @@ class HarmonicBalance:
         inv_g, u = self.linear_response(s, speed)
         return inv_g + self._df(amplitude, u)
 
+    def axis_balance(self, amplitude, omega, speed, response=None):
+        """D(X, i omega) on the imaginary axis, as :meth:`balance`, the terms' closed forms used where given.
+
+        ``amplitude`` and ``omega`` broadcast; ``response`` is ``linear_response(1j * omega,
+        speed)`` if already computed (omega 1-d). The terms without a closed form are
+        integrated by :func:`first_harmonics`.
+        """
+        omega = np.asarray(omega, dtype=float)
+        inv_g, u = self.linear_response(1j * omega.ravel(), speed) if response is None else response
+        inv_g, u = inv_g.reshape(omega.shape), u.reshape(omega.shape + (self.n,))
+        return inv_g + self._axis_df(amplitude, omega, u)
+
+    def _axis_df(self, amplitude, omega, u):
+        X = np.asarray(amplitude, dtype=float)
+        shape = np.broadcast_shapes(X.shape, omega.shape)
+        N = np.zeros(shape, dtype=complex)
+        for f in self._closed:
+            N = N + f(X, omega)
+        if self._generic:
+            Xb = np.broadcast_to(X, shape).ravel()
+            Q = Xb[:, None] * np.broadcast_to(u, shape + (self.n,)).reshape(-1, self.n)
+            force = lambda q: sum(t.force(q) for t in self._generic)  # noqa: E731
+            F1 = first_harmonics(force, Q, self._generic_surfaces)[:, self.input_row]
+            N = N - (F1 / Xb).reshape(shape)
+        return N
+
     def _d(self, amplitude, omega, speed):
-        return complex(self.balance(amplitude, 1j * omega, speed)[0])
+        return complex(self.axis_balance(amplitude, np.array([omega]), speed)[0])
 
     # ---- frequency equation -----------------------------------------------------------------
     def frequency_grid(self, speed):
@@ -315,7 +380,7 @@ class HarmonicBalance:
     def frequency_roots(self, amplitude, speed, grid=None):
         """Every omega in the scanned range with Re D(X, i omega) = 0 (ascending)."""
         grid = self.frequency_grid(speed) if grid is None else grid
-        re = self.balance(amplitude, 1j * grid, speed).real
+        re = self.axis_balance(amplitude, grid, speed).real
         roots = []
         for i in range(len(grid) - 1):
             if re[i] == 0.0:
@@ -405,13 +470,11 @@ class HarmonicBalance:
         variant of regula falsi to ``tol`` relative in omega.
         """
         fgrid = self.frequency_grid(speed)
-        inv_g, u = self.linear_response(1j * fgrid, speed)
+        response = self.linear_response(1j * fgrid, speed)  # the linear part once for every X
         re = np.empty((len(grid), len(fgrid)))
         for k in range(0, len(grid), chunk):
             xs = grid[k : k + chunk]
-            Q = (xs[:, None, None] * u[None, :, :]).reshape(-1, self.n)
-            F1 = first_harmonics(self._force, Q, self.surfaces)[:, self.input_row].reshape(len(xs), -1)
-            re[k : k + chunk] = (inv_g[None, :] - F1 / xs[:, None]).real
+            re[k : k + chunk] = self.axis_balance(xs[:, None], fgrid[None, :], speed, response).real
         ix, jw = np.nonzero(re[:, :-1] * re[:, 1:] < 0)
         exact = [np.flatnonzero(re[i, :-1] == 0.0) for i in range(len(grid))]
         a, b = fgrid[jw].copy(), fgrid[jw + 1].copy()
@@ -448,9 +511,7 @@ class HarmonicBalance:
         return [np.array(sorted(o)) for o in out]
 
     def _re_d(self, xs, ws, speed):
-        inv_g, u = self.linear_response(1j * ws, speed)
-        F1 = first_harmonics(self._force, xs[:, None] * u, self.surfaces)[:, self.input_row]
-        return (inv_g - F1 / xs).real
+        return self.axis_balance(xs, ws, speed).real
 
     def roots(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60):
         """All roots (X, omega) of D(X, i omega) = 0 at ``speed``, X ascending.
@@ -505,7 +566,7 @@ class HarmonicBalance:
         """Roots of g(X) = Im D(X, i omega_k(X)) along one branch omega_k of the frequency equation."""
         if len(xs) < 2:
             return []
-        g = np.array([self._d(x, w, speed).imag for x, w in zip(xs, ws)])
+        g = self.axis_balance(xs, ws, speed).imag
 
         def omega_at(x):
             return self._omega_near(x, speed, float(np.exp(np.interp(np.log(x), np.log(xs), np.log(ws)))), fgrid)
@@ -604,8 +665,18 @@ class HarmonicBalance:
 
 
 def harmonic_balance(system, frequency_range=None):
-    """The :class:`HarmonicBalance` of a system of the one gear definition."""
-    return HarmonicBalance(system, system_terms(system), output_index(system), frequency_range)
+    """The :class:`HarmonicBalance` of a system of the one gear definition (built-in terms in closed form)."""
+    terms = system_terms(system)
+    return HarmonicBalance(system, terms, output_index(system), frequency_range, closed_forms=term_closed_forms(system, terms))
+
+
+def _unique_surfaces(terms):
+    seen = []
+    for t in terms:
+        for c, d in t.surfaces:
+            if not any(np.array_equal(c, c2) and d == d2 for c2, d2 in seen):
+                seen.append((np.asarray(c, dtype=float), float(d)))
+    return seen
 
 
 def _check_speed(name, v):

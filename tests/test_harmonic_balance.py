@@ -69,6 +69,10 @@ def test_general_quadrature_equals_the_closed_form_describing_functions(coulomb,
             got = complex(hb.describing_function(X, 1j * w, 1.3 * v0)[0])
             ref = complex(hbm.gear_describing_function(m, X, w))
             assert abs(got - ref) <= 1e-11 * m.gear.torsional_stiffness, (X, w, got, ref)
+            # the root search's D on the axis (the terms' closed forms) is the quadrature's D
+            fast = complex(hb.axis_balance(X, np.array([w]), 1.3 * v0)[0])
+            slow = complex(hb.balance(X, 1j * w, 1.3 * v0)[0])
+            assert abs(fast - slow) <= 1e-11 * m.gear.torsional_stiffness, (X, w, fast, slow)
 
 
 def test_gated_coulomb_first_harmonic_by_brute_force():
@@ -124,6 +128,20 @@ def test_close_pair_near_the_turning_point_is_found(both, v0):
     assert below[0].amplitude < tp.amplitude < below[1].amplitude
     assert below[1].amplitude / below[0].amplitude - 1 < 0.02  # a close pair (the grid ratio is 1.039)
     assert above == []
+
+
+def test_closed_forms_give_the_roots_of_the_general_quadrature(both, v0):
+    """The root search with the built-in terms' closed forms finds the cycles the generic
+    switching-phase quadrature finds (a HarmonicBalance without closed forms), to 1e-10."""
+    fast = hbm.harmonic_balance(both)
+    slow = hbm.HarmonicBalance(both, hbm.system_terms(both), hbm.output_index(both))
+    assert len(fast._closed) == 2 and not fast._generic and len(slow._generic) == 2
+    for ratio in (1.63,):
+        a, b = fast.roots(ratio * v0), slow.roots(ratio * v0)
+        assert len(a) == len(b) == 2
+        for (x, w), (x2, w2) in zip(a, b):
+            assert x == pytest.approx(x2, rel=1e-10)
+            assert w == pytest.approx(w2, rel=1e-10)
 
 
 @pytest.mark.parametrize("ratio", [1.07, 1.22, 1.83])
