@@ -345,7 +345,12 @@ class HarmonicBalance:
         return N
 
     def _d(self, amplitude, omega, speed):
-        return complex(self.axis_balance(amplitude, np.array([omega]), speed)[0])
+        """:meth:`axis_balance` at one (X, omega) (the same operations, without the batching)."""
+        e = np.zeros(self.n, dtype=complex)
+        e[self.input_row] = 1.0
+        x = np.linalg.solve(1j * omega * self.M + np.asarray(self.system.stiffness_matrix(speed), dtype=float), e)
+        g = x[self.output]
+        return complex(1.0 / g + self._axis_df(amplitude, np.asarray(float(omega)), x / g))
 
     # ---- frequency equation -----------------------------------------------------------------
     def frequency_grid(self, speed):
