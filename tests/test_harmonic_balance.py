@@ -32,6 +32,57 @@ def v0(both):
     return linear_shimmy_speed(both).speed
 
 
+@pytest.fixture(scope="module")
+def setting():
+    """``setting(coulomb, freeplay)``: (model, V0), each built once per module."""
+    cache = {}
+
+    def get(coulomb, freeplay):
+        if (coulomb, freeplay) not in cache:
+            m = _model(coulomb, freeplay)
+            cache[coulomb, freeplay] = (m, linear_shimmy_speed(m).speed)
+        return cache[coulomb, freeplay]
+
+    return get
+
+
+@pytest.fixture(scope="module")
+def hb_cycles(setting):
+    """``hb_cycles(coulomb, freeplay, ratio)``: the harmonic-balance cycles at V/V0, computed once per module."""
+    cache = {}
+
+    def get(coulomb, freeplay, ratio):
+        if (coulomb, freeplay, ratio) not in cache:
+            m, V0 = setting(coulomb, freeplay)
+            cache[coulomb, freeplay, ratio] = hbm.limit_cycles(m, ratio * V0)
+        return cache[coulomb, freeplay, ratio]
+
+    return get
+
+
+@pytest.fixture(scope="module")
+def fig3(hb_cycles):
+    """``fig3(ratio)``: the harmonic-balance cycles with both nonlinearities (100 lbf*in, 1e-4 rad)."""
+    return lambda ratio: hb_cycles("100 lbf*in", "1e-4 rad", ratio)
+
+
+@pytest.fixture(scope="module")
+def exact_cycles(setting):
+    """``exact_cycles(coulomb, freeplay, ratio)``: shooting cycles with Floquet stability
+    (:func:`shimmylib.orbits.limit_cycles`), computed once per module."""
+    from shimmylib import orbits
+
+    cache = {}
+
+    def get(coulomb, freeplay, ratio):
+        if (coulomb, freeplay, ratio) not in cache:
+            m, V0 = setting(coulomb, freeplay)
+            cache[coulomb, freeplay, ratio] = orbits.limit_cycles(m, ratio * V0)
+        return cache[coulomb, freeplay, ratio]
+
+    return get
+
+
 # ---------------------------------------------------------------------------------------------
 # the quadrature and the describing functions
 # ---------------------------------------------------------------------------------------------
@@ -101,11 +152,11 @@ def test_dead_zone_df_limits():
 # the roots
 # ---------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("ratio", [0.92, 1.32, 1.63])
-def test_roots_solve_the_full_vector_balance(both, v0, ratio):
+def test_roots_solve_the_full_vector_balance(both, v0, fig3, ratio):
     """Each root solves (i omega M + K) X u = F1(X u) in every row, not only the reduced scalar equation."""
     hb = hbm.harmonic_balance(both)
     speed = ratio * v0
-    cycles = hb.limit_cycles(speed)
+    cycles = fig3(ratio)
     assert cycles
     for c in cycles:
         _, u = hb.linear_response(1j * c.omega, speed)
@@ -136,8 +187,8 @@ def test_closed_forms_give_the_roots_of_the_general_quadrature(both, v0):
     fast = hbm.harmonic_balance(both)
     slow = hbm.HarmonicBalance(both, hbm.system_terms(both), hbm.output_index(both))
     assert len(fast._closed) == 2 and not fast._generic and len(slow._generic) == 2
-    for ratio in (1.63,):
-        a, b = fast.roots(ratio * v0), slow.roots(ratio * v0)
+    for ratio in (1.63,):  # both cycles lie in 1e-5 to 1e-2 rad (searched by both, at the default grid density)
+        a, b = fast.roots(ratio * v0, (1e-5, 1e-2)), slow.roots(ratio * v0, (1e-5, 1e-2))
         assert len(a) == len(b) == 2
         for (x, w), (x2, w2) in zip(a, b):
             assert x == pytest.approx(x2, rel=1e-10)
@@ -194,10 +245,10 @@ def test_linear_gear_has_no_cycle(v0):
 # python-control
 # ---------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("ratio", [0.92, 1.02, 1.32, 1.63])
-def test_same_cycles_as_python_control(both, v0, ratio):
+def test_same_cycles_as_python_control(both, v0, fig3, ratio):
     """control.describing_function_response on H(s) torque -> theta with the gear's dead zone +
     gated Coulomb DescribingFunctionNonlinearity: the same (X, omega) to 1e-6 relative."""
-    ours = hbm.limit_cycles(both, ratio * v0)
+    ours = fig3(ratio)
     theirs = hbm.control_intersections(both, ratio * v0)
     assert len(theirs) == len(ours) >= 1
     for (X, w), c in zip(theirs, ours):
@@ -238,14 +289,10 @@ DISAGREE = {("fig5_fp00075", 0.5): ([True], [False, True])}
 
 
 @pytest.mark.parametrize("key,ratio", [(k, r) for k, (_, _, rs) in SETTINGS.items() for r in rs])
-def test_loeb_stability_agrees_with_floquet(key, ratio):
-    from shimmylib import orbits
-
+def test_loeb_stability_agrees_with_floquet(key, ratio, hb_cycles, exact_cycles):
     coulomb, freeplay, _ = SETTINGS[key]
-    m = _model(coulomb, freeplay)
-    V = ratio * linear_shimmy_speed(m).speed
-    hb = [c.stable for c in hbm.limit_cycles(m, V)]
-    exact = [c.stable for c in orbits.limit_cycles(m, V)]
+    hb = [c.stable for c in hb_cycles(coulomb, freeplay, ratio)]
+    exact = [c.stable for c in exact_cycles(coulomb, freeplay, ratio)]
     assert (hb, exact) == DISAGREE.get((key, ratio), (exact, exact))
 
 
@@ -265,14 +312,14 @@ def test_branch_points_are_cycles_and_fold_is_a_fold(both, v0):
     assert not any(p.stable for p in br.points if p.amplitude > 1.02 * tp.amplitude)
 
 
-def test_claim_value(both, v0):
-    cycles = hbm.limit_cycles(both, 1.32 * v0)
+def test_claim_value(both, v0, fig3):
+    cycles = fig3(1.32)
     assert hbm.claim_value(both, 1.32 * v0, "stable", "amplitude") == cycles[0].amplitude
     assert hbm.claim_value(both, 1.32 * v0, "unstable", "frequency") == cycles[1].frequency_hz
     assert hbm.claim_value(both, 2.0 * v0, "stable", "amplitude") is None
 
 
-def test_cli_limit_cycles_and_branch(both, v0):
+def test_cli_limit_cycles_and_branch(fig3):
     """--method harmonic-balance answers with the same JSON (the same keys) as the other methods
     (the perturbation method adds its own "validity" note)."""
     from shimmylib.cli import main
@@ -285,7 +332,7 @@ def test_cli_limit_cycles_and_branch(both, v0):
     nl = ["--coulomb", "100 lbf*in", "--freeplay", "1e-4 rad", "--json"]
     data = run("limit-cycles", "--speed-ratio", "1.32", *nl, "--method", "harmonic-balance")
     ref = run("limit-cycles", "--speed-ratio", "1.32", *nl, "--method", "perturbation")
-    ours = hbm.limit_cycles(both, 1.32 * v0)
+    ours = fig3(1.32)
     assert data["speed_ratio"] == 1.32
     assert set(data) == set(ref)
     assert [set(c) for c in data["limit_cycles"]] == [set(c) - {"validity"} for c in ref["limit_cycles"]]
