@@ -1,0 +1,40 @@
+"""Stability maps in (V, p): Hopf, fold, grazing and sticking curves of the shimmy gear (issue 9).
+
+Modules, one concept each:
+
+* :mod:`~shimmylib.maps.curves`: result types and :func:`with_parameter` (any named parameter);
+* :mod:`~shimmylib.maps.hopf`: every linear critical speed continued along p;
+* :mod:`~shimmylib.maps.perturbation`: fold-of-cycles curves of the amplitude equation
+  (Eq. 39), their end on V = V0 from its large-amplitude limit;
+* :mod:`~shimmylib.maps.similarity`: the friction-freeplay similarity law;
+* :mod:`~shimmylib.maps.exact`: fold-of-cycles curves of the exact gear (augmented shooting).
+"""
+
+from .curves import (
+    CURVE_KINDS,
+    PARAMETER_KINDS,
+    FoldEnd,
+    MapCurve,
+    MapPoint,
+    StabilityMap,
+    parameter_kind,
+    parameter_to_si,
+    parameter_value,
+    with_parameter,
+)
+from .hopf import critical_near, hopf_curves
+
+__all__ = [
+    "CURVE_KINDS",
+    "PARAMETER_KINDS",
+    "FoldEnd",
+    "MapCurve",
+    "MapPoint",
+    "StabilityMap",
+    "parameter_kind",
+    "parameter_to_si",
+    "parameter_value",
+    "with_parameter",
+    "critical_near",
+    "hopf_curves",
+]

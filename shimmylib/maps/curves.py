@@ -1,0 +1,223 @@
+"""Result types of the stability maps, and the one place a named parameter is changed.
+
+A map lives in the plane (V, p) of ground speed and one named parameter ``p`` of the gear
+(a field of :class:`~shimmylib.parameters.GearParameters` such as ``torsional_damping``)
+or of its nonlinear terms (``coulomb_friction``, ``freeplay``). Inside, every value is an
+SI float; the JSON form of :meth:`StabilityMap.as_dict` gives ``value`` in any unit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+from ..errors import ShimmyInputError
+from ..model import ShimmyModel
+from ..units import DIMENSIONS, Q_, to_si
+
+__all__ = [
+    "PARAMETER_KINDS",
+    "CURVE_KINDS",
+    "MapPoint",
+    "MapCurve",
+    "FoldEnd",
+    "StabilityMap",
+    "parameter_kind",
+    "parameter_value",
+    "parameter_to_si",
+    "with_parameter",
+]
+
+#: Every parameter a map can vary: name -> kind of quantity (a key of ``units.DIMENSIONS``).
+PARAMETER_KINDS = {
+    "moment_of_inertia": "moment_of_inertia",
+    "torsional_damping": "torsional_damping",
+    "torsional_stiffness": "torsional_stiffness",
+    "lateral_stiffness": "lateral_stiffness",
+    "mechanical_trail": "length",
+    "pneumatic_trail": "length",
+    "contact_half_length": "length",
+    "relaxation_length": "length",
+    "coulomb_friction": "torque",
+    "freeplay": "angle",
+}
+# name -> (strictly positive, minimum): the physical range of each parameter
+_RANGE = {
+    "moment_of_inertia": (True, None),
+    "torsional_damping": (False, 0.0),
+    "torsional_stiffness": (True, None),
+    "lateral_stiffness": (True, None),
+    "mechanical_trail": (False, None),
+    "pneumatic_trail": (False, None),
+    "contact_half_length": (True, None),
+    "relaxation_length": (True, None),
+    "coulomb_friction": (False, 0.0),
+    "freeplay": (False, 0.0),
+}
+_NONLINEAR = ("coulomb_friction", "freeplay")
+
+#: The kinds of curve a map holds.
+CURVE_KINDS = ("hopf", "fold", "grazing", "sticking")
+
+
+def parameter_kind(name):
+    """The kind of quantity of a named parameter (``"torque"`` for ``coulomb_friction``).
+
+    Raises
+    ------
+    ShimmyInputError
+        For a name that is not a parameter of the gear or of its nonlinear terms.
+    """
+    if name not in PARAMETER_KINDS:
+        raise ShimmyInputError(f"vary: unknown parameter '{name}'; expected one of {', '.join(PARAMETER_KINDS)}")
+    return PARAMETER_KINDS[name]
+
+
+def parameter_to_si(name, value):
+    """A pint string or Quantity of parameter ``name`` as an SI float, checked for dimension and range."""
+    positive, minimum = _RANGE[name] if name in _RANGE else (False, None)
+    return to_si(value, parameter_kind(name), name, minimum=minimum, strictly_positive=positive)
+
+
+def parameter_value(model, name):
+    """The SI value of parameter ``name`` in ``model``."""
+    parameter_kind(name)
+    if name in _NONLINEAR:
+        return float(getattr(model.nonlinear, name))
+    return float(getattr(model.gear, name))
+
+
+def with_parameter(model, name, value, *, validate=True):
+    """``model`` with parameter ``name`` set to the SI float ``value``.
+
+    Adapter over today's :class:`~shimmylib.model.ShimmyModel` (gear fields are replaced in
+    the frozen :class:`~shimmylib.parameters.GearParameters`, friction and freeplay in a new
+    :class:`~shimmylib.parameters.Nonlinearities`); when the system object gains
+    ``with_parameter(name, value)`` this becomes that one call.
+
+    ``validate=False`` skips the range check (finite differences just past a bound such as
+    zero damping, inside the numerics only).
+
+    Raises
+    ------
+    ShimmyInputError
+        For an unknown name, or a value outside the parameter's physical range.
+    """
+    parameter_kind(name)
+    positive, minimum = _RANGE[name]
+    v = float(value)
+    if name in _NONLINEAR and not validate:
+        v = max(v, 0.0)
+    if validate and (not math.isfinite(v) or (positive and not v > 0) or (minimum is not None and v < minimum)):
+        need = "greater than zero" if positive else f"at least {minimum:g}" if minimum is not None else "finite"
+        raise ShimmyInputError(f"{name}: got {v!r} {DIMENSIONS[PARAMETER_KINDS[name]][0]}; expected a value {need}")
+    if name in _NONLINEAR:
+        return model.with_nonlinear(dataclasses.replace(model.nonlinear, **{name: v}))
+    return ShimmyModel(dataclasses.replace(model.gear, **{name: v}), model.nonlinear)
+
+
+@dataclass(frozen=True)
+class MapPoint:
+    """One point of a map curve.
+
+    Attributes
+    ----------
+    speed : float
+        Ground speed V, m/s.
+    value : float
+        The parameter, SI.
+    amplitude : float
+        Peak theta of the cycle there, rad (0 on a Hopf curve).
+    omega : float
+        Angular frequency there, rad/s (of the crossing pair on a Hopf curve).
+    """
+
+    speed: float
+    value: float
+    amplitude: float = 0.0
+    omega: float = float("nan")
+
+
+@dataclass
+class MapCurve:
+    """A curve of the (V, p) plane: Hopf (a critical speed), fold of cycles, grazing, sticking.
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`CURVE_KINDS`.
+    parameter : str
+    method : str
+        ``"linear"`` (Hopf), ``"perturbation"`` or ``"shooting"``.
+    points : list of MapPoint
+        In the order of continuation.
+    end_reason : str
+        Why the curve ends at each end.
+    """
+
+    kind: str
+    parameter: str
+    method: str
+    points: list = field(default_factory=list)
+    end_reason: str = ""
+
+    def as_dict(self, reference_speed, unit=None):
+        """``{"kind", "points": [{"speed_ratio", "value", "amplitude_rad"}]}``, ``value`` in ``unit``."""
+        conv = _converter(self.parameter, unit)
+        return {
+            "kind": self.kind,
+            "method": self.method,
+            "points": [
+                {"speed_ratio": p.speed / reference_speed, "value": conv(p.value), "amplitude_rad": p.amplitude}
+                for p in self.points
+            ],
+            "end_reason": self.end_reason,
+        }
+
+
+@dataclass(frozen=True)
+class FoldEnd:
+    """Where a fold curve ends: at speed V (m/s) and parameter value (SI), and how it was found."""
+
+    speed: float
+    value: float
+    how: str = ""
+
+
+@dataclass
+class StabilityMap:
+    """The curves of one map in (V, p).
+
+    Attributes
+    ----------
+    parameter : str
+    reference_speed : float
+        V0 of the gear as given (m/s); speed ratios in the JSON form are V / this.
+    curves : list of MapCurve
+    fold_ends : list of FoldEnd
+    """
+
+    parameter: str
+    reference_speed: float
+    curves: list = field(default_factory=list)
+    fold_ends: list = field(default_factory=list)
+
+    def as_dict(self, unit=None):
+        """The JSON contract of ``shimmy map`` (issue 9), ``value`` in ``unit`` (default SI)."""
+        unit = unit or DIMENSIONS[parameter_kind(self.parameter)][0]
+        conv = _converter(self.parameter, unit)
+        return {
+            "parameter": self.parameter,
+            "unit": unit,
+            "curves": [c.as_dict(self.reference_speed, unit) for c in self.curves],
+            "fold_ends": [{"speed_ratio": e.speed / self.reference_speed, "value": conv(e.value)} for e in self.fold_ends],
+        }
+
+
+def _converter(name, unit):
+    if unit is None:
+        return float
+    si = DIMENSIONS[parameter_kind(name)][0]
+    factor = float(Q_(1.0, si).to(unit).magnitude)
+    return lambda v: float(v) * factor
