@@ -3,9 +3,17 @@
 import numpy as np
 import pytest
 
-from shimmylib import ShimmyInputError, ShimmyModel
-from shimmylib.linear import critical_speeds
-from shimmylib.maps import hopf_curves, with_parameter
+from shimmylib import Q_, ShimmyInputError, ShimmyModel, nonlinearities_from
+from shimmylib.linear import critical_speeds, linear_shimmy_speed
+from shimmylib.maps import (
+    closed_form_fold_end_ratio,
+    hopf_curves,
+    large_amplitude_coefficients,
+    perturbation_fold_curves,
+    with_parameter,
+)
+from shimmylib.multiple_scales import perturbation_branch
+from shimmylib.orbits import continue_branch
 
 
 # ---------------------------------------------------------------------------------------
@@ -60,3 +68,110 @@ def test_with_parameter_names_the_parameter(linear_model):
     m = with_parameter(linear_model, "coulomb_friction", 2.0)
     assert isinstance(m, ShimmyModel) and m.nonlinear.coulomb_friction == 2.0
     assert with_parameter(linear_model, "mechanical_trail", -0.01).gear.mechanical_trail == -0.01
+
+
+# ---------------------------------------------------------------------------------------
+# perturbation fold curves (G = 0, dG/dA = 0 of Eq. 39 continued in p)
+# ---------------------------------------------------------------------------------------
+LBFIN = Q_(1, "lbf*in").to("N*m").m
+FIG4_FRICTION = (25.0, 50.0, 100.0)  # lbf*in at theta_fp = 1e-4 rad (data/claims.toml)
+FIG5_FREEPLAY = (0.0005, 0.00075, 0.0010, 0.0015)  # rad at Ccf = 500 lbf*in
+
+
+def _branch_turning_point(model, V0, method, top=2.0):
+    """V/V0 of the fold ending the stable branch, by one-parameter continuation in V (0.92 to top V0)."""
+    if method == "perturbation":
+        b = perturbation_branch(model, 0.92 * V0, top * V0)
+    else:
+        b = continue_branch(model, 0.92 * V0, top * V0)
+    return max((t for t in b.turning_points), key=lambda t: t.speed, default=None)
+
+
+@pytest.fixture(scope="module")
+def fold_in_friction(gear):
+    m = ShimmyModel(gear, nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    stations = [c * LBFIN for c in FIG4_FRICTION] + [500.0 * 1e-4 / fp * LBFIN for fp in FIG5_FREEPLAY]
+    return m, *perturbation_fold_curves(m, "coulomb_friction", 20 * LBFIN, 400 * LBFIN, stations=stations)
+
+
+def test_perturbation_fold_curve_meets_the_fig4_turning_points(gear, V0, fold_in_friction):
+    m, curves, _ = fold_in_friction
+    assert len(curves) == 1
+    for c in FIG4_FRICTION:
+        mc = ShimmyModel(gear, nonlinearities_from(f"{c} lbf*in", "1e-4 rad"))
+        tp = _branch_turning_point(mc, V0, "perturbation")
+        on = curves[0].at(c * LBFIN)
+        if tp is None:  # 25 lbf*in: below the end of the fold curve, no turning point (paper: none)
+            assert on == [] and c * LBFIN < min(q.value for q in curves[0].points)
+            continue
+        assert len(on) == 1
+        assert on[0].speed / V0 == pytest.approx(tp.speed / V0, abs=1e-3)
+        assert on[0].amplitude == pytest.approx(tp.amplitude, rel=1e-3)
+
+
+def test_perturbation_fold_curve_in_freeplay_meets_the_fig5_turning_points(gear, V0):
+    m = ShimmyModel(gear, nonlinearities_from("500 lbf*in", "1e-3 rad"))
+    curves, ends = perturbation_fold_curves(m, "freeplay", 2e-4, 3e-3, stations=FIG5_FREEPLAY)
+    assert len(curves) == 1
+    for fp in FIG5_FREEPLAY:
+        mf = ShimmyModel(gear, nonlinearities_from("500 lbf*in", f"{fp} rad"))
+        tp = _branch_turning_point(mf, V0, "perturbation")
+        (on,) = curves[0].at(fp)
+        assert on.speed / V0 == pytest.approx(tp.speed / V0, abs=1e-3)
+        assert on.amplitude == pytest.approx(tp.amplitude, rel=1e-3)
+    # the curve ends on V = V0 at the largest freeplay, theta_fp = C_cf / (k_theta r*)
+    (end,) = ends
+    r_star = closed_form_fold_end_ratio(m)
+    assert end.value == pytest.approx(500 * LBFIN / (gear.torsional_stiffness * r_star), rel=1e-9)
+    assert end.speed == pytest.approx(V0, rel=1e-12)
+
+
+def test_fold_curve_end_from_the_large_amplitude_limit(gear, V0, fold_in_friction):
+    """The end C* / (k_theta theta_fp) = -alpha_I/alpha_R (closed form, Eqs. 109-111) equals the general
+    method's G_inf(C*) = 0, and the continued curve runs into it: amplitude growing as 1/(C - C*) and
+    V - V0 as (C - C*)^2, so C extrapolated linearly in 1/A from the last points lands on C*."""
+    m, curves, ends = fold_in_friction
+    (end,) = ends
+    r_star = closed_form_fold_end_ratio(m)
+    assert end.value / (gear.torsional_stiffness * 1e-4) == pytest.approx(r_star, rel=1e-9)
+    pts = sorted(curves[0].points, key=lambda q: q.value)[:6]
+    y = np.array([1 / q.amplitude for q in pts])
+    c = np.array([q.value for q in pts])
+    slope, intercept = np.polyfit(y[:3], c[:3], 1)
+    assert intercept == pytest.approx(end.value, rel=1e-3)
+    assert pts[0].speed / V0 - 1 < 1e-4 and pts[0].amplitude > 1e2 * 1e-4
+    # V - V0 shrinks like (C - C*)^2
+    dv = np.array([q.speed / V0 - 1 for q in pts[:4]])
+    dc = c[:4] - end.value
+    assert np.allclose(dv / dc**2, dv[0] / dc[0] ** 2, rtol=0.2)
+
+
+def test_large_amplitude_coefficients_are_the_relay_limits(gear):
+    """G_inf, G_1 fitted from the general method equal the relay limits of Eqs. (113), (117)."""
+    from shimmylib.closed_forms import alpha
+    from shimmylib.multiple_scales import multiple_scales
+
+    C, fp = 100 * LBFIN, 1e-4
+    m = ShimmyModel(gear, nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    ms = multiple_scales(m)
+    a = alpha(m, ms.V0, ms.omega0, "sin")
+    g_inf = 2 * C * a.real / (np.pi * abs(a) ** 2)
+    d_inf = 2 * gear.torsional_stiffness * fp * a.imag / (np.pi * abs(a) ** 2)
+    G_inf, G_1, _ = large_amplitude_coefficients(ms)
+    assert G_inf == pytest.approx(g_inf + d_inf, rel=1e-9)
+    assert G_1 == pytest.approx(-g_inf * fp / 2, rel=1e-6)
+
+
+def test_perturbation_fold_curve_in_torsional_damping(gear, V0):
+    """Any gear parameter: at each station the fold equals the one-parameter branch's turning point."""
+    m = ShimmyModel(gear, nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    base = gear.torsional_damping
+    stations = [0.8 * base, 1.2 * base]
+    curves, _ = perturbation_fold_curves(m, "torsional_damping", 0.7 * base, 1.3 * base, stations=stations)
+    assert curves
+    for cval in stations:
+        mc = with_parameter(m, "torsional_damping", cval)
+        tp = _branch_turning_point(mc, linear_shimmy_speed(mc).speed, "perturbation", top=4.0)
+        on = [q for c in curves for q in c.at(cval)]
+        assert len(on) == 1
+        assert on[0].speed / V0 == pytest.approx(tp.speed / V0, abs=1e-3)

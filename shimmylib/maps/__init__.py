@@ -23,6 +23,14 @@ from .curves import (
     with_parameter,
 )
 from .hopf import critical_near, hopf_curves
+from .perturbation import (
+    PerturbationFamily,
+    closed_form_fold_end_ratio,
+    fold_end,
+    large_amplitude_coefficients,
+    perturbation_fold_curves,
+    perturbation_folds,
+)
 
 __all__ = [
     "CURVE_KINDS",
@@ -37,4 +45,10 @@ __all__ = [
     "with_parameter",
     "critical_near",
     "hopf_curves",
+    "PerturbationFamily",
+    "closed_form_fold_end_ratio",
+    "fold_end",
+    "large_amplitude_coefficients",
+    "perturbation_fold_curves",
+    "perturbation_folds",
 ]

@@ -162,6 +162,10 @@ class MapCurve:
     points: list = field(default_factory=list)
     end_reason: str = ""
 
+    def at(self, value, rtol=1e-12):
+        """The points of the curve at parameter ``value`` exactly (see the ``stations`` options)."""
+        return [p for p in self.points if abs(p.value - value) <= rtol * max(abs(value), 1e-300)]
+
     def as_dict(self, reference_speed, unit=None):
         """``{"kind", "points": [{"speed_ratio", "value", "amplitude_rad"}]}``, ``value`` in ``unit``."""
         conv = _converter(self.parameter, unit)
