@@ -2,18 +2,26 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from shimmylib import Q_, ShimmyInputError, ShimmyModel, nonlinearities_from
 from shimmylib.linear import critical_speeds, linear_shimmy_speed
 from shimmylib.maps import (
     closed_form_fold_end_ratio,
+    curve_at_freeplay,
     hopf_curves,
     large_amplitude_coefficients,
     perturbation_fold_curves,
+    perturbation_folds,
+    ratio_points,
+    scale_nonlinearities,
     with_parameter,
 )
+from shimmylib.multiple_scales import limit_cycles as mp_limit_cycles
 from shimmylib.multiple_scales import perturbation_branch
 from shimmylib.orbits import continue_branch
+from shimmylib.orbits import limit_cycles as orbits_limit_cycles
 
 
 # ---------------------------------------------------------------------------------------
@@ -175,3 +183,79 @@ def test_perturbation_fold_curve_in_torsional_damping(gear, V0):
         on = [q for c in curves for q in c.at(cval)]
         assert len(on) == 1
         assert on[0].speed / V0 == pytest.approx(tp.speed / V0, abs=1e-3)
+
+
+# ---------------------------------------------------------------------------------------
+# the similarity law: C_cf -> k C_cf, theta_fp -> k theta_fp scales amplitudes by k
+# ---------------------------------------------------------------------------------------
+@settings(max_examples=12, deadline=None)
+@given(
+    k=st.floats(0.05, 20.0),
+    ratio=st.floats(0.3, 2.5),
+    friction=st.floats(5.0, 800.0),
+    freeplay=st.floats(2e-5, 3e-3),
+)
+def test_similarity_law_perturbation_cycles(gear, V0, k, ratio, friction, freeplay):
+    m = ShimmyModel(gear, nonlinearities_from(f"{friction} lbf*in", f"{freeplay} rad"))
+    mk = scale_nonlinearities(m, k)
+    a = mp_limit_cycles(m, ratio * V0, amplitude_range=(1e-9, 0.5))
+    b = mp_limit_cycles(mk, ratio * V0, amplitude_range=(1e-9 * k, 0.5 * k))
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        assert y.amplitude == pytest.approx(k * x.amplitude, rel=1e-8)
+        assert y.omega == pytest.approx(x.omega, rel=1e-10)
+        assert y.stable == x.stable
+
+
+@settings(max_examples=8, deadline=None)
+@given(k=st.floats(0.1, 10.0), friction=st.floats(40.0, 800.0), freeplay=st.floats(5e-5, 2e-3))
+def test_similarity_law_perturbation_turning_points(gear, V0, k, friction, freeplay):
+    m = ShimmyModel(gear, nonlinearities_from(f"{friction} lbf*in", f"{freeplay} rad"))
+    a = perturbation_branch(m, 0.5 * V0, 10 * V0).turning_points
+    b = perturbation_branch(scale_nonlinearities(m, k), 0.5 * V0, 10 * V0).turning_points
+    assert len(a) == len(b)
+    for x, y in zip(a, b):  # each located to 1e-13 in A by its own search (different grids)
+        assert y.speed == pytest.approx(x.speed, rel=1e-9) and y.amplitude == pytest.approx(k * x.amplitude, rel=1e-5)
+
+
+@pytest.mark.parametrize("ratio, k", [(1.32, 3.0), (0.92, 0.4)])
+def test_similarity_law_exact_cycles(gear, V0, ratio, k):
+    """Shooting (orbits.limit_cycles, found independently for each gear) obeys the law too."""
+    m = ShimmyModel(gear, nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    a = orbits_limit_cycles(m, ratio * V0)
+    b = orbits_limit_cycles(scale_nonlinearities(m, k), ratio * V0)
+    assert a and len(a) == len(b)
+    for x, y in zip(a, b):
+        assert y.amplitude == pytest.approx(k * x.amplitude, rel=1e-7)
+        assert y.omega == pytest.approx(x.omega, rel=1e-9)
+        assert y.stable == x.stable
+        assert np.allclose(np.abs(y.multipliers), np.abs(x.multipliers), rtol=1e-5, atol=1e-9)
+
+
+def test_fold_curve_at_one_freeplay_gives_the_fig5_turning_points(gear, V0, fold_in_friction):
+    """The curve in (V, C_cf) at theta_fp = 1e-4 rad, read at C_cf = 500 lbf*in x 1e-4 / theta_fp,
+    is the Fig. 5 turning point at theta_fp (amplitude x theta_fp / 1e-4), by the similarity law."""
+    m, curves, _ = fold_in_friction
+    for fp in FIG5_FREEPLAY:
+        moved = curve_at_freeplay(curves[0], 1e-4, fp)
+        (on,) = moved.at(500 * LBFIN)
+        mf = ShimmyModel(gear, nonlinearities_from("500 lbf*in", f"{fp} rad"))
+        tp = _branch_turning_point(mf, V0, "perturbation")
+        assert on.speed / V0 == pytest.approx(tp.speed / V0, abs=1e-3)
+        assert on.amplitude == pytest.approx(tp.amplitude, rel=1e-3)
+
+
+
+def test_fold_curves_in_friction_and_in_freeplay_are_one_ratio_curve(gear, fold_in_friction):
+    """Against C_cf / (k_theta theta_fp), the curve continued in C_cf (theta_fp = 1e-4 rad) and the
+    one continued in theta_fp (C_cf = 500 lbf*in) coincide: same V and amplitude / theta_fp at equal r."""
+    m, curves, _ = fold_in_friction
+    mf = ShimmyModel(gear, nonlinearities_from("500 lbf*in", "1e-3 rad"))
+    by_fp, _ = perturbation_fold_curves(mf, "freeplay", 4e-4, 2e-3, stations=[1e-3, 5e-4])
+    a = {round(r, 9): (v, x) for v, r, x in ratio_points(curves[0], m)}
+    b = {round(r, 9): (v, x) for v, r, x in ratio_points(by_fp[0], mf)}
+    common = sorted(set(a) & set(b))
+    assert len(common) >= 2  # the stations r = 500e-4/theta_fp / (k_theta 1e-4) of both curves
+    for r in common:
+        assert b[r][0] == pytest.approx(a[r][0], rel=1e-9)
+        assert b[r][1] == pytest.approx(a[r][1], rel=1e-7)

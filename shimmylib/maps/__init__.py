@@ -31,6 +31,7 @@ from .perturbation import (
     perturbation_fold_curves,
     perturbation_folds,
 )
+from .similarity import curve_at_freeplay, friction_freeplay_ratio, ratio_points, scale_nonlinearities
 
 __all__ = [
     "CURVE_KINDS",
@@ -51,4 +52,8 @@ __all__ = [
     "large_amplitude_coefficients",
     "perturbation_fold_curves",
     "perturbation_folds",
+    "curve_at_freeplay",
+    "friction_freeplay_ratio",
+    "ratio_points",
+    "scale_nonlinearities",
 ]
