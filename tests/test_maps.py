@@ -10,6 +10,8 @@ from shimmylib.linear import critical_speeds, linear_shimmy_speed
 from shimmylib.maps import (
     closed_form_fold_end_ratio,
     curve_at_freeplay,
+    exact_fold_curves,
+    extrapolated_end,
     hopf_curves,
     large_amplitude_coefficients,
     perturbation_fold_curves,
@@ -259,3 +261,65 @@ def test_fold_curves_in_friction_and_in_freeplay_are_one_ratio_curve(gear, fold_
     for r in common:
         assert b[r][0] == pytest.approx(a[r][0], rel=1e-9)
         assert b[r][1] == pytest.approx(a[r][1], rel=1e-7)
+
+
+# ---------------------------------------------------------------------------------------
+# exact fold curves (augmented shooting system continued in (V, p))
+# ---------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def exact_fold_in_friction(gear):
+    m = ShimmyModel(gear, nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    stations = [c * LBFIN for c in FIG4_FRICTION] + [500.0 * 1e-4 / fp * LBFIN for fp in FIG5_FREEPLAY]
+    return m, *exact_fold_curves(m, "coulomb_friction", 20 * LBFIN, 110 * LBFIN, stations=stations,
+                                 seeds=[100 * LBFIN])
+
+
+def test_exact_fold_curve_meets_the_fig4_turning_points(gear, V0, exact_fold_in_friction):
+    m, curves, _ = exact_fold_in_friction
+    assert len(curves) == 1
+    for c in FIG4_FRICTION:
+        mc = ShimmyModel(gear, nonlinearities_from(f"{c} lbf*in", "1e-4 rad"))
+        tp = _branch_turning_point(mc, V0, "exact")
+        on = curves[0].at(c * LBFIN)
+        if tp is None:  # 25 lbf*in: below the end of the fold curve
+            assert on == [] and c * LBFIN < min(q.value for q in curves[0].points)
+            continue
+        (on,) = on
+        assert on.speed / V0 == pytest.approx(tp.speed / V0, abs=1e-3)
+        assert on.amplitude == pytest.approx(tp.amplitude, rel=1e-3)
+
+
+def test_exact_fold_curve_gives_the_fig5_turning_points_by_similarity(gear, V0, exact_fold_in_friction):
+    _, curves, _ = exact_fold_in_friction
+    for fp in FIG5_FREEPLAY:
+        (on,) = curve_at_freeplay(curves[0], 1e-4, fp).at(500 * LBFIN)
+        mf = ShimmyModel(gear, nonlinearities_from("500 lbf*in", f"{fp} rad"))
+        tp = _branch_turning_point(mf, V0, "exact")
+        assert on.speed / V0 == pytest.approx(tp.speed / V0, abs=1e-3)
+        assert on.amplitude == pytest.approx(tp.amplitude, rel=1e-3)
+
+
+def test_exact_fold_curve_in_freeplay_meets_the_fig5_turning_points(gear, V0):
+    m = ShimmyModel(gear, nonlinearities_from("500 lbf*in", "1e-3 rad"))
+    curves, _ = exact_fold_curves(m, "freeplay", 4.5e-4, 1.6e-3, stations=FIG5_FREEPLAY, seeds=[1e-3],
+                                  amplitude_max=0.05)
+    assert len(curves) == 1
+    for fp in FIG5_FREEPLAY:
+        mf = ShimmyModel(gear, nonlinearities_from("500 lbf*in", f"{fp} rad"))
+        tp = _branch_turning_point(mf, V0, "exact")
+        (on,) = curves[0].at(fp)
+        assert on.speed / V0 == pytest.approx(tp.speed / V0, abs=1e-3)
+        assert on.amplitude == pytest.approx(tp.amplitude, rel=1e-3)
+
+
+def test_exact_fold_curve_ends_where_the_perturbation_curve_ends(gear, V0, exact_fold_in_friction):
+    """Continued to large amplitude, the exact curve runs to V0; extrapolated to 1/A = 0 it lands on the
+    end of the large-amplitude limit, C*/(k_theta theta_fp) = -alpha_I/alpha_R, within 1e-3."""
+    m, curves, ends = exact_fold_in_friction
+    (end,) = ends
+    r_star = closed_form_fold_end_ratio(m)
+    assert end.value / (gear.torsional_stiffness * 1e-4) == pytest.approx(r_star, rel=1e-9)
+    ext = extrapolated_end(curves[0])
+    assert ext.value / (gear.torsional_stiffness * 1e-4) == pytest.approx(r_star, rel=1e-3)
+    assert ext.speed / V0 == pytest.approx(1.0, abs=1e-4)
+    assert max(q.amplitude for q in curves[0].points) > 100 * 1e-4

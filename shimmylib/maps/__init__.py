@@ -22,6 +22,7 @@ from .curves import (
     parameter_value,
     with_parameter,
 )
+from .exact import FoldShooting, exact_fold_curves, extrapolated_end
 from .hopf import critical_near, hopf_curves
 from .perturbation import (
     PerturbationFamily,
@@ -44,6 +45,9 @@ __all__ = [
     "parameter_to_si",
     "parameter_value",
     "with_parameter",
+    "FoldShooting",
+    "exact_fold_curves",
+    "extrapolated_end",
     "critical_near",
     "hopf_curves",
     "PerturbationFamily",

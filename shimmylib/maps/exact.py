@@ -1,0 +1,369 @@
+"""Fold-of-cycles curves of the exact gear: an augmented shooting system continued in (V, p).
+
+A symmetric cycle of Eq. (95) is a zero of the half-period shooting residual
+``R(x; V, p) = phi_{T/2}(q0) + q0`` with x = (w, y0, T/2), q0 = (w, 0, y0) (see
+:mod:`shimmylib.orbits`; the Jacobian dR/dx is exact, from the piecewise-exact flow with
+saltation matrices). A fold of cycles in V (a turning point) is a cycle where dR/dx is
+singular, i.e. where the tangent of the branch has no V component. Here that condition is
+the minimally augmented scalar g of the bordered system
+
+    [ dR/dx  b ] [phi]   [0]
+    [ c^T    0 ] [ g ] = [1],        g(x; V, p) = 0  <=>  det dR/dx = 0,
+
+with b, c the left and right singular vectors of dR/dx at the last point (refreshed along
+the curve). F = (R, g) = 0 is four equations in five unknowns (x, V, p): its zero set is the
+fold curve, continued by pseudo-arclength in the scaled unknowns
+z = (ln w, y0 / (w ys), T omega0 / 2 pi, V / V0, p / p_unit), with a tangent predictor
+(the null vector of dF/dz) and a chord-Newton corrector on the normal hyperplane. It is
+not a sweep of one-parameter branches: each point is one solve of F = 0.
+
+dR/dx is exact; dR/dV, dR/dp (central differences of the exact flow) and dg/dz (forward
+differences of g, each one exact Jacobian) only steer Newton, so they do not limit the
+accuracy of the points, which solve R = 0 to 1e-11 relative and g = 0 to 1e-10.
+
+Where the curve runs to V0 and infinite amplitude (as C_cf / (k_theta theta_fp) falls), the
+relative size of the nonlinear terms is O(1/A), so the first-order (perturbation) balance
+becomes exact and the end is the same ratio as for the perturbation curve
+(:func:`shimmylib.maps.perturbation.fold_end`); the continued exact curve, extrapolated to
+1/A -> 0, confirms it (:func:`extrapolated_end`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import ShimmyInputError
+from ..integration import ConvergenceError
+from ..linear import linear_shimmy_speed
+from ..model import RATE, TYRE
+from ..orbits import _finish, _Problem, continue_branch, grazing_margins
+from .curves import FoldEnd, MapCurve, MapPoint, parameter_value, with_parameter
+
+__all__ = ["exact_fold_curves", "extrapolated_end", "FoldShooting"]
+
+
+class FoldShooting:
+    """R(z) and g(z) of the augmented shooting system (module docstring), for one model and parameter.
+
+    Parameters
+    ----------
+    model : ShimmyModel
+    name : str
+        The parameter continued along with V.
+    ps : float
+        Its unit in the scaled unknowns (SI).
+    """
+
+    def __init__(self, model, name, ps, fd_rel=1e-7):
+        self.model = model
+        self.name = name
+        self.ps = ps
+        crit = linear_shimmy_speed(model)
+        self.v0, self.omega0 = crit.speed, crit.omega
+        p0 = _Problem(model, self.v0, half=True)
+        self.ys = p0.shape[TYRE] / p0.shape[RATE]
+        self.tau_unit = math.pi / self.omega0
+        self.fd = fd_rel
+        self._models = {}
+        self._problems = {}
+        self.b = self.c = None
+
+    # ---- problems at (V, p) -------------------------------------------------------------
+    def model_at(self, p):
+        m = self._models.get(p)
+        if m is None:
+            if len(self._models) > 64:
+                self._models.clear()
+            m = self._models[p] = with_parameter(self.model, self.name, p, validate=False)
+        return m
+
+    def problem(self, v, pz):
+        key = (v, pz)
+        pr = self._problems.get(key)
+        if pr is None:
+            if len(self._problems) > 128:
+                self._problems.clear()
+            pr = self._problems[key] = _Problem(self.model_at(pz * self.ps), v * self.v0, half=True)
+        return pr
+
+    # ---- scaled residual --------------------------------------------------------------
+    def x_of(self, z):
+        w = math.exp(z[0])
+        return np.array([w, z[1] * w * self.ys, z[2] * self.tau_unit])
+
+    def z_of(self, x, speed, p):
+        w = x[0]
+        return np.array([math.log(w), x[1] / (w * self.ys), x[2] / self.tau_unit, speed / self.v0, p / self.ps])
+
+    def _scale(self, w):
+        return w * np.array([1.0, 1.0 / self.omega0, self.ys])
+
+    def R_Jx(self, z):
+        """Scaled R (3,) and its exact Jacobian in z[:3] (3, 3)."""
+        x = self.x_of(z)
+        w = x[0]
+        R, J, _ = self.problem(z[3], z[4]).residual(x, jacobian=True)
+        c = self._scale(w)
+        Rs = R / c
+        dx_dz = np.array([[w, 0.0, 0.0], [x[1], w * self.ys, 0.0], [0.0, 0.0, self.tau_unit]])
+        Jz = (J @ dx_dz) / c[:, None]
+        Jz[:, 0] -= Rs
+        return Rs, Jz
+
+    def R_only(self, z):
+        x = self.x_of(z)
+        return self.problem(z[3], z[4]).residual(x, jacobian=False)[0] / self._scale(x[0])
+
+    def border(self, Jx):
+        """Take b, c from the singular vectors of the smallest singular value of Jx."""
+        U, _, Vt = np.linalg.svd(Jx)
+        self.b, self.c = U[:, -1], Vt[-1]
+
+    def g(self, Jx):
+        """The bordered scalar g: zero where Jx is singular."""
+        A = np.zeros((4, 4))
+        A[:3, :3] = Jx
+        A[:3, 3] = self.b
+        A[3, :3] = self.c
+        return float(np.linalg.solve(A, np.array([0.0, 0.0, 0.0, 1.0]))[3])
+
+    def F(self, z):
+        Rs, Jx = self.R_Jx(z)
+        return np.append(Rs, self.g(Jx)), Jx
+
+    def jacobian(self, z, F0=None, Jx0=None, h=1e-6):
+        """dF/dz (4, 5): exact in z[:3] for R, central differences in V and p, forward for g."""
+        if F0 is None:
+            F0, Jx0 = self.F(z)
+        J = np.zeros((4, 5))
+        J[:3, :3] = Jx0
+        for k in (3, 4):
+            step = self.fd * max(abs(z[k]), 1.0)
+            zp, zm = z.copy(), z.copy()
+            zp[k] += step
+            zm[k] -= step
+            J[:3, k] = (self.R_only(zp) - self.R_only(zm)) / (2 * step)
+        for k in range(5):
+            step = h * max(abs(z[k]), 1.0)
+            zk = z.copy()
+            zk[k] += step
+            J[3, k] = (self.g(self.R_Jx(zk)[1]) - F0[3]) / step
+        return J
+
+    def correct(self, z_pred, t=None, fixed=None, J=None, tol=1e-11, max_iter=14):
+        """Chord Newton on [F(z); t.(z - z_pred)] = 0 (or z[fixed] held); returns (z, J) or None."""
+        z = z_pred.copy()
+        row = np.eye(5)[fixed] if fixed is not None else t
+        try:
+            F, Jx = self.F(z)
+            if J is None:
+                J = self.jacobian(z, F, Jx)
+            last = math.inf
+            for _ in range(max_iter):
+                E = np.append(F, row @ (z - z_pred))
+                norm = float(np.max(np.abs(E[:3])))
+                if norm < tol and abs(E[3]) < 1e-10 and abs(E[4]) < 1e-12:
+                    return z, J
+                if norm > 0.25 * last:
+                    J = self.jacobian(z, F, Jx)
+                last = norm
+                dz = np.linalg.solve(np.vstack([J, row]), -E)
+                if np.max(np.abs(dz[:4])) > 0.3:
+                    return None
+                z = z + dz
+                if not (z[0] < 50 and z[2] > 0 and z[3] > 0):
+                    return None
+                F, Jx = self.F(z)
+        except (np.linalg.LinAlgError, ConvergenceError, FloatingPointError, ValueError):
+            return None
+        if float(np.max(np.abs(F[:3]))) < 10 * tol and abs(F[3]) < 1e-9:
+            return z, J
+        return None
+
+    def cycle(self, z):
+        """The LimitCycle at z (amplitude, frequency, multipliers) and its grazing margins."""
+        pr = self.problem(z[3], z[4])
+        x = self.x_of(z)
+        R, _, _ = pr.residual(x, jacobian=True)
+        lc, info = _finish(pr, x, float(np.max(np.abs(R) / pr.scales(x[0]))))
+        return lc, grazing_margins(pr.model, info["events"])
+
+
+def _tangent(J, t_prev=None):
+    t = np.linalg.svd(J)[2][-1]
+    if t_prev is not None and t @ t_prev < 0:
+        t = -t
+    return t / np.linalg.norm(t)
+
+
+def _seed(model, fs, p, v_hi_ratio):
+    """The exact fold of a one-parameter branch at p, solved on F = 0 with p held.
+
+    The branch is continued (:func:`shimmylib.orbits.continue_branch`) from the largest
+    (unstable) cycle at 1.05 V0 up in speed, then, if it has no turning point, from the
+    smallest cycle at 0.92 V0.
+    """
+    mp = with_parameter(model, fs.name, p)
+    br = None
+    for start_ratio, start in ((1.05, -1), (0.92, None)):
+        try:
+            br = continue_branch(mp, start_ratio * fs.v0, v_hi_ratio * fs.v0, start=start)
+        except (ShimmyInputError, ConvergenceError):
+            continue
+        if br.turning_points:
+            break
+    if br is None:
+        return []
+    out = []
+    for tp in br.turning_points:
+        near = min(br.points, key=lambda c: abs(c.speed - tp.speed) / fs.v0 + abs(math.log(c.amplitude / tp.amplitude)))
+        q0 = np.array(near.state)
+        z0 = fs.z_of(np.array([q0[RATE], q0[TYRE], near.period / 2]), near.speed, p)
+        _, Jx = fs.R_Jx(z0)
+        fs.border(Jx)
+        res = fs.correct(z0, fixed=4)
+        if res is not None:
+            out.append(res)
+    return out
+
+
+def exact_fold_curves(model, name, value_from, value_to, *, seeds=None, ds=0.05, max_points=200,
+                      amplitude_max=None, speed_max_ratio=8.0, stations=(), graze_tol=1e-4):
+    """Fold-of-cycles curves of the exact gear in (V, p), by the augmented shooting system.
+
+    Parameters
+    ----------
+    model : ShimmyModel
+    name : str
+        Any named parameter.
+    value_from, value_to : float
+        The parameter range, SI.
+    seeds : sequence of float, optional
+        Values of p where a one-parameter branch (continued from 0.92 V0) is searched for a
+        turning point to start from; default five values over the range, from the middle out.
+    amplitude_max : float, optional
+        Peak amplitude counted as without bound (the curve running to V0), rad; default
+        300 theta_fp (or 1 rad).
+    stations : sequence of float
+        Values of p (SI) the curve lands on exactly.
+
+    Returns
+    -------
+    curves : list of MapCurve
+        ``kind="fold"``, ``method="shooting"``; ``omega`` and ``amplitude`` of the fold cycle.
+    ends : list of FoldEnd
+        Where a curve runs to V0 and infinite amplitude: the root of the large-amplitude
+        limit G_inf(p) = 0 (module docstring), with the exact curve's own extrapolation to
+        1/A = 0 quoted in ``how``.
+    """
+    p_lo, p_hi = sorted((float(value_from), float(value_to)))
+    base = parameter_value(model, name)
+    ps = max(abs(p_lo), abs(p_hi), abs(base)) or 1.0
+    fs = FoldShooting(model, name, ps)
+    fp = model.nonlinear.freeplay
+    amp_max = amplitude_max if amplitude_max is not None else (300 * fp if fp > 0 else 1.0)
+    if seeds is None:  # from the middle outward
+        grid = np.linspace(p_lo, p_hi, 5)
+        seeds = sorted(grid, key=lambda q: abs(q - 0.5 * (p_lo + p_hi)))
+    stz = sorted({s / ps for s in stations if p_lo <= s <= p_hi})
+    curves, ends = [], []
+    for p in seeds:
+        if any(min(c.points[0].value, c.points[-1].value) <= p <= max(c.points[0].value, c.points[-1].value)
+               for c in curves):
+            continue  # a seed inside a curve already continued
+        for z0, J0 in _seed(model, fs, float(p), speed_max_ratio):
+            pieces, reasons = [], []
+            for direction in (-1.0, 1.0):
+                pts, reason = _continue(fs, z0, J0, direction, p_lo / ps, p_hi / ps, ds, max_points, amp_max,
+                                        speed_max_ratio, stz, graze_tol)
+                pieces.append(pts)
+                reasons.append(reason)
+            pts = pieces[0][::-1] + pieces[1][1:]
+            points = [MapPoint(speed=float(lc.speed), value=float(z[4] * ps), amplitude=float(lc.amplitude),
+                               omega=float(lc.omega)) for z, lc in pts]
+            curve = MapCurve("fold", name, "shooting", points, "; ".join(reasons))
+            curves.append(curve)
+            if any(r.startswith("amplitude without bound") for r in reasons):
+                ends.append(_end(model, name, curve))
+    return curves, ends
+
+
+def _end(model, name, curve):
+    from .perturbation import PerturbationFamily, fold_end
+
+    ext = extrapolated_end(curve)
+    asym = fold_end(PerturbationFamily(model, name), ext.value)
+    if asym is None:
+        return ext
+    return FoldEnd(speed=asym.speed, value=asym.value,
+                   how=f"large-amplitude limit G_inf(p) = 0 (exact as A -> infinity); the shooting curve "
+                       f"extrapolated to 1/A = 0 gives p = {ext.value:.6g} (V = {ext.speed:.6g} m/s)")
+
+
+def _continue(fs, z, J, direction, p_lo, p_hi, ds, max_points, amp_max, speed_max_ratio, stations, graze_tol):
+    t = _tangent(J)
+    if t[4] * direction < 0:
+        t = -t
+    lc, _ = fs.cycle(z)
+    pts = [(z.copy(), lc)]
+    h = ds
+    for _ in range(max_points):
+        out = fs.correct(z + h * t, t, J=J)
+        if out is None:
+            h *= 0.5
+            if h < 1e-5:
+                return pts, f"corrector failed at p = {z[4] * fs.ps:.6g}, V/V0 = {z[3]:.6g}"
+            continue
+        zn, Jn = out
+        edge = None
+        if not (p_lo <= zn[4] <= p_hi):
+            edge = p_hi if zn[4] > p_hi else p_lo
+        for st in sorted((q for q in stations if min(z[4], zn[4]) < q < max(z[4], zn[4])), key=lambda q: abs(q - z[4])):
+            land = fs.correct(z + (st - z[4]) / (zn[4] - z[4]) * (zn - z), fixed=4, J=Jn)
+            if land is not None:
+                land[0][4] = st
+                pts.append((land[0], fs.cycle(land[0])[0]))
+        if edge is not None:
+            land = fs.correct(z + (edge - z[4]) / (zn[4] - z[4]) * (zn - z), fixed=4, J=Jn)
+            if land is not None and abs(land[0][4] - z[4]) > 1e-14:
+                land[0][4] = edge
+                pts.append((land[0], fs.cycle(land[0])[0]))
+            return pts, f"parameter range edge ({edge * fs.ps:.6g} SI)"
+        lc, margins = fs.cycle(zn)
+        _, Jx = fs.R_Jx(zn)
+        fs.border(Jx)
+        z, J, t = zn, Jn, _tangent(Jn, t)
+        pts.append((z.copy(), lc))
+        if lc.amplitude >= amp_max:
+            return pts, (f"amplitude without bound: last point {lc.amplitude:.3g} rad at V/V0 = {z[3]:.6g}, "
+                         f"p = {z[4] * fs.ps:.6g}")
+        if margins["band"] < graze_tol:
+            return pts, f"grazing the freeplay band at V/V0 = {z[3]:.6g}, p = {z[4] * fs.ps:.6g}"
+        if margins["stick"] < graze_tol:
+            return pts, f"onset of sticking at V/V0 = {z[3]:.6g}, p = {z[4] * fs.ps:.6g}"
+        if z[3] > speed_max_ratio:
+            return pts, f"speed beyond {speed_max_ratio:g} V0"
+        h = min(8 * ds, 1.4 * h)
+    return pts, f"max_points reached ({max_points})"
+
+
+def extrapolated_end(curve, points=4):
+    """The end of a fold curve running to V0, extrapolated from its last points to 1/A -> 0.
+
+    Near the end p - p* is proportional to 1/A (module docstring of
+    :mod:`shimmylib.maps.perturbation`); a straight line through the ``points`` points of
+    largest amplitude, in (1/A, p), gives p* at 1/A = 0.
+
+    Returns
+    -------
+    FoldEnd
+    """
+    pts = sorted(curve.points, key=lambda q: -q.amplitude)[:points]
+    y = np.array([1 / q.amplitude for q in pts])
+    p = np.array([q.value for q in pts])
+    v = np.array([q.speed for q in pts])
+    _, p_end = np.polyfit(y, p, 1)
+    return FoldEnd(speed=float(np.polyval(np.polyfit(y, v, 2), 0.0)), value=float(p_end),
+                   how=f"{curve.method} curve extrapolated to 1/A = 0 from its {len(pts)} largest cycles")
