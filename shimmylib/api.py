@@ -24,6 +24,7 @@ __all__ = [
     "limit_cycles",
     "branch",
     "register_method",
+    "stability_map",
     "CYCLE_METHODS",
     "BRANCH_METHODS",
     "DEFAULT_METHOD",
@@ -175,3 +176,34 @@ def branch(system, speed_from, speed_to, method=DEFAULT_METHOD, **options):
     """
     f = _method(BRANCH_METHODS, method, "a branch")
     return f(system, _speed(speed_from, "from"), _speed(speed_to, "to"), **options)
+
+
+# ---- stability maps (issue 9) -----------------------------------------------------------
+def stability_map(system, parameter, value_from, value_to, method=DEFAULT_METHOD, **options):
+    """The (V, p) map of a named parameter: Hopf curves, fold curves and where they end.
+
+    Parameters
+    ----------
+    system : ShimmyModel
+    parameter : str
+        Any named parameter (``coulomb_friction``, ``freeplay``, ``torsional_damping``, ...).
+    value_from, value_to : float or str or pint.Quantity
+        The range: SI floats, or quantities (``"20 lbf*in"``).
+    method : {"perturbation", "shooting"}
+        How the fold curves are found.
+    **options
+        Passed to :func:`shimmylib.maps.stability_map`.
+
+    Returns
+    -------
+    shimmylib.maps.StabilityMap
+    """
+    from .maps import parameter_to_si
+    from .maps import stability_map as _stability_map
+
+    def value(v, name):
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            return float(v)
+        return parameter_to_si(parameter, v) if name else v
+
+    return _stability_map(system, parameter, value(value_from, "from"), value(value_to, "to"), method, **options)

@@ -21,6 +21,7 @@ _EPILOG = """examples:
   shimmy critical --json
   shimmy limit-cycles --speed-ratio 1.32 --coulomb "100 lbf*in" --freeplay "1e-4 rad" --method perturbation
   shimmy branch --coulomb "100 lbf*in" --freeplay "1e-4 rad" --from 0.5 --to 2.0 --method shooting --json
+  shimmy map --vary coulomb_friction --from "20 lbf*in" --to "400 lbf*in" --freeplay "1e-4 rad" --json
   shimmy report
 """
 
@@ -74,6 +75,16 @@ def build_parser():
     p.add_argument("--to", dest="ratio_to", type=float, required=True, metavar="R2", help="highest V/V0")
     p.add_argument("--method", choices=tuple(api.BRANCH_METHODS), default=api.DEFAULT_METHOD,
                    help="how the branch is found (default: %(default)s, the paper's multiple scales)")
+
+    p = sub.add_parser("map", help="stability map in (V, p): Hopf and fold curves of a named parameter")
+    _common(p)
+    _nonlinear(p)
+    p.add_argument("--vary", required=True, metavar="NAME",
+                   help="the parameter varied: coulomb_friction, freeplay, torsional_damping or any gear parameter")
+    p.add_argument("--from", dest="value_from", required=True, metavar="Q", help="lowest value, e.g. '20 lbf*in'")
+    p.add_argument("--to", dest="value_to", required=True, metavar="Q", help="highest value, e.g. '400 lbf*in'")
+    p.add_argument("--method", choices=("perturbation", "shooting"), default=api.DEFAULT_METHOD,
+                   help="how the fold curves are found (default: %(default)s)")
 
     p = sub.add_parser("report", help="run every notebook into reports/ (what `make report` does)")
     p.add_argument("--output", default="reports", metavar="DIR", help="report directory (default reports/)")
@@ -164,13 +175,54 @@ def _branch(args, out):
         out.write(f"turning point: V/V0 = {t['speed_ratio']:.5f}, theta peak = {t['amplitude_rad']:.6g} rad\n")
 
 
+def _unit_of(text, name):
+    """The unit written in a quantity string (``"20 lbf*in"`` -> ``"lbf*in"``)."""
+    import re
+
+    from .units import quantity
+
+    quantity(text, name)  # a readable quantity, or a one-line error naming ``name``
+    m = re.match(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*(.*?)\s*$", str(text))
+    unit = m.group(3) if m else ""
+    if not unit:
+        raise ShimmyInputError(f"{name}: got '{text}'; expected a quantity with units, such as '20 lbf*in'")
+    return unit
+
+
+def _map(args, out):
+    from .maps import parameter_kind, parameter_to_si
+
+    parameter_kind(args.vary)
+    lo = parameter_to_si(args.vary, args.value_from)
+    hi = parameter_to_si(args.vary, args.value_to)
+    unit = _unit_of(args.value_from, "from")
+    result = api.stability_map(_model(args), args.vary, lo, hi, method=args.method)
+    data = result.as_dict(unit)
+    if args.json:
+        json.dump(data, out, indent=2)
+        out.write("\n")
+        return
+    out.write(f"map of {args.vary} from {args.value_from} to {args.value_to}, method: {args.method}\n")
+    if not data["curves"]:
+        out.write("no curve in this range\n")
+    for c in data["curves"]:
+        pts = c["points"]
+        out.write(f"{c['kind']} curve ({c['method']}), {len(pts)} points; {c['end_reason']}\n")
+        for p in pts[:: max(len(pts) // 12, 1)]:
+            out.write(f"  V/V0 {p['speed_ratio']:9.5f}   {args.vary} {p['value']:12.6g} {unit}   "
+                      f"theta peak {p['amplitude_rad']:.4g} rad\n")
+    for e in data["fold_ends"]:
+        out.write(f"fold curve ends at V/V0 = {e['speed_ratio']:.6g}, {args.vary} = {e['value']:.6g} {unit}\n")
+
+
 def _report(args, out):
     from .report import build_report
 
     build_report(output_dir=args.output)
 
 
-_COMMANDS = {"critical": _critical, "limit-cycles": _limit_cycles, "branch": _branch, "report": _report}
+_COMMANDS = {"critical": _critical, "limit-cycles": _limit_cycles, "branch": _branch, "map": _map,
+             "report": _report}
 
 
 def main(argv=None, out=None):

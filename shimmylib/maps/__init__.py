@@ -10,6 +10,7 @@ Modules, one concept each:
 * :mod:`~shimmylib.maps.exact`: fold-of-cycles curves of the exact gear (augmented shooting).
 """
 
+from .assemble import MAP_METHODS, stability_map
 from .curves import (
     CURVE_KINDS,
     PARAMETER_KINDS,
@@ -35,6 +36,8 @@ from .perturbation import (
 from .similarity import curve_at_freeplay, friction_freeplay_ratio, ratio_points, scale_nonlinearities
 
 __all__ = [
+    "MAP_METHODS",
+    "stability_map",
     "CURVE_KINDS",
     "PARAMETER_KINDS",
     "FoldEnd",

@@ -123,7 +123,7 @@ def _continue(pair, u0, s0, direction, p_lo, p_hi, v_lo, v_hi, ds, max_points):
             edge = bounds[1, k] if un[k] > bounds[1, k] else bounds[0, k]
             frac = (edge - u[k]) / (un[k] - u[k])
             land = _correct(pair, u + frac * (un - u), t, s, fixed=k)
-            if land is not None:
+            if land is not None and abs(land[0][k] - u[k]) > 1e-14 * max(abs(edge), 1.0):
                 land[0][k] = edge
                 pts.append((land[0].copy(), land[2]))
             what = "speed" if k == 0 else "parameter"

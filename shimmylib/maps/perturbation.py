@@ -73,7 +73,7 @@ class PerturbationFamily:
         self.base_critical = linear_shimmy_speed(model)
         self.reference_speed = self.base_critical.speed
         self._ms = {}
-        self._last_crit = self.base_critical
+        self._crits = {parameter_value(model, name): self.base_critical}
 
     def solution(self, p):
         """The MultipleScales of the model at parameter value p (SI)."""
@@ -82,12 +82,14 @@ class PerturbationFamily:
             mp = with_parameter(self.model, self.name, p, validate=False)
             if self.name in ("coulomb_friction", "freeplay"):
                 crit = self.base_critical
-            else:  # V0 and omega0 move with a gear parameter: follow the crossing from the last one
-                crit = critical_near(mp, self._last_crit.speed, self._last_crit.omega)
-                if crit is None:
+            else:  # V0 and omega0 move with a gear parameter: follow the crossing from the nearest value
+                near = min(self._crits, key=lambda q: abs(q - p)) if self._crits else None
+                guess = self._crits[near] if near is not None else self.base_critical
+                crit = critical_near(mp, guess.speed, guess.omega)
+                if crit is None or crit.crossing != "destabilizing":
                     crit = linear_shimmy_speed(mp)
-                self._last_crit = crit
-            if len(self._ms) > 512:
+                self._crits[p] = crit
+            if len(self._ms) > 4096:
                 self._ms.clear()
             ms = self._ms[p] = multiple_scales(mp, critical=crit)
         return ms
@@ -157,6 +159,12 @@ class _FoldSystem:
     def correct(self, z_pred, t=None, fixed=None, tol=1e-12, max_iter=20, J=None):
         """Chord Newton on [H(z); t.(z - z_pred)] = 0 (or z[fixed] held): the Jacobian of the
         predictor is kept while the residual falls fast, refreshed when it does not."""
+        try:
+            return self._correct(z_pred, t, fixed, tol, max_iter, J)
+        except (ShimmyInputError, ValueError, ZeroDivisionError, OverflowError, np.linalg.LinAlgError):
+            return None  # e.g. no critical speed at this value of a gear parameter
+
+    def _correct(self, z_pred, t, fixed, tol, max_iter, J):
         z = z_pred.copy()
         row = np.eye(3)[fixed] if fixed is not None else t
         H = self.H(z)
@@ -254,7 +262,10 @@ def perturbation_fold_curves(model, name, value_from, value_to, *, starts=3, ds=
         mp = with_parameter(model, name, float(p))
         if not (mp.nonlinear.has_friction or mp.nonlinear.has_freeplay):
             continue
-        ms = fam.solution(float(p))
+        try:
+            ms = fam.solution(float(p))
+        except ShimmyInputError:  # no destabilizing critical speed at this value: no cycle to fold
+            continue
         kinks = ms.kink_amplitudes()
         amp_max = amplitude_max if amplitude_max is not None else (2e3 * max(kinks) if kinks else 1.0)
         for V, A in perturbation_folds(mp, ms=ms):
