@@ -65,14 +65,27 @@ def _cycles_integration(system, speed, **options):
 
 
 def _branch_perturbation(system, speed_from, speed_to, **options):
-    from .multiple_scales import perturbation_branch
+    from .multiple_scales import multiple_scales, perturbation_branch
 
-    return perturbation_branch(system, speed_from, speed_to, **options)
+    nl = system.nonlinear
+    if nl.has_friction or nl.has_freeplay:  # "no cycle in this range" is an answer: an empty branch
+        return multiple_scales(system).branch(speed_from, speed_to, **options)
+    return perturbation_branch(system, speed_from, speed_to, **options)  # the linear gear: bad input
 
 
 def _branch_shooting(system, speed_from, speed_to, **options):
-    from .orbits import continue_branch
+    from .cycles import Branch
+    from .linear import linear_shimmy_speed
+    from .orbits import continue_branch, limit_cycles
 
+    nl = system.nonlinear
+    if options.get("start") is None and (nl.has_friction or nl.has_freeplay) and speed_from != speed_to:
+        cycles = limit_cycles(system, speed_from)
+        if not cycles:  # "no cycle in this range" is an answer: an empty branch
+            v0 = linear_shimmy_speed(system).speed
+            return Branch(points=[], end_reason=f"no limit cycle at V/V0 = {speed_from / v0:.6g} to continue",
+                          reference_speed=v0)
+        options["start"] = cycles[0]
     return continue_branch(system, speed_from, speed_to, **options)
 
 

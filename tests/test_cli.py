@@ -76,8 +76,6 @@ def test_branch_perturbation_turning_point(capsys, case_model, V0):
         (["branch", "--coulomb", "100 lbf*in", "--from", "2", "--to", "1"], "to: got 1.0"),
         (["branch", "--from", "0.5", "--to", "2"], "both are zero"),
         (["bogus"], "invalid choice"),
-        (["branch", "--freeplay", "1e-4 rad", "--from", "1.2", "--to", "1.5"], "no perturbation limit cycle"),
-        (["branch", "--freeplay", "1e-4 rad", "--from", "1.2", "--to", "1.5", "--method", "shooting"], "no limit cycle to continue"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, fragment):
@@ -85,6 +83,16 @@ def test_bad_input_is_one_line_and_exit_2(capsys, argv, fragment):
     assert status == 2
     assert err.count("\n") == 1 and fragment in err and "Traceback" not in err
     assert out == ""
+
+
+@pytest.mark.parametrize("method", ["perturbation", "shooting"])
+def test_branch_with_no_cycle_in_range_is_an_answer(capsys, method):
+    """Freeplay only has no cycle above V0 (Sec. IV.B): empty points, exit 0 (issue 9, item 8)."""
+    status, out, err = run(capsys, "branch", "--freeplay", "1e-4 rad", "--from", "1.2", "--to", "1.5",
+                           "--method", method, "--json")
+    assert status == 0 and err == ""
+    data = json.loads(out)
+    assert data["points"] == [] and data["turning_points"] == []
 
 
 def test_python_m_is_the_same_program():
