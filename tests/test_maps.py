@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from shimmylib import Q_, ShimmyInputError, ShimmyModel, nonlinearities_from
+from shimmylib import Q_, ShimmyInputError, ShimmyModel, appendix_b, nonlinearities_from
 from shimmylib.linear import critical_speeds, linear_shimmy_speed
 from shimmylib.maps import (
     closed_form_fold_end_ratio,
@@ -323,3 +323,78 @@ def test_exact_fold_curve_ends_where_the_perturbation_curve_ends(gear, V0, exact
     assert ext.value / (gear.torsional_stiffness * 1e-4) == pytest.approx(r_star, rel=1e-3)
     assert ext.speed / V0 == pytest.approx(1.0, abs=1e-4)
     assert max(q.amplitude for q in curves[0].points) > 100 * 1e-4
+
+
+# ---------------------------------------------------------------------------------------
+# shimmy map: the JSON contract of issue 9
+# ---------------------------------------------------------------------------------------
+def _run_cli(capsys, *argv):
+    from shimmylib.cli import main
+
+    status = main(list(argv))
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def test_cli_map_json_contract(capsys, V0):
+    import json
+
+    status, out, err = _run_cli(capsys, "map", "--vary", "coulomb_friction", "--from", "20 lbf*in", "--to",
+                                "400 lbf*in", "--freeplay", "1e-4 rad", "--method", "perturbation", "--json")
+    assert status == 0, err
+    data = json.loads(out)
+    assert set(data) == {"parameter", "unit", "curves", "fold_ends"}
+    assert data["parameter"] == "coulomb_friction" and data["unit"] == "lbf*in"
+    kinds = [c["kind"] for c in data["curves"]]
+    assert set(kinds) <= {"hopf", "fold", "grazing", "sticking"} and "hopf" in kinds and "fold" in kinds
+    for c in data["curves"]:
+        for p in c["points"]:
+            assert set(p) == {"speed_ratio", "value", "amplitude_rad"}
+            assert 20 - 1e-9 <= p["value"] <= 400 + 1e-9  # in lbf*in, the unit of --from
+    fold = next(c for c in data["curves"] if c["kind"] == "fold")
+    at100 = min(fold["points"], key=lambda p: abs(p["value"] - 100))
+    assert at100["value"] == pytest.approx(100, rel=0.2)  # a point near Fig. 3's friction ...
+    (end,) = data["fold_ends"]  # ... and the end: C* = r* k_theta theta_fp, in lbf*in
+    m = ShimmyModel(appendix_b(), nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    r_star = closed_form_fold_end_ratio(m)
+    assert end["value"] == pytest.approx(r_star * m.gear.torsional_stiffness * 1e-4 / LBFIN, rel=1e-9)
+    assert end["speed_ratio"] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_cli_map_value_in_the_unit_of_from(capsys):
+    import json
+
+    status, out, _ = _run_cli(capsys, "map", "--vary", "coulomb_friction", "--from", "2 N*m", "--to", "12 N*m",
+                              "--freeplay", "1e-4 rad", "--json")
+    assert status == 0
+    data = json.loads(out)
+    assert data["unit"] == "N*m"
+    (end,) = data["fold_ends"]
+    m = ShimmyModel(appendix_b(), nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    assert end["value"] == pytest.approx(closed_form_fold_end_ratio(m) * m.gear.torsional_stiffness * 1e-4, rel=1e-9)
+
+
+def test_cli_map_empty_range_is_an_answer(capsys):
+    """Friction between 1 and 10 lbf*in at theta_fp = 1e-4 rad lies below the fold end: no fold curve, exit 0."""
+    import json
+
+    status, out, err = _run_cli(capsys, "map", "--vary", "coulomb_friction", "--from", "1 lbf*in", "--to",
+                                "10 lbf*in", "--freeplay", "1e-4 rad", "--json")
+    assert status == 0 and err == ""
+    data = json.loads(out)
+    assert [c for c in data["curves"] if c["kind"] == "fold"] == [] and data["fold_ends"] == []
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["--vary", "stiffnes", "--from", "1 N*m/rad", "--to", "2 N*m/rad"], "vary: unknown parameter 'stiffnes'"),
+        (["--vary", "freeplay", "--from", "1 lbf*in", "--to", "2 lbf*in"], "freeplay: got '1 lbf*in'"),
+        (["--vary", "coulomb_friction", "--from", "-1 lbf*in", "--to", "2 lbf*in"], "coulomb_friction"),
+        (["--vary", "coulomb_friction", "--from", "1 lbf*in", "--to", "2 lbf*in", "--method", "magic"], "--method"),
+    ],
+)
+def test_cli_map_bad_input_exit_2(capsys, argv, fragment):
+    status, out, err = _run_cli(capsys, "map", *argv)
+    assert status == 2 and out == ""
+    assert err.count("\n") == 1 and fragment in err
