@@ -131,12 +131,16 @@ class MapPoint:
         Peak theta of the cycle there, rad (0 on a Hopf curve).
     omega : float
         Angular frequency there, rad/s (of the crossing pair on a Hopf curve).
+    state : tuple
+        Shooting points: the unknowns (theta_dot at theta = 0, y there, half period) of the
+        cycle, SI, from which the point can be refined (:func:`shimmylib.maps.exact.fold_at`).
     """
 
     speed: float
     value: float
     amplitude: float = 0.0
     omega: float = float("nan")
+    state: tuple = ()
 
 
 @dataclass

@@ -41,7 +41,7 @@ from ..model import RATE, TYRE
 from ..orbits import _finish, _Problem, continue_branch, grazing_margins
 from .curves import FoldEnd, MapCurve, MapPoint, parameter_value, with_parameter
 
-__all__ = ["exact_fold_curves", "extrapolated_end", "FoldShooting"]
+__all__ = ["exact_fold_curves", "extrapolated_end", "FoldShooting", "fold_at"]
 
 
 class FoldShooting:
@@ -282,7 +282,7 @@ def exact_fold_curves(model, name, value_from, value_to, *, seeds=None, ds=0.05,
                 reasons.append(reason)
             pts = pieces[0][::-1] + pieces[1][1:]
             points = [MapPoint(speed=float(lc.speed), value=float(z[4] * ps), amplitude=float(lc.amplitude),
-                               omega=float(lc.omega)) for z, lc in pts]
+                               omega=float(lc.omega), state=tuple(float(v) for v in fs.x_of(z))) for z, lc in pts]
             curve = MapCurve("fold", name, "shooting", points, "; ".join(reasons))
             curves.append(curve)
             if any(r.startswith("amplitude without bound") for r in reasons):
@@ -367,3 +367,32 @@ def extrapolated_end(curve, points=4):
     _, p_end = np.polyfit(y, p, 1)
     return FoldEnd(speed=float(np.polyval(np.polyfit(y, v, 2), 0.0)), value=float(p_end),
                    how=f"{curve.method} curve extrapolated to 1/A = 0 from its {len(pts)} largest cycles")
+
+
+def fold_at(model, name, value, near):
+    """The exact fold at parameter ``value`` (SI), refined from a nearby fold point ``near``.
+
+    Parameters
+    ----------
+    near : MapPoint
+        A point of an exact fold curve (with its ``state``).
+
+    Returns
+    -------
+    MapPoint or None
+    """
+    ps = max(abs(value), abs(near.value), abs(parameter_value(model, name))) or 1.0
+    fs = FoldShooting(model, name, ps)
+    z0 = fs.z_of(np.array(near.state), near.speed, value)
+    try:
+        _, Jx = fs.R_Jx(z0)
+    except (ConvergenceError, ValueError, np.linalg.LinAlgError):
+        return None
+    fs.border(Jx)
+    out = fs.correct(z0, fixed=4)
+    if out is None:
+        return None
+    z = out[0]
+    lc, _ = fs.cycle(z)
+    return MapPoint(speed=float(lc.speed), value=float(value), amplitude=float(lc.amplitude), omega=float(lc.omega),
+                    state=tuple(float(v) for v in fs.x_of(z)))

@@ -55,6 +55,7 @@ __all__ = [
     "perturbation_fold_curves",
     "fold_end",
     "closed_form_fold_end_ratio",
+    "fold_at",
 ]
 
 
@@ -398,3 +399,23 @@ def fold_end(family, p_guess, max_iter=40):
 def check_range(name, value_from, value_to):
     if not (math.isfinite(value_from) and math.isfinite(value_to)):
         raise ShimmyInputError(f"{name}: the range must be finite")
+
+
+def fold_at(model, name, value, near):
+    """The perturbation fold at parameter ``value`` (SI), refined from a nearby fold point ``near`` (MapPoint).
+
+    Returns
+    -------
+    MapPoint or None
+    """
+    fam = PerturbationFamily(model, name)
+    ps = max(abs(value), abs(near.value), abs(parameter_value(model, name))) or 1.0
+    sysf = _FoldSystem(fam, ps)
+    z0 = np.array([math.log(near.amplitude / 2), near.speed / fam.reference_speed, value / ps])
+    out = sysf.correct(z0, fixed=2)
+    if out is None:
+        return None
+    z = out[0]
+    A, V = math.exp(z[0]), z[1] * fam.reference_speed
+    return MapPoint(speed=float(V), value=float(value), amplitude=float(2 * A),
+                    omega=float(fam.solution(value).frequency(A, V)))

@@ -1,0 +1,211 @@
+"""Design answers for a gear (issue 9): how large a disturbance is safe, and which damping,
+friction or freeplay keeps the gear free of divergent shimmy up to a speed.
+
+Definitions
+-----------
+* The **largest safe disturbance** at a speed is the peak theta of the smallest unstable
+  limit cycle there: it bounds the basin of the state of rest (or of the small stable
+  cycle); a disturbance beyond it grows (Sec. IV, the cases gamma_R > 0). With no unstable
+  cycle it is ``inf`` below V0 (every disturbance settles) and ``0`` above V0 (the gear is
+  divergent: every disturbance grows).
+* The gear has **divergent shimmy** at V when no cycle bounds the growth of any disturbance.
+  Above V0 this holds beyond the fold of cycles (the turning point where the stable and the
+  unstable cycles meet, Figs. 3-5), or from V0 on when there is no fold (below the end of
+  the fold curve, C_cf / (k_theta theta_fp) < r*). The **speed of divergence** V_div(p) is
+  the fold speed, else V0(p).
+* A **design limit** for a parameter p and a maximum speed V_max is the value p_b with
+  V_div(p_b) = V_max: the least torsional damping, the least friction or the most freeplay
+  (whichever side V_div > V_max lies on) with no divergent shimmy up to V_max.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ShimmyInputError
+from .linear import linear_shimmy_speed
+from .maps.curves import PARAMETER_KINDS, with_parameter
+from .units import DIMENSIONS
+
+__all__ = ["SafeDisturbance", "DesignLimit", "largest_safe_disturbance", "divergence_speed", "design_limit"]
+
+
+@dataclass(frozen=True)
+class SafeDisturbance:
+    """The largest safe disturbance at one speed.
+
+    Attributes
+    ----------
+    speed : float
+        m/s.
+    amplitude : float
+        Peak theta of the smallest unstable cycle, rad (``inf``: every disturbance settles;
+        ``0``: divergent).
+    method : str
+    cycles : tuple of LimitCycle
+    """
+
+    speed: float
+    amplitude: float
+    method: str
+    cycles: tuple = ()
+
+
+@dataclass(frozen=True)
+class DesignLimit:
+    """The value of a parameter at which the divergence speed equals a maximum speed.
+
+    Attributes
+    ----------
+    parameter : str
+    bound : str
+        ``"minimum"`` (safe at larger values) or ``"maximum"`` (safe at smaller values);
+        ``"none"`` if the range holds no such value (see ``note``).
+    value : float
+        SI (nan with ``bound="none"``).
+    max_speed : float
+        m/s.
+    method : str
+    note : str
+    """
+
+    parameter: str
+    bound: str
+    value: float
+    max_speed: float
+    method: str
+    note: str = ""
+
+    def as_dict(self, unit=None):
+        from .units import Q_
+
+        unit = unit or DIMENSIONS[PARAMETER_KINDS[self.parameter]][0]
+        si = DIMENSIONS[PARAMETER_KINDS[self.parameter]][0]
+        v = float(Q_(self.value, si).to(unit).magnitude) if math.isfinite(self.value) else None
+        return {"parameter": self.parameter, "bound": self.bound, "value": v, "unit": unit,
+                "method": self.method, "note": self.note}
+
+
+def largest_safe_disturbance(model, speed, method="perturbation"):
+    """The largest safe disturbance (peak theta, rad) at ``speed`` (m/s) by ``method``.
+
+    Returns
+    -------
+    SafeDisturbance
+    """
+    from . import api
+
+    cycles = tuple(api.limit_cycles(model, speed, method=method))
+    unstable = [c.amplitude for c in cycles if not c.stable]
+    if unstable:
+        amp = min(unstable)
+    else:
+        amp = math.inf if speed < linear_shimmy_speed(model).speed else 0.0
+    return SafeDisturbance(speed=float(speed), amplitude=float(amp), method=method, cycles=cycles)
+
+
+def _v0_at(model, name, p):
+    mp = with_parameter(model, name, p)
+    try:
+        return linear_shimmy_speed(mp).speed
+    except ShimmyInputError:
+        return 0.0  # no destabilizing critical speed: unstable at every speed scanned
+
+
+def divergence_speed(model, name, p, curves, method, speed_probe=None):
+    """V_div at parameter p (SI): the highest fold speed of ``curves`` at p, refined, else V0(p).
+
+    ``curves`` are fold curves of ``method`` in ``name`` (:func:`shimmylib.maps.stability_map`),
+    read at the bracketing points and refined at p exactly. Where p has no fold but an
+    unstable cycle still exists at ``speed_probe`` (m/s; the exact gear past the cusp where
+    its two folds meet, C_cf / (k_theta theta_fp) > 0.63 for Appendix B), the gear is not
+    divergent there: ``inf``.
+    """
+    from .maps import exact, perturbation
+
+    refine = perturbation.fold_at if method == "perturbation" else exact.fold_at
+    best = None
+    for c in curves:
+        for a, b in zip(c.points[:-1], c.points[1:]):
+            if min(a.value, b.value) <= p <= max(a.value, b.value):
+                near = a if abs(a.value - p) <= abs(b.value - p) else b
+                q = near if near.value == p else refine(model, name, p, near)
+                if q is not None and (best is None or q.speed > best.speed):
+                    best = q
+    v0 = _v0_at(model, name, p)
+    if best is not None:
+        return max(best.speed, v0)
+    return v0 if speed_probe is None or not _bounded_at(model, name, p, speed_probe, method) else math.inf
+
+
+def _bounded_at(model, name, p, speed, method):
+    """Whether an unstable cycle bounds the growth of small disturbances at ``speed`` (not divergent)."""
+    from . import api
+
+    mp = with_parameter(model, name, p)
+    if not (mp.nonlinear.has_friction or mp.nonlinear.has_freeplay):
+        return False
+    return any(not c.stable for c in api.limit_cycles(mp, speed, method=method))
+
+
+def design_limit(model, name, max_speed, value_from, value_to, method="perturbation", *, curves=None, tol=1e-10):
+    """The value of ``name`` at which the divergence speed equals ``max_speed`` (module docstring).
+
+    Parameters
+    ----------
+    model : ShimmyModel
+    name : str
+        ``torsional_damping``, ``coulomb_friction``, ``freeplay`` or any named parameter.
+    max_speed : float
+        m/s.
+    value_from, value_to : float
+        The range searched, SI.
+    method : {"perturbation", "shooting"}
+    curves : list of MapCurve, optional
+        Fold curves already computed for this range (default: computed here).
+
+    Returns
+    -------
+    DesignLimit
+    """
+    from .maps import stability_map
+
+    lo, hi = sorted((float(value_from), float(value_to)))
+    if curves is None:
+        curves = [c for c in stability_map(model, name, lo, hi, method).curves if c.kind == "fold"]
+
+    def D(p):
+        return min(divergence_speed(model, name, p, curves, method, speed_probe=max_speed), 10 * max_speed) - max_speed
+
+    grid = sorted({lo, hi, *[q.value for c in curves for q in c.points if lo <= q.value <= hi]})
+    if len(grid) < 8:
+        grid = sorted(set(grid) | set(np.linspace(lo, hi, 9).tolist()))
+    vals = [D(p) for p in grid]
+    for a, b, fa, fb in zip(grid[:-1], grid[1:], vals[:-1], vals[1:]):
+        if fa == 0 or fa * fb < 0:
+            bound = "minimum" if fb > fa else "maximum"
+            break
+    else:
+        safe = all(v > 0 for v in vals)
+        note = ("no divergent shimmy up to the maximum speed anywhere in the range" if safe
+                else "divergent shimmy below the maximum speed everywhere in the range")
+        return DesignLimit(name, "none", float("nan"), float(max_speed), method, note)
+    # Illinois iteration on D(p) = 0 in [a, b]
+    side = 0
+    for _ in range(60):
+        c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        fc = D(c)
+        if fc == 0 or abs(b - a) <= tol * max(abs(c), 1e-300):
+            break
+        if fc * fb < 0:
+            a, fa = b, fb
+            side = 0
+        else:
+            fa = fa / 2 if side == -1 else fa
+            side = -1
+        b, fb = c, fc
+    return DesignLimit(name, bound, float(c), float(max_speed), method,
+                       f"divergence speed V_div = max speed at {name} = {c:.6g} SI")
