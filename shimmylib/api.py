@@ -25,6 +25,7 @@ __all__ = [
     "branch",
     "register_method",
     "stability_map",
+    "design",
     "CYCLE_METHODS",
     "BRANCH_METHODS",
     "DEFAULT_METHOD",
@@ -220,3 +221,13 @@ def stability_map(system, parameter, value_from, value_to, method=DEFAULT_METHOD
         return parameter_to_si(parameter, v) if name else v
 
     return _stability_map(system, parameter, value(value_from, "from"), value(value_to, "to"), method, **options)
+
+
+def design(system, speed=None, max_speed=None, method=DEFAULT_METHOD):
+    """Design answers (:func:`shimmylib.design.design_answers`): the largest safe disturbance at
+    ``speed`` and the damping / friction / freeplay limits up to ``max_speed`` (floats in m/s
+    or quantities)."""
+    from .design import design_answers
+
+    return design_answers(system, None if speed is None else _speed(speed, "speed"),
+                          None if max_speed is None else _speed(max_speed, "max-speed"), method)

@@ -22,6 +22,7 @@ _EPILOG = """examples:
   shimmy limit-cycles --speed-ratio 1.32 --coulomb "100 lbf*in" --freeplay "1e-4 rad" --method perturbation
   shimmy branch --coulomb "100 lbf*in" --freeplay "1e-4 rad" --from 0.5 --to 2.0 --method shooting --json
   shimmy map --vary coulomb_friction --from "20 lbf*in" --to "400 lbf*in" --freeplay "1e-4 rad" --json
+  shimmy design --speed-ratio 1.32 --max-speed-ratio 1.5 --coulomb "100 lbf*in" --freeplay "1e-4 rad" --json
   shimmy report
 """
 
@@ -85,6 +86,18 @@ def build_parser():
     p.add_argument("--to", dest="value_to", required=True, metavar="Q", help="highest value, e.g. '400 lbf*in'")
     p.add_argument("--method", choices=("perturbation", "shooting"), default=api.DEFAULT_METHOD,
                    help="how the fold curves are found (default: %(default)s)")
+
+    p = sub.add_parser("design", help="largest safe disturbance at a speed; damping/friction/freeplay limits up to a speed")
+    _common(p)
+    _nonlinear(p)
+    at = p.add_mutually_exclusive_group()
+    at.add_argument("--speed-ratio", type=float, metavar="R", help="speed of the safe-disturbance answer, V/V0")
+    at.add_argument("--speed", metavar="Q", help="the same as a quantity, e.g. '8 m/s'")
+    up = p.add_mutually_exclusive_group()
+    up.add_argument("--max-speed-ratio", type=float, metavar="R", help="maximum speed of the design limits, V/V0")
+    up.add_argument("--max-speed", metavar="Q", help="the same as a quantity")
+    p.add_argument("--method", choices=("perturbation", "shooting"), default=api.DEFAULT_METHOD,
+                   help="how the cycles and folds are found (default: %(default)s)")
 
     p = sub.add_parser("report", help="run every notebook into reports/ (what `make report` does)")
     p.add_argument("--output", default="reports", metavar="DIR", help="report directory (default reports/)")
@@ -215,6 +228,40 @@ def _map(args, out):
         out.write(f"fold curve ends at V/V0 = {e['speed_ratio']:.6g}, {args.vary} = {e['value']:.6g} {unit}\n")
 
 
+def _design(args, out):
+    from .linear import linear_shimmy_speed
+    from .units import to_si
+
+    model = _model(args)
+    V0 = linear_shimmy_speed(model).speed
+
+    def speed_of(ratio, text, name):
+        if text is not None:
+            return to_si(text, "speed", name, strictly_positive=True)
+        if ratio is not None:
+            return _positive_ratio(name, ratio) * V0
+        return None
+
+    speed = speed_of(args.speed_ratio, args.speed, "speed-ratio" if args.speed is None else "speed")
+    vmax = speed_of(args.max_speed_ratio, args.max_speed, "max-speed-ratio" if args.max_speed is None else "max-speed")
+    if speed is None and vmax is None:
+        raise ShimmyInputError("design: give --speed-ratio/--speed, --max-speed-ratio/--max-speed, or both")
+    data = api.design(model, speed, vmax, method=args.method)
+    if args.json:
+        json.dump(data, out, indent=2)
+        out.write("\n")
+        return
+    if speed is not None:
+        a = data["largest_safe_disturbance_rad"]
+        out.write(f"at V/V0 = {data['speed_ratio']:.6g}: {data['safe_disturbance']}"
+                  f"{'' if a is None else f'; largest safe disturbance {a:.6g} rad'}\n")
+    if vmax is not None:
+        out.write(f"no divergent shimmy up to V/V0 = {data['max_speed_ratio']:.6g} ({args.method}):\n")
+        for d in data["limits"]:
+            v = "none in the range searched" if d["value"] is None else f"{d['value']:.6g} {d['unit']}"
+            out.write(f"  {d['parameter']:18s} {d['bound']:8s} {v}   {d['note']}\n")
+
+
 def _report(args, out):
     from .report import build_report
 
@@ -222,7 +269,7 @@ def _report(args, out):
 
 
 _COMMANDS = {"critical": _critical, "limit-cycles": _limit_cycles, "branch": _branch, "map": _map,
-             "report": _report}
+             "design": _design, "report": _report}
 
 
 def main(argv=None, out=None):

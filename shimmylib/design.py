@@ -30,7 +30,23 @@ from .linear import linear_shimmy_speed
 from .maps.curves import PARAMETER_KINDS, with_parameter
 from .units import DIMENSIONS
 
-__all__ = ["SafeDisturbance", "DesignLimit", "largest_safe_disturbance", "divergence_speed", "design_limit"]
+__all__ = [
+    "SafeDisturbance",
+    "DesignLimit",
+    "largest_safe_disturbance",
+    "divergence_speed",
+    "design_limit",
+    "design_answers",
+    "DESIGN_PARAMETERS",
+]
+
+#: The limits of ``shimmy design``: parameter -> (unit of the answer, default search range as
+#: factors of the gear's value, the value used when the gear has none, SI).
+DESIGN_PARAMETERS = {
+    "torsional_damping": ("lbf*in*s/rad", (0.2, 5.0), None),
+    "coulomb_friction": ("lbf*in", (0.05, 20.0), 11.298482902761),  # 100 lbf*in
+    "freeplay": ("rad", (0.05, 20.0), 1e-4),
+}
 
 
 @dataclass(frozen=True)
@@ -107,12 +123,17 @@ def largest_safe_disturbance(model, speed, method="perturbation"):
     return SafeDisturbance(speed=float(speed), amplitude=float(amp), method=method, cycles=cycles)
 
 
-def _v0_at(model, name, p):
+def _v0_at(model, name, p, speed=None):
+    """V0 at p; with no destabilizing critical speed, inf if the linear gear is stable at
+    ``speed`` (stable at every speed scanned) and 0 if not (unstable at every speed)."""
+    from .linear import eigenvalues
+
     mp = with_parameter(model, name, p)
     try:
         return linear_shimmy_speed(mp).speed
     except ShimmyInputError:
-        return 0.0  # no destabilizing critical speed: unstable at every speed scanned
+        probe = speed if speed is not None else 1.0
+        return math.inf if np.all(eigenvalues(mp, probe).real < 0) else 0.0
 
 
 def divergence_speed(model, name, p, curves, method, speed_probe=None):
@@ -135,10 +156,12 @@ def divergence_speed(model, name, p, curves, method, speed_probe=None):
                 q = near if near.value == p else refine(model, name, p, near)
                 if q is not None and (best is None or q.speed > best.speed):
                     best = q
-    v0 = _v0_at(model, name, p)
+    v0 = _v0_at(model, name, p, speed_probe)
     if best is not None:
         return max(best.speed, v0)
-    return v0 if speed_probe is None or not _bounded_at(model, name, p, speed_probe, method) else math.inf
+    if speed_probe is None or v0 >= speed_probe or v0 == 0.0:
+        return v0
+    return math.inf if _bounded_at(model, name, p, speed_probe, method) else v0
 
 
 def _bounded_at(model, name, p, speed, method):
@@ -148,7 +171,10 @@ def _bounded_at(model, name, p, speed, method):
     mp = with_parameter(model, name, p)
     if not (mp.nonlinear.has_friction or mp.nonlinear.has_freeplay):
         return False
-    return any(not c.stable for c in api.limit_cycles(mp, speed, method=method))
+    try:
+        return any(not c.stable for c in api.limit_cycles(mp, speed, method=method))
+    except ShimmyInputError:
+        return False
 
 
 def design_limit(model, name, max_speed, value_from, value_to, method="perturbation", *, curves=None, tol=1e-10):
@@ -208,4 +234,51 @@ def design_limit(model, name, max_speed, value_from, value_to, method="perturbat
             side = -1
         b, fb = c, fc
     return DesignLimit(name, bound, float(c), float(max_speed), method,
-                       f"divergence speed V_div = max speed at {name} = {c:.6g} SI")
+                       "here the divergence speed (the fold of cycles, or V0) equals the maximum speed")
+
+
+def design_answers(model, speed=None, max_speed=None, method="perturbation"):
+    """The answers of ``shimmy design`` as a JSON-ready dict.
+
+    Parameters
+    ----------
+    model : ShimmyModel
+    speed : float, optional
+        m/s: give the largest safe disturbance there.
+    max_speed : float, optional
+        m/s: give the least torsional damping, the least friction and the most freeplay
+        with no divergent shimmy up to this speed, each searched over
+        :data:`DESIGN_PARAMETERS` factors of the gear's value (the others held).
+    method : {"perturbation", "shooting"}
+
+    Returns
+    -------
+    dict
+        ``{"method", "speed_ratio", "largest_safe_disturbance_rad", "safe_disturbance",
+        "max_speed_ratio", "limits": [{"parameter", "bound", "value", "unit", "method", "note"}]}``;
+        ``largest_safe_disturbance_rad`` is null when every disturbance settles.
+    """
+    from .maps.curves import parameter_value
+
+    v0 = linear_shimmy_speed(model).speed
+    out = {"method": method, "speed_ratio": None, "largest_safe_disturbance_rad": None, "safe_disturbance": None,
+           "max_speed_ratio": None, "limits": []}
+    if speed is not None:
+        s = largest_safe_disturbance(model, speed, method)
+        out["speed_ratio"] = speed / v0
+        if math.isinf(s.amplitude):
+            out["safe_disturbance"] = "every disturbance settles (no unstable cycle)"
+        elif s.amplitude == 0.0:
+            out["safe_disturbance"] = "divergent: every disturbance grows"
+            out["largest_safe_disturbance_rad"] = 0.0
+        else:
+            out["safe_disturbance"] = "bounded by the unstable limit cycle"
+            out["largest_safe_disturbance_rad"] = s.amplitude
+    if max_speed is not None:
+        out["max_speed_ratio"] = max_speed / v0
+        for name, (unit, (f_lo, f_hi), fallback) in DESIGN_PARAMETERS.items():
+            base = parameter_value(model, name) or fallback
+            m = model if parameter_value(model, name) else with_parameter(model, name, base)
+            d = design_limit(m, name, max_speed, f_lo * base, f_hi * base, method)
+            out["limits"].append(d.as_dict(unit))
+    return out

@@ -71,3 +71,38 @@ def test_least_friction_by_shooting(fig3, V0):
     m = with_parameter(fig3, "coulomb_friction", d.value)
     tps = continue_branch(m, 0.92 * V0, 2 * V0).turning_points
     assert max(t.speed for t in tps) / V0 == pytest.approx(1.5, abs=1e-6)
+
+
+def _run_cli(capsys, *argv):
+    from shimmylib.cli import main
+
+    status = main(list(argv))
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def test_cli_design_json(capsys, fig3, V0):
+    import json
+
+    status, out, err = _run_cli(capsys, "design", "--speed-ratio", "1.32", "--max-speed-ratio", "1.5", "--coulomb",
+                                "100 lbf*in", "--freeplay", "1e-4 rad", "--json")
+    assert status == 0, err
+    data = json.loads(out)
+    assert data["largest_safe_disturbance_rad"] == pytest.approx(1.1917e-3, rel=1e-4)
+    limits = {d["parameter"]: d for d in data["limits"]}
+    assert set(limits) == {"torsional_damping", "coulomb_friction", "freeplay"}
+    c = limits["coulomb_friction"]
+    assert c["unit"] == "lbf*in" and c["bound"] == "minimum"
+    ref = design_limit(fig3, "coulomb_friction", 1.5 * V0, 5 * LBFIN, 2000 * LBFIN)
+    assert c["value"] == pytest.approx(ref.value / LBFIN, rel=1e-8)
+    assert limits["freeplay"]["bound"] == "maximum" and limits["freeplay"]["unit"] == "rad"
+    assert limits["freeplay"]["value"] == pytest.approx(1e-4 * 100 / c["value"], rel=1e-7)  # similarity law
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [([], "design: give"), (["--speed-ratio", "-1"], "speed-ratio"), (["--max-speed", "3 kg"], "max-speed")],
+)
+def test_cli_design_bad_input(capsys, argv, fragment):
+    status, out, err = _run_cli(capsys, "design", *argv)
+    assert status == 2 and out == "" and fragment in err and err.count("\n") == 1
