@@ -398,3 +398,51 @@ def test_cli_map_bad_input_exit_2(capsys, argv, fragment):
     status, out, err = _run_cli(capsys, "map", *argv)
     assert status == 2 and out == ""
     assert err.count("\n") == 1 and fragment in err
+
+
+# ---------------------------------------------------------------------------------------
+# region map
+# ---------------------------------------------------------------------------------------
+def test_region_map_agrees_with_the_limit_cycles(gear, V0):
+    """The regions read from the sampled branch V_b(A) equal those from the roots of G found by
+    multiple_scales.limit_cycles (bracketing on a grid of A), on a grid across the fold curve."""
+    from shimmylib.maps import REGIONS, classify, region_map
+
+    m = ShimmyModel(gear, nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    values = np.array([20.0, 50.0, 100.0, 160.0]) * LBFIN
+    ratios = np.array([0.6, 0.95, 1.05, 1.3, 1.7, 1.9, 2.6])
+    reg = region_map(m, "coulomb_friction", values, ratios)
+    for i, c in enumerate(values):
+        mc = with_parameter(m, "coulomb_friction", float(c))
+        for j, r in enumerate(ratios):
+            cyc = mp_limit_cycles(mc, r * V0)
+            ref = classify(sum(x.stable for x in cyc), sum(not x.stable for x in cyc), r > 1)
+            assert reg.codes[i, j] == ref, (c / LBFIN, r, REGIONS[reg.codes[i, j]], REGIONS[ref])
+    assert reg.region(2, 3) == "bistable" and reg.region(2, 5) == "divergent" and reg.region(2, 0) == "bounded cycle"
+    assert reg.region(0, 3) == "divergent"  # 20 lbf*in: below the fold end, nothing bounds growth above V0
+
+
+def test_region_map_by_shooting_at_fig3(gear, V0):
+    from shimmylib.maps import region_map
+
+    m = ShimmyModel(gear, nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    reg = region_map(m, "coulomb_friction", [100 * LBFIN], [1.32, 1.75], method="shooting")
+    assert [reg.region(0, j) for j in range(2)] == ["bistable", "divergent"]  # exact fold at 1.6867
+
+
+def test_plot_stability_map_draws_every_curve(fold_in_friction, V0):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from shimmylib.maps import StabilityMap, plot_stability_map
+
+    m, curves, ends = fold_in_friction
+    smap = StabilityMap("coulomb_friction", V0, curves, ends)
+    fig, ax = plt.subplots()
+    plot_stability_map(ax, [smap], levels=[50 * LBFIN, 100 * LBFIN], scale=m.gear.torsional_stiffness * 1e-4)
+    xs = [ln.get_xdata() for ln in ax.get_lines()]
+    assert len(xs) == len(curves) + len(ends) + 2
+    assert np.allclose(xs[0], [q.speed / V0 for q in curves[0].points])
+    plt.close(fig)

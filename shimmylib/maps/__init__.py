@@ -7,7 +7,10 @@ Modules, one concept each:
 * :mod:`~shimmylib.maps.perturbation`: fold-of-cycles curves of the amplitude equation
   (Eq. 39), their end on V = V0 from its large-amplitude limit;
 * :mod:`~shimmylib.maps.similarity`: the friction-freeplay similarity law;
-* :mod:`~shimmylib.maps.exact`: fold-of-cycles curves of the exact gear (augmented shooting).
+* :mod:`~shimmylib.maps.exact`: fold-of-cycles curves of the exact gear (augmented shooting);
+* :mod:`~shimmylib.maps.assemble`: :func:`stability_map`, one map by one method;
+* :mod:`~shimmylib.maps.regions`: the (V, p) plane shaded by what the gear does;
+* :mod:`~shimmylib.maps.plot`: the figure.
 """
 
 from .assemble import MAP_METHODS, stability_map
@@ -33,6 +36,8 @@ from .perturbation import (
     perturbation_fold_curves,
     perturbation_folds,
 )
+from .plot import plot_stability_map
+from .regions import REGIONS, RegionMap, classify, region_map
 from .similarity import curve_at_freeplay, friction_freeplay_ratio, ratio_points, scale_nonlinearities
 
 __all__ = [
@@ -63,4 +68,9 @@ __all__ = [
     "friction_freeplay_ratio",
     "ratio_points",
     "scale_nonlinearities",
+    "plot_stability_map",
+    "REGIONS",
+    "RegionMap",
+    "classify",
+    "region_map",
 ]
