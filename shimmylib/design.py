@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -128,8 +129,16 @@ def _v0_at(model, name, p, speed=None):
     ``speed`` (stable at every speed scanned) and 0 if not (unstable at every speed)."""
     from .linear import eigenvalues
 
+    from .maps.hopf import critical_near
+
     mp = with_parameter(model, name, p)
+    if name in ("coulomb_friction", "freeplay"):
+        return _base_critical(model).speed  # the linear gear does not change
     try:
+        base = _base_critical(model)
+        near = critical_near(mp, base.speed, base.omega)  # Newton from the gear's V0: cheap
+        if near is not None and near.crossing == "destabilizing":
+            return near.speed
         return linear_shimmy_speed(mp).speed
     except ShimmyInputError:
         probe = speed if speed is not None else 1.0
@@ -164,17 +173,43 @@ def divergence_speed(model, name, p, curves, method, speed_probe=None):
     return math.inf if _bounded_at(model, name, p, speed_probe, method) else v0
 
 
-def _bounded_at(model, name, p, speed, method):
-    """Whether an unstable cycle bounds the growth of small disturbances at ``speed`` (not divergent)."""
+@lru_cache(maxsize=64)
+def _base_critical(model):
+    return linear_shimmy_speed(model)
+
+
+def _bounded_at(model, name, p, speed, method, samples=300):
+    """Whether an unstable cycle bounds the growth of small disturbances at ``speed`` (not divergent).
+
+    Perturbation: an unstable crossing of the level ``speed`` by the branch V_b(A) (Eq. 39 solved
+    for V, sampled as in :func:`shimmylib.maps.region_map`); shooting: an unstable cycle among
+    :func:`shimmylib.orbits.limit_cycles`.
+    """
     from . import api
+    from .maps.hopf import critical_near
+    from .multiple_scales import multiple_scales
 
     mp = with_parameter(model, name, p)
     if not (mp.nonlinear.has_friction or mp.nonlinear.has_freeplay):
         return False
     try:
-        return any(not c.stable for c in api.limit_cycles(mp, speed, method=method))
+        if method != "perturbation":
+            return any(not c.stable for c in api.limit_cycles(mp, speed, method=method))
+        base = _base_critical(model)
+        crit = critical_near(mp, base.speed, base.omega)
+        if crit is None or crit.crossing != "destabilizing":
+            crit = linear_shimmy_speed(mp)
+        ms = multiple_scales(mp, critical=crit)
     except ShimmyInputError:
         return False
+    kinks = ms.kink_amplitudes()
+    hi = 0.5
+    grid = (kinks[-1] * (1 + np.geomspace(1e-9, hi / kinks[-1] - 1, samples)) if kinks and kinks[-1] < hi
+            else np.geomspace(1e-9, hi, samples))
+    d = np.array([ms.branch_speed(a) for a in grid]) - speed
+    slope_sign = -np.sign(ms.beta_per_speed.real)  # dG/dA = -beta'_R A dV_b/dA at a root
+    cross = np.nonzero(d[:-1] * d[1:] < 0)[0]
+    return any(slope_sign * (d[k + 1] - d[k]) < 0 for k in cross)
 
 
 def design_limit(model, name, max_speed, value_from, value_to, method="perturbation", *, curves=None, tol=1e-10):
@@ -206,9 +241,8 @@ def design_limit(model, name, max_speed, value_from, value_to, method="perturbat
     def D(p):
         return min(divergence_speed(model, name, p, curves, method, speed_probe=max_speed), 10 * max_speed) - max_speed
 
-    grid = sorted({lo, hi, *[q.value for c in curves for q in c.points if lo <= q.value <= hi]})
-    if len(grid) < 8:
-        grid = sorted(set(grid) | set(np.linspace(lo, hi, 9).tolist()))
+    on_curves = sorted({q.value for c in curves for q in c.points if lo <= q.value <= hi})
+    grid = sorted({lo, hi, *on_curves[:: max(len(on_curves) // 16, 1)], *np.linspace(lo, hi, 9).tolist()})
     vals = [D(p) for p in grid]
     for a, b, fa, fb in zip(grid[:-1], grid[1:], vals[:-1], vals[1:]):
         if fa == 0 or fa * fb < 0:

@@ -93,8 +93,9 @@ def test_cli_design_json(capsys, fig3, V0):
     assert set(limits) == {"torsional_damping", "coulomb_friction", "freeplay"}
     c = limits["coulomb_friction"]
     assert c["unit"] == "lbf*in" and c["bound"] == "minimum"
-    ref = design_limit(fig3, "coulomb_friction", 1.5 * V0, 5 * LBFIN, 2000 * LBFIN)
-    assert c["value"] == pytest.approx(ref.value / LBFIN, rel=1e-8)
+    m = ShimmyModel(fig3.gear, nonlinearities_from(f"{c['value']!r} lbf*in", "1e-4 rad"))
+    (tp,) = perturbation_branch(m, 0.92 * V0, 3 * V0).turning_points  # independent: the one-parameter branch
+    assert tp.speed / V0 == pytest.approx(1.5, abs=1e-6)
     assert limits["freeplay"]["bound"] == "maximum" and limits["freeplay"]["unit"] == "rad"
     assert limits["freeplay"]["value"] == pytest.approx(1e-4 * 100 / c["value"], rel=1e-7)  # similarity law
 

@@ -222,12 +222,13 @@ def perturbation_folds(model, *, samples=160, ms=None):
     return [(float(V[i]), float(grid[i])) for i in range(1, len(grid) - 1) if d[i - 1] * d[i] < 0]
 
 
-def perturbation_fold_curves(model, name, value_from, value_to, *, starts=3, ds=0.05, max_points=400,
+def perturbation_fold_curves(model, name, value_from, value_to, *, starts=7, ds=0.05, max_points=400,
                              amplitude_max=None, speed_max_ratio=20.0, stations=()):
     """Fold-of-cycles curves of the perturbation solution in (V, p) and where they end.
 
-    The folds of the one-parameter branch at ``starts`` values of p over the range seed
-    the curves; each is continued both ways in p (module docstring) until the edge of the
+    The folds of the one-parameter branch at ``starts`` values of p over the range (spaced
+    geometrically over a wide positive range) seed the curves, except folds beyond
+    ``speed_max_ratio`` V0; each is continued both ways in p (module docstring) until the edge of the
     range, the amplitude without bound (the fold running to V = V0: the end is then
     located by :func:`fold_end`, not taken from the last point), the amplitude down to a
     kink (2A = theta_fp), or a failure of the corrector.
@@ -258,7 +259,13 @@ def perturbation_fold_curves(model, name, value_from, value_to, *, starts=3, ds=
     sysf = _FoldSystem(fam, ps)
     v0 = fam.reference_speed
     curves, ends, seeds_done = [], [], []
-    grid = np.linspace(p_lo, p_hi, max(int(starts), 2)) if p_hi > p_lo else np.array([p_lo])
+    n = max(int(starts), 2)
+    if p_hi <= p_lo:
+        grid = np.array([p_lo])
+    elif p_lo > 0 and p_hi / p_lo > 10:  # a wide range of a positive parameter: seeds spaced geometrically
+        grid = np.geomspace(p_lo, p_hi, n)
+    else:
+        grid = np.linspace(p_lo, p_hi, n)
     for p in grid:
         mp = with_parameter(model, name, float(p))
         if not (mp.nonlinear.has_friction or mp.nonlinear.has_freeplay):
@@ -270,6 +277,8 @@ def perturbation_fold_curves(model, name, value_from, value_to, *, starts=3, ds=
         kinks = ms.kink_amplitudes()
         amp_max = amplitude_max if amplitude_max is not None else (2e3 * max(kinks) if kinks else 1.0)
         for V, A in perturbation_folds(mp, ms=ms):
+            if V > speed_max_ratio * v0:
+                continue  # a fold beyond the speed range: not a seed
             z0 = np.array([math.log(A), V / v0, p / ps])
             if any(_near(z0, pts) for pts in seeds_done):
                 continue  # already on a continued curve
