@@ -405,11 +405,6 @@ def fold_end(family, p_guess, max_iter=40):
     return FoldEnd(speed=float(ms.V0), value=float(p1), how="large-amplitude limit: G_inf(p) = 0")
 
 
-def check_range(name, value_from, value_to):
-    if not (math.isfinite(value_from) and math.isfinite(value_to)):
-        raise ShimmyInputError(f"{name}: the range must be finite")
-
-
 def fold_at(model, name, value, near):
     """The perturbation fold at parameter ``value`` (SI), refined from a nearby fold point ``near`` (MapPoint).
 
