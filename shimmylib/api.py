@@ -37,6 +37,8 @@ __all__ = [
     "perturbation_validity",
     "in_model_range",
     "integration_note",
+    "stability_map",
+    "design",
     "CYCLE_METHODS",
     "BRANCH_METHODS",
     "DEFAULT_METHOD",
@@ -321,15 +323,28 @@ def _cycles_harmonic_balance(system, speed, **options):
 
 
 def _branch_perturbation(system, speed_from, speed_to, **options):
-    from .multiple_scales import perturbation_branch
+    from .multiple_scales import multiple_scales, perturbation_branch
 
     _require_v0(system, "perturbation")
-    return perturbation_branch(system, speed_from, speed_to, **options)
+    nl = system.nonlinear
+    if nl.has_friction or nl.has_freeplay:  # "no cycle in this range" is an answer: an empty branch
+        return multiple_scales(system).branch(speed_from, speed_to, **options)
+    return perturbation_branch(system, speed_from, speed_to, **options)  # the linear gear: bad input
 
 
 def _branch_shooting(system, speed_from, speed_to, **options):
-    from .orbits import continue_branch
+    from .cycles import Branch
+    from .linear import linear_shimmy_speed
+    from .orbits import continue_branch, limit_cycles
 
+    nl = system.nonlinear
+    if options.get("start") is None and (nl.has_friction or nl.has_freeplay) and speed_from != speed_to:
+        cycles = limit_cycles(system, speed_from)
+        if not cycles:  # "no cycle in this range" is an answer: an empty branch
+            v0 = linear_shimmy_speed(system).speed
+            return Branch(points=[], end_reason=f"no limit cycle at V/V0 = {speed_from / v0:.6g} to continue",
+                          reference_speed=v0)
+        options["start"] = cycles[0]
     return continue_branch(system, speed_from, speed_to, **options)
 
 
@@ -568,3 +583,44 @@ def with_parameter(system, name, value):
             f"name: got {name!r}; expected coulomb_friction, freeplay or one of {', '.join(system.gear.__dataclass_fields__)}"
         )
     return replace(system, gear=system.gear.with_values(**{name: value}))
+
+
+# ---- stability maps (issue 9) -----------------------------------------------------------
+def stability_map(system, parameter, value_from, value_to, method=DEFAULT_METHOD, **options):
+    """The (V, p) map of a named parameter: Hopf curves, fold curves and where they end.
+
+    Parameters
+    ----------
+    system : ShimmyModel
+    parameter : str
+        Any named parameter (``coulomb_friction``, ``freeplay``, ``torsional_damping``, ...).
+    value_from, value_to : float or str or pint.Quantity
+        The range: SI floats, or quantities (``"20 lbf*in"``).
+    method : {"perturbation", "shooting"}
+        How the fold curves are found.
+    **options
+        Passed to :func:`shimmylib.maps.stability_map`.
+
+    Returns
+    -------
+    shimmylib.maps.StabilityMap
+    """
+    from .maps import parameter_to_si
+    from .maps import stability_map as _stability_map
+
+    def value(v, name):
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            return float(v)
+        return parameter_to_si(parameter, v) if name else v
+
+    return _stability_map(system, parameter, value(value_from, "from"), value(value_to, "to"), method, **options)
+
+
+def design(system, speed=None, max_speed=None, method=DEFAULT_METHOD):
+    """Design answers (:func:`shimmylib.design.design_answers`): the largest safe disturbance at
+    ``speed`` and the damping / friction / freeplay limits up to ``max_speed`` (floats in m/s
+    or quantities)."""
+    from .design import design_answers
+
+    return design_answers(system, None if speed is None else _speed(speed, "speed"),
+                          None if max_speed is None else _speed(max_speed, "max-speed"), method)

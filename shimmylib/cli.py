@@ -33,6 +33,8 @@ examples:
   shimmy limit-cycles --params gear.toml --speed "20 m/s" --coulomb "5 N*m" --freeplay "2e-4 rad" --method shooting
   shimmy branch --coulomb "100 lbf*in" --freeplay "1e-4 rad" --from 0.5 --to 2.0 --method shooting --json
   shimmy branch --params gear.toml --coulomb "5 N*m" --freeplay "2e-4 rad" --from "5 m/s" --to "40 m/s" --method shooting
+  shimmy map --vary coulomb_friction --from "20 lbf*in" --to "400 lbf*in" --freeplay "1e-4 rad" --json
+  shimmy design --speed-ratio 1.32 --max-speed-ratio 1.5 --coulomb "100 lbf*in" --freeplay "1e-4 rad" --json
   shimmy report
 """
 
@@ -103,6 +105,28 @@ def build_parser():
     p.add_argument("--to-end", action="store_true",
                    help="continue on past --to and through every fold until the branch ends, within 0.1 x --from "
                         "to 10 x --to (default: stop at --to)")
+
+    p = sub.add_parser("map", help="stability map in (V, p): Hopf and fold curves of a named parameter")
+    _common(p)
+    _nonlinear(p)
+    p.add_argument("--vary", required=True, metavar="NAME",
+                   help="the parameter varied: coulomb_friction, freeplay, torsional_damping or any gear parameter")
+    p.add_argument("--from", dest="value_from", required=True, metavar="Q", help="lowest value, e.g. '20 lbf*in'")
+    p.add_argument("--to", dest="value_to", required=True, metavar="Q", help="highest value, e.g. '400 lbf*in'")
+    p.add_argument("--method", choices=("perturbation", "shooting"), default=api.DEFAULT_METHOD,
+                   help="how the fold curves are found (default: %(default)s)")
+
+    p = sub.add_parser("design", help="largest safe disturbance at a speed; damping/friction/freeplay limits up to a speed")
+    _common(p)
+    _nonlinear(p)
+    at = p.add_mutually_exclusive_group()
+    at.add_argument("--speed-ratio", type=float, metavar="R", help="speed of the safe-disturbance answer, V/V0")
+    at.add_argument("--speed", metavar="Q", help="the same as a quantity, e.g. '8 m/s'")
+    up = p.add_mutually_exclusive_group()
+    up.add_argument("--max-speed-ratio", type=float, metavar="R", help="maximum speed of the design limits, V/V0")
+    up.add_argument("--max-speed", metavar="Q", help="the same as a quantity")
+    p.add_argument("--method", choices=("perturbation", "shooting"), default=api.DEFAULT_METHOD,
+                   help="how the cycles and folds are found (default: %(default)s)")
 
     p = sub.add_parser("report", help="run every notebook into reports/ (what `make report` does)")
     p.add_argument("--output", default="reports", metavar="DIR", help="report directory (default reports/)")
@@ -314,13 +338,92 @@ def _branch(args, out):
     _legend(points + turning, args.method, out)
 
 
+def _unit_of(text, name):
+    """The unit written in a quantity string (``"20 lbf*in"`` -> ``"lbf*in"``)."""
+    import re
+
+    from .units import quantity
+
+    quantity(text, name)  # a readable quantity, or a one-line error naming ``name``
+    m = re.match(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*(.*?)\s*$", str(text))
+    unit = m.group(3) if m else ""
+    if not unit:
+        raise ShimmyInputError(f"{name}: got '{text}'; expected a quantity with units, such as '20 lbf*in'")
+    return unit
+
+
+def _map(args, out):
+    from .maps import parameter_kind, parameter_to_si
+
+    parameter_kind(args.vary)
+    lo = parameter_to_si(args.vary, args.value_from)
+    hi = parameter_to_si(args.vary, args.value_to)
+    unit = _unit_of(args.value_from, "from")
+    ctx = _Context(args)
+    if ctx.v0 is None:
+        raise ShimmyInputError(f"params: {ctx.no_v0()}; a map is drawn against V/V0")
+    result = api.stability_map(ctx.model, args.vary, lo, hi, method=args.method)
+    data = result.as_dict(unit)
+    if args.json:
+        json.dump(data, out, indent=2)
+        out.write("\n")
+        return
+    out.write(f"map of {args.vary} from {args.value_from} to {args.value_to}, method: {args.method}\n")
+    if not data["curves"]:
+        out.write("no curve in this range\n")
+    for c in data["curves"]:
+        pts = c["points"]
+        out.write(f"{c['kind']} curve ({c['method']}), {len(pts)} points; {c['end_reason']}\n")
+        for p in pts[:: max(len(pts) // 12, 1)]:
+            out.write(f"  V/V0 {p['speed_ratio']:9.5f}   {args.vary} {p['value']:12.6g} {unit}   "
+                      f"theta peak {p['amplitude_rad']:.4g} rad\n")
+    for e in data["fold_ends"]:
+        out.write(f"fold curve ends at V/V0 = {e['speed_ratio']:.6g}, {args.vary} = {e['value']:.6g} {unit}\n")
+
+
+def _design(args, out):
+    from .units import to_si
+
+    ctx = _Context(args)
+    if ctx.v0 is None:
+        raise ShimmyInputError(f"params: {ctx.no_v0()}; the design answers need one")
+    model, V0 = ctx.model, ctx.v0
+
+    def speed_of(ratio, text, name):
+        if text is not None:
+            return to_si(text, "speed", name, strictly_positive=True)
+        if ratio is not None:
+            return _positive_ratio(name, ratio) * V0
+        return None
+
+    speed = speed_of(args.speed_ratio, args.speed, "speed-ratio" if args.speed is None else "speed")
+    vmax = speed_of(args.max_speed_ratio, args.max_speed, "max-speed-ratio" if args.max_speed is None else "max-speed")
+    if speed is None and vmax is None:
+        raise ShimmyInputError("design: give --speed-ratio/--speed, --max-speed-ratio/--max-speed, or both")
+    data = api.design(model, speed, vmax, method=args.method)
+    if args.json:
+        json.dump(data, out, indent=2)
+        out.write("\n")
+        return
+    if speed is not None:
+        a = data["largest_safe_disturbance_rad"]
+        out.write(f"at V/V0 = {data['speed_ratio']:.6g}: {data['safe_disturbance']}"
+                  f"{'' if a is None else f'; largest safe disturbance {a:.6g} rad'}\n")
+    if vmax is not None:
+        out.write(f"no divergent shimmy up to V/V0 = {data['max_speed_ratio']:.6g} ({args.method}):\n")
+        for d in data["limits"]:
+            v = "none in the range searched" if d["value"] is None else f"{d['value']:.6g} {d['unit']}"
+            out.write(f"  {d['parameter']:18s} {d['bound']:8s} {v}   {d['note']}\n")
+
+
 def _report(args, out):
     from .report import build_report
 
     build_report(output_dir=args.output)
 
 
-_COMMANDS = {"critical": _critical, "limit-cycles": _limit_cycles, "branch": _branch, "report": _report}
+_COMMANDS = {"critical": _critical, "limit-cycles": _limit_cycles, "branch": _branch, "map": _map,
+             "design": _design, "report": _report}
 
 
 def main(argv=None, out=None):
