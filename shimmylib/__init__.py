@@ -9,11 +9,25 @@ Modules follow the paper: :mod:`units`, :mod:`parameters` (Appendix B), :mod:`mo
 from .errors import ShimmyInputError
 from .model import ShimmyModel
 from .parameters import GearParameters, Nonlinearities, appendix_b, load_gear, nonlinearities_from
+from .system import (
+    CoulombFriction,
+    FreeplaySpring,
+    QuadraticDamper,
+    ShimmySystem,
+    appendix_a_system,
+    load_system,
+)
 from .units import Q_, ureg
 
 __all__ = [
     "ShimmyInputError",
     "ShimmyModel",
+    "ShimmySystem",
+    "FreeplaySpring",
+    "CoulombFriction",
+    "QuadraticDamper",
+    "appendix_a_system",
+    "load_system",
     "GearParameters",
     "Nonlinearities",
     "appendix_b",

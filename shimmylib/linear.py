@@ -1,8 +1,8 @@
 """Linear shimmy analysis (Sec. III.A): critical speeds, the shimmy frequency, eigenvectors.
 
-This is the general method, valid for any model with a mass matrix ``M``, a speed
-dependent stiffness ``K(V)`` and its derivative ``dK/dV`` (the protocol of
-:class:`shimmylib.model.ShimmyModel`). The paper's closed forms for the Appendix A
+This is the general method, valid for any :class:`~shimmylib.system.ShimmySystem` (or an
+object with ``mass_matrix()``, ``stiffness_matrix(V)`` and ``stiffness_derivative(V)``);
+each freeplay spring is taken as engaged (its full stiffness, Eq. A26), as in the paper. The paper's closed forms for the Appendix A
 model are in :mod:`shimmylib.closed_forms`; tests hold the two against each other.
 """
 
@@ -12,7 +12,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .errors import ShimmyInputError
-from .model import ANGLE
+from .system.system import as_system
 from .units import Q_
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "characteristic_matrix",
     "eigenvectors",
     "DEFAULT_SPEED_RANGE",
+    "linear_stiffness",
 ]
 
 #: Ground speeds (m/s) scanned for critical speeds unless told otherwise.
@@ -63,9 +64,17 @@ class CriticalSpeed:
         }
 
 
+def linear_stiffness(system, speed):
+    """K(V) of the linear analysis: the system's stiffness with every freeplay spring engaged."""
+    system = as_system(system)
+    f = getattr(system, "linear_stiffness_matrix", None)
+    return f(speed) if f is not None else system.stiffness_matrix(speed)
+
+
 def eigenvalues(model, speed):
     """Eigenvalues s of the linear system, det(s M + K(V)) = 0 (Eqs. 15, 23 with s = i omega)."""
-    return np.linalg.eigvals(-np.linalg.solve(model.mass_matrix(), model.stiffness_matrix(speed)))
+    model = as_system(model)
+    return np.linalg.eigvals(-np.linalg.solve(model.mass_matrix(), linear_stiffness(model, speed)))
 
 
 def _unstable_oscillatory(model, speed):
@@ -90,7 +99,7 @@ def critical_speeds(model, speed_range=DEFAULT_SPEED_RANGE, samples=600):
 
     Parameters
     ----------
-    model : ShimmyModel
+    model : ShimmySystem or ShimmyModel
     speed_range : (float, float)
         Lowest and highest ground speed scanned, m/s.
     samples : int
@@ -101,6 +110,7 @@ def critical_speeds(model, speed_range=DEFAULT_SPEED_RANGE, samples=600):
     list of CriticalSpeed
         Sorted by speed.
     """
+    model = as_system(model)
     lo, hi = speed_range
     if not (0 < lo < hi):
         raise ShimmyInputError(f"speed_range: got {speed_range!r}; expected 0 < low < high (m/s)")
@@ -155,22 +165,24 @@ def linear_shimmy_speed(model, speed_range=DEFAULT_SPEED_RANGE):
 
 def characteristic_matrix(model, speed, omega):
     """L0 = i omega M + K(V), Eq. (22)."""
-    return 1j * omega * model.mass_matrix() + model.stiffness_matrix(speed)
+    model = as_system(model)
+    return 1j * omega * model.mass_matrix() + linear_stiffness(model, speed)
 
 
-def eigenvectors(model, speed, omega, normalization="sin", reference=ANGLE):
+def eigenvectors(model, speed, omega, normalization="sin", reference=None):
     """Right and left eigenvectors u, v of L0 (Eqs. 21 and 36), normalised as the paper does.
 
     Parameters
     ----------
-    model : ShimmyModel
+    model : ShimmySystem or ShimmyModel
     speed, omega : float
         V0 (m/s) and omega0 (rad/s) of a critical speed.
     normalization : {"sin", "cos"}
         ``"cos"``: u[reference] = 1, so that q_ref0 = 2A cos(psi) (Eq. 62, friction only);
         ``"sin"``: u[reference] = -i, so that q_ref0 = 2A sin(psi) (Eqs. 82, 107).
-    reference : int
-        The coordinate whose peak is the amplitude (theta, index 1, in the paper).
+    reference : int, optional
+        The coordinate whose peak is the amplitude; default the system's ``output``
+        (theta, index 1, in the paper).
 
     Returns
     -------
@@ -179,6 +191,8 @@ def eigenvectors(model, speed, omega, normalization="sin", reference=ANGLE):
     """
     if normalization not in ("sin", "cos"):
         raise ShimmyInputError(f"normalization: got {normalization!r}; expected 'sin' or 'cos'")
+    if reference is None:
+        reference = getattr(as_system(model), "output", 1)
     L0 = characteristic_matrix(model, speed, omega)
     u = np.linalg.svd(L0)[2][-1].conj()
     v = np.linalg.svd(L0.T)[2][-1].conj()

@@ -1,25 +1,28 @@
-"""The Appendix A shimmy model: a wheel on a pivoted arm with a stretched-string tyre.
+"""The Appendix A shimmy model as it was first written: a thin wrapper of the system object.
+
+The equations live once, in :mod:`shimmylib.system.appendix_a`; :class:`ShimmyModel` keeps
+the names (``gear``, ``nonlinear``, ``k1`` .. ``k4``, ``mass_matrix`` ...) that callers
+use, and hands its :class:`~shimmylib.system.ShimmySystem` (:attr:`ShimmyModel.system`) to
+every analysis. Its ``stiffness_matrix`` and ``nonlinear_force`` are the linear analysis'
+pair (the freeplay spring engaged, F_fp = +k_theta clip(theta), Eqs. A27, A29).
 
 State vector (Eq. A14, zero-based indices in code)::
 
     q = (q1, q2, q3) = (theta_dot, theta, y)      # index 0, 1, 2
-
-Equation of motion (Eq. A30 with the gating of Eq. 99)::
-
-    M q' + K(V) q = F_cf sgn(theta_dot) + F_fp(theta)
-
-All values are SI floats.
 """
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from .parameters import GearParameters, Nonlinearities
+from .system.appendix_a import AppendixA, appendix_a_system
+from .system.nonlinearities import CoulombFriction, FreeplaySpring
 
 __all__ = ["ShimmyModel", "RATE", "ANGLE", "TYRE"]
 
-#: Zero-based positions of theta_dot (q1), theta (q2) and y (q3) in the state vector.
+#: Zero-based positions of theta_dot (q1), theta (q2) and y (q3) in the Appendix A state vector.
 RATE, ANGLE, TYRE = 0, 1, 2
 
 
@@ -38,133 +41,81 @@ class ShimmyModel:
     gear: GearParameters
     nonlinear: Nonlinearities = field(default_factory=Nonlinearities)
 
-    # ---- Appendix A coefficients -------------------------------------------------
-    @property
-    def effective_trail(self):
-        """L_bar = L_m + L_p, Eq. (A11)."""
-        return self.gear.mechanical_trail + self.gear.pneumatic_trail
+    @cached_property
+    def system(self):
+        """The :class:`~shimmylib.system.ShimmySystem` of this gear (what every analysis reads)."""
+        nl = self.nonlinear
+        return appendix_a_system(self.gear, nl.coulomb_friction, nl.freeplay,
+                                 friction_gated_by_freeplay=nl.friction_gated_by_freeplay)
 
-    @property
-    def _tyre_factor(self):
-        return 1.0 + self.gear.contact_half_length / self.gear.relaxation_length
+    @cached_property
+    def _a(self):
+        return AppendixA(self.gear)
 
-    @property
-    def k2(self):
-        """k2 = k_y L_bar (1 + h/lambda)(L_m - h), Eq. (A23)."""
-        g = self.gear
-        return g.lateral_stiffness * self.effective_trail * self._tyre_factor * (
-            g.mechanical_trail - g.contact_half_length
-        )
+    effective_trail = property(lambda self: self._a.effective_trail, doc="L_bar, Eq. (A11).")
+    k1 = property(lambda self: self._a.k1, doc="k1, Eq. (A26).")
+    k2 = property(lambda self: self._a.k2, doc="k2, Eq. (A23).")
+    k3 = property(lambda self: self._a.k3, doc="k3, Eq. (A24).")
+    k4 = property(lambda self: self._a.k4, doc="k4, Eq. (A25).")
 
-    @property
-    def k3(self):
-        """k3 = -k_y L_bar (1 + h/lambda), Eq. (A24)."""
-        return -self.gear.lateral_stiffness * self.effective_trail * self._tyre_factor
-
-    @property
-    def k4(self):
-        """k4 = -L_m + lambda + h, Eq. (A25)."""
-        g = self.gear
-        return -g.mechanical_trail + g.relaxation_length + g.contact_half_length
-
-    @property
-    def k1(self):
-        """k1 = k2 + k_theta, Eq. (A26)."""
-        return self.k2 + self.gear.torsional_stiffness
-
-    # ---- matrices ------------------------------------------------------------------
     def mass_matrix(self):
-        """M, Eq. (A19) (= Eqs. 54, 74, 97)."""
-        g = self.gear
-        return np.array(
-            [
-                [g.moment_of_inertia, g.torsional_damping, 0.0],
-                [0.0, 0.0, g.relaxation_length],
-                [0.0, 1.0, 0.0],
-            ]
-        )
+        """M, Eq. (A19)."""
+        return self.system.mass_matrix()
 
     def stiffness_matrix(self, speed):
-        """K(V), Eq. (A29) (= Eqs. 55, 75, 98), at ground speed ``speed`` (m/s)."""
-        v = float(speed)
-        return np.array([[0.0, self.k1, self.k3], [0.0, self.k4 * v, v], [-1.0, 0.0, 0.0]])
+        """K(V), Eq. (A29), the torsional spring engaged (k1)."""
+        return self.system.linear_stiffness_matrix(speed)
 
     def stiffness_derivative(self, speed=None):
-        """dK/dV; K^(1) of Eq. (59) is this times V_1. K is linear in V, so ``speed`` is unused."""
-        return np.array([[0.0, 0.0, 0.0], [0.0, self.k4, 1.0], [0.0, 0.0, 0.0]])
+        """dK/dV."""
+        return self.system.stiffness_derivative(speed)
 
     def state_matrix(self, speed):
-        """A(V) = -M^-1 K(V): the linear system q' = A q (Eq. 15)."""
-        return -np.linalg.solve(self.mass_matrix(), self.stiffness_matrix(speed))
+        """A(V) = -M^-1 K(V) (Eq. 15)."""
+        return self.system.state_matrix(speed)
 
-    # ---- nonlinear terms (Eq. A30) ----------------------------------------------------
     @property
     def coulomb_force_vector(self):
         """F_cf = -{C_cf, 0, 0}^T, Eqs. (57), (A28)."""
         return np.array([-self.nonlinear.coulomb_friction, 0.0, 0.0])
 
     def freeplay_moment(self, theta):
-        """F_hat_fp(theta), Eqs. (3), (77), (A22): -k_theta * clip(theta, -theta_fp, theta_fp).
-
-        Vectorised over ``theta``.
-        """
+        """F_hat_fp(theta) = -k_theta clip(theta, -theta_fp, theta_fp), Eqs. (3), (77), (A22)."""
         fp = self.nonlinear.freeplay
         return -self.gear.torsional_stiffness * np.clip(theta, -fp, fp)
 
-    def friction_active(self, theta):
-        """False inside the freeplay band when the Eq. (99) gating applies, else True.
-
-        Vectorised over ``theta``.
-        """
-        nl = self.nonlinear
-        if not (nl.friction_gated_by_freeplay and nl.has_freeplay):
-            return np.ones_like(np.asarray(theta, dtype=float), dtype=bool)
-        return np.abs(theta) >= nl.freeplay
-
-    def friction_force(self, q):
-        """The Coulomb friction term F_cf sgn(q1) of Eq. (A30), gated as in Eq. (99).
-
-        Parameters
-        ----------
-        q : array_like, shape (..., 3)
-            States (theta_dot, theta, y); vectorised over the leading axes.
-
-        Returns
-        -------
-        numpy.ndarray, shape (..., 3)
-            ``sgn(0) = 0`` as printed (Eq. A17); the time integration treats sticking at
-            q1 = 0 by Filippov's convention (see :mod:`shimmylib.integration`).
-        """
-        q = np.asarray(q, dtype=float)
-        s = np.sign(q[..., RATE]) * self.friction_active(q[..., ANGLE])
-        return s[..., None] * self.coulomb_force_vector
-
-    def freeplay_force(self, q):
-        """The freeplay term F_fp = -{F_hat_fp(theta), 0, 0}^T of Eqs. (76), (A27), shape (..., 3)."""
-        q = np.asarray(q, dtype=float)
-        out = np.zeros(q.shape)
-        out[..., RATE] = -self.freeplay_moment(q[..., ANGLE])
+    def _terms(self, cls, Q):
+        Q = np.asarray(Q, dtype=float)
+        out = np.zeros(Q.shape)
+        for t in self.system.terms_of(cls):
+            out = out + t.linear_residual_force(Q)
         return out
 
+    def friction_active(self, theta):
+        """False inside the freeplay band when the Eq. (99) gating applies, else True."""
+        theta = np.asarray(theta, dtype=float)
+        cf = self.system.terms_of(CoulombFriction)
+        if not cf:
+            return np.ones_like(theta, dtype=bool)
+        q = np.zeros(theta.shape + (3,))
+        q[..., ANGLE] = theta
+        return cf[0].active(q)
+
+    def friction_force(self, q):
+        """The Coulomb friction term F_cf sgn(q1) of Eq. (A30), gated as in Eq. (99), shape (..., 3)."""
+        return self._terms(CoulombFriction, q)
+
+    def freeplay_force(self, q):
+        """The freeplay term F_fp = {k_theta clip(theta), 0, 0}^T of Eqs. (76), (A27), shape (..., 3)."""
+        return self._terms(FreeplaySpring, q)
+
     def nonlinear_force(self, q):
-        """Right-hand side of Eq. (A30)/(95): F_cf sgn(q1) + F_fp(q2), with the Eq. (99) gating."""
-        return self.friction_force(q) + self.freeplay_force(q)
+        """Right-hand side of Eq. (A30)/(95) about K(V): F_cf sgn(q1) + F_fp(q2), Eq. (99) gating."""
+        return self.system.linear_residual_force(q)
 
     def switching_surfaces(self):
-        """The affine surfaces c.q = d across which the nonlinear force switches.
-
-        Returns
-        -------
-        list of (numpy.ndarray, float)
-            Friction: q1 = 0 (Eq. 56); freeplay band edges: q2 = +-theta_fp (Eq. 77).
-        """
-        surfaces = []
-        if self.nonlinear.has_friction:
-            surfaces.append((np.array([1.0, 0.0, 0.0]), 0.0))
-        if self.nonlinear.has_freeplay:
-            e = np.array([0.0, 1.0, 0.0])
-            surfaces += [(e, self.nonlinear.freeplay), (e, -self.nonlinear.freeplay)]
-        return surfaces
+        """The affine surfaces c.q = d across which the nonlinear force switches."""
+        return self.system.switching_surfaces()
 
     def with_nonlinear(self, nonlinear):
         """The same gear with other nonlinear terms."""

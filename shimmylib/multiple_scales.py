@@ -1,7 +1,8 @@
 """The method of multiple time scales (Secs. II-IV), for any linear system and odd nonlinearity.
 
 The general method works from a system's matrices alone: ``M``, ``K(V)`` and ``dK/dV``
-(the protocol of :class:`shimmylib.model.ShimmyModel`), and from nonlinear force terms,
+(of a :class:`~shimmylib.system.ShimmySystem`, freeplay springs engaged as in the linear
+analysis), and from nonlinear force terms,
 each a vectorised function of the state with the affine surfaces ``c . q = d`` across
 which it switches. The paper's closed forms for the Appendix A model are kept apart in
 :mod:`shimmylib.closed_forms`, and tests hold the two against each other.
@@ -36,7 +37,7 @@ from scipy.optimize import brentq, minimize_scalar
 from .cycles import Branch, LimitCycle, TurningPoint
 from .errors import ShimmyInputError
 from .linear import eigenvectors, linear_shimmy_speed
-from .model import ANGLE
+from .system.system import as_system
 
 __all__ = [
     "NonlinearTerm",
@@ -78,18 +79,15 @@ class NonlinearTerm:
 
 
 def model_terms(model):
-    """The Coulomb-friction term (gamma) and the freeplay term (delta) of a ShimmyModel.
+    """The system's nonlinearities as NonlinearTerms: Coulomb friction enters gamma, the others delta.
 
-    Both carry all the model's switching surfaces: the friction term switches at the
-    freeplay band edges through the Eq. (99) gating.
+    Each term's force is taken about the linear analysis' stiffness (a freeplay spring
+    engaged: F_fp = +k clip(q), Eq. 77). Every term carries all the system's switching
+    surfaces (a friction term switches at the freeplay band edges through the Eq. 99 gating).
     """
-    surfaces = tuple(model.switching_surfaces())
-    terms = []
-    if model.nonlinear.has_friction:
-        terms.append(NonlinearTerm("coulomb friction", model.friction_force, surfaces, "gamma"))
-    if model.nonlinear.has_freeplay:
-        terms.append(NonlinearTerm("freeplay", model.freeplay_force, surfaces, "delta"))
-    return terms
+    system = as_system(model)
+    surfaces = tuple(system.switching_surfaces())
+    return [NonlinearTerm(t.name, t.linear_residual_force, surfaces, t.enters) for t in system.nonlinearities]
 
 
 def _switching_angles(u, amplitude, surfaces):
@@ -160,14 +158,14 @@ class MultipleScales:
         How u is normalised (Eq. 62: ``"cos"``; Eqs. 82, 107: ``"sin"``). The cycles do not
         depend on it; alpha, gamma, delta do, as in the paper.
     reference : int
-        The coordinate whose peak is the amplitude (theta).
+        The coordinate whose peak is the amplitude (theta, the system's ``output``).
     """
 
     system: object
     terms: tuple
     critical: object
     normalization: str = "sin"
-    reference: int = ANGLE
+    reference: int = 1
 
     @cached_property
     def eigenvectors(self):
@@ -381,27 +379,29 @@ class MultipleScales:
 
 
 @lru_cache(maxsize=128)
-def _cached_multiple_scales(model, normalization):
-    return MultipleScales(model, tuple(model_terms(model)), linear_shimmy_speed(model), normalization)
+def _cached_multiple_scales(system, normalization):
+    return MultipleScales(system, tuple(model_terms(system)), linear_shimmy_speed(system), normalization,
+                          system.output)
 
 
 def multiple_scales(model, normalization=None, critical=None):
-    """The :class:`MultipleScales` solution of a ShimmyModel about its V0.
+    """The :class:`MultipleScales` solution of a system about its V0.
 
     Parameters
     ----------
-    model : ShimmyModel
+    model : ShimmySystem or ShimmyModel
     normalization : {"sin", "cos"}, optional
-        Default: the paper's choice, ``"cos"`` for friction only (Eq. 62), ``"sin"`` when
-        freeplay acts (Eqs. 82, 107).
+        Default: the paper's choice, ``"cos"`` without a freeplay term (Eq. 62), ``"sin"``
+        with one (Eqs. 82, 107).
     critical : CriticalSpeed, optional
         Default: the lowest destabilizing critical speed (the paper's V0).
     """
+    system = as_system(model)
     if normalization is None:
-        normalization = "sin" if model.nonlinear.has_freeplay else "cos"
-    if critical is None:  # the same model (frozen, hashable) gives the same solution: compute it once
-        return _cached_multiple_scales(model, normalization)
-    return MultipleScales(model, tuple(model_terms(model)), critical, normalization)
+        normalization = "sin" if system.has_freeplay else "cos"
+    if critical is None:  # the same system (frozen, hashable) gives the same solution: compute it once
+        return _cached_multiple_scales(system, normalization)
+    return MultipleScales(system, tuple(model_terms(system)), critical, normalization, system.output)
 
 
 def limit_cycles(model, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
@@ -414,7 +414,7 @@ def limit_cycles(model, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
     """
     if not speed > 0:
         raise ShimmyInputError(f"speed: got {speed!r} m/s; expected a ground speed greater than zero")
-    if not model.nonlinear.has_friction and not model.nonlinear.has_freeplay:
+    if not as_system(model).nonlinearities:
         return []  # the linear gear: no isolated cycle
     return multiple_scales(model).limit_cycles(speed, amplitude_range)
 
@@ -424,7 +424,7 @@ def perturbation_branch(model, speed_from, speed_to, amplitude_range=DEFAULT_AMP
     for name, v in (("from", speed_from), ("to", speed_to)):
         if not v > 0:
             raise ShimmyInputError(f"{name}: got {v!r} m/s; expected a ground speed greater than zero")
-    if not model.nonlinear.has_friction and not model.nonlinear.has_freeplay:
+    if not as_system(model).nonlinearities:
         raise ShimmyInputError("coulomb/freeplay: both are zero; a branch needs at least one nonlinearity")
     ms = multiple_scales(model)
     branch = ms.branch(speed_from, speed_to, amplitude_range)
