@@ -79,12 +79,18 @@ class Branch:
         grazing of the freeplay band, ...).
     reference_speed : float
         V0 (m/s) used to express speed ratios.
+    parameter : str
+        The continued parameter: ``"speed"``, or a named parameter of the system.
+    values : list of float
+        Its value at each point (a named parameter only; the speed is each point's own).
     """
 
     points: list
     turning_points: list = field(default_factory=list)
     end_reason: str = ""
     reference_speed: float = float("nan")
+    parameter: str = "speed"
+    values: list = field(default_factory=list)
 
     def as_dict(self):
         """The JSON form of the command-line contract (speeds as V/V0)."""

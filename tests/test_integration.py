@@ -9,7 +9,7 @@ from scipy.integrate import solve_ivp
 
 from shimmylib import ShimmyInputError, ShimmyModel, nonlinearities_from
 from shimmylib.integration import (
-    _Flow,
+    PiecewiseAffineFlow,
     simulate,
     stable_limit_cycle,
     static_torque,
@@ -172,17 +172,17 @@ def test_friction_only_motion_below_v0_comes_to_rest(case_model, V0):
 )
 def test_transition_matrix_with_saltation_equals_finite_differences(case_model, V0, case, ratio, q0, T, kinds):
     m = case_model(case)
-    flow = _Flow(m, ratio * V0)
+    flow = PiecewiseAffineFlow(m, ratio * V0)
     q0 = np.array(q0)
     res = flow.propagate(q0, T, jacobian=True)
-    assert kinds <= {e.kind for e in res["events"]}
-    Phi = res["Phi"]
+    assert kinds <= {e.kind for e in res.events}
+    Phi = res.Phi
     FD = np.zeros((3, 3))
     sc = np.array([1e-2, 1e-4, 1e-4])
     for j in range(3):
         d = np.zeros(3)
         d[j] = 1e-7 * sc[j]
-        FD[:, j] = (flow.propagate(q0 + d, T)["q"] - flow.propagate(q0 - d, T)["q"]) / (2 * d[j])
+        FD[:, j] = (flow.propagate(q0 + d, T).q - flow.propagate(q0 - d, T).q) / (2 * d[j])
     err = np.abs(FD - Phi).max(axis=0) / np.maximum(np.abs(Phi).max(axis=0), 1e-300)
     assert np.all(err < 1e-6), err
 

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from shimmylib import ShimmyInputError, ShimmyModel
-from shimmylib.integration import _Flow, _oscillatory_eigenvector, simulate, stable_limit_cycle
+from shimmylib.integration import PiecewiseAffineFlow, oscillatory_eigenvector, simulate, stable_limit_cycle
 from shimmylib.orbits import (
     END_AMPLITUDE_UNBOUNDED,
     END_GRAZING,
@@ -60,7 +60,7 @@ def test_half_and_full_period_maps_agree(case_model, V0, case, ratio):
         # the full map from a perturbed guess, so that it does its own Newton iterations
         guess = (c.amplitude * 1.05, c.omega * 0.97)
         full, inf = periodic_orbit(m, ratio * V0, guess, half_period=False, full_output=True)
-        assert inf["residual"] <= 1e-10 and ih["residual"] <= 1e-10
+        assert inf.residual <= 1e-10 and ih.residual <= 1e-10
         assert full.amplitude == pytest.approx(half.amplitude, rel=1e-9)
         assert full.omega == pytest.approx(half.omega, rel=1e-9)
         assert full.stable == half.stable
@@ -83,7 +83,7 @@ def test_multipliers_with_saltation_agree_with_finite_differences(case_model, V0
     V = ratio * V0
     for lc in limit_cycles(m, V, use_perturbation=False):
         _, info = periodic_orbit(m, V, lc, full_output=True)
-        flow = _Flow(m, V)
+        flow = PiecewiseAffineFlow(m, V)
         q0 = np.array(lc.state)
         T = lc.period
         FD = np.zeros((3, 3))
@@ -91,8 +91,8 @@ def test_multipliers_with_saltation_agree_with_finite_differences(case_model, V0
         for j in range(3):
             d = np.zeros(3)
             d[j] = 1e-7 * sc[j]
-            FD[:, j] = (flow.propagate(q0 + d, T)["q"] - flow.propagate(q0 - d, T)["q"]) / (2 * d[j])
-        Phi = info["monodromy"]
+            FD[:, j] = (flow.propagate(q0 + d, T).q - flow.propagate(q0 - d, T).q) / (2 * d[j])
+        Phi = info.monodromy
         assert np.abs(FD - Phi).max() <= 1e-5 * np.abs(Phi).max()
         mu_fd = np.sort(np.abs(np.linalg.eigvals(FD)))
         mu = np.sort(np.abs(lc.multipliers))
@@ -106,7 +106,7 @@ def test_half_period_monodromy_squared_equals_full_period_monodromy(case_model, 
     lc = limit_cycles(m, ratio * V0, use_perturbation=False)[0]
     _, a = periodic_orbit(m, ratio * V0, lc, half_period=True, full_output=True)
     _, b = periodic_orbit(m, ratio * V0, lc, half_period=True, full_output=True, full_period_monodromy=True)
-    assert np.abs(a["monodromy"] - b["monodromy"]).max() <= 1e-8 * np.abs(b["monodromy"]).max()
+    assert np.abs(a.monodromy - b.monodromy).max() <= 1e-8 * np.abs(b.monodromy).max()
 
 
 @pytest.mark.parametrize("case, ratio", [("friction", 1.07), ("freeplay", 0.2), ("both", 1.63), ("both", 0.3)])
@@ -134,7 +134,7 @@ def test_stick_slip_cycle_has_zero_multiplier(case_model, V0):
     m = case_model("both")
     cycles = limit_cycles(m, 0.5 * V0, use_perturbation=False)
     lc, info = periodic_orbit(m, 0.5 * V0, cycles[0], full_output=True)
-    assert "stick" in {e.kind for e in info["events"]}
+    assert "stick" in {e.kind for e in info.events}
     assert min(abs(x) for x in lc.multipliers) < 1e-12
 
 
@@ -220,7 +220,7 @@ def test_fig3_turning_point_located_to_1e_4(fig3_branch, case_model, V0):
     above = tp.speed + 1e-4 * V0
     # the scan's grid is in theta_dot at theta = 0 over the linear frequency: centre it on the fold cycle
     k = int(np.argmax([p.speed for p in fig3_branch.points]))
-    a_f = fig3_branch.points[k].state[0] / _oscillatory_eigenvector(m, tp.speed)[0].imag
+    a_f = fig3_branch.points[k].state[0] / oscillatory_eigenvector(m, tp.speed)[0].imag
     grid = np.geomspace(0.8 * a_f, 1.25 * a_f, 120)
     g_below = [r[1] for r in scan_section_map(m, below, grid)]
     g_above = [r[1] for r in scan_section_map(m, above, grid)]
@@ -253,7 +253,7 @@ def test_branch_both_ends_by_grazing_below_v0(case_model, V0):
     assert br.end_reason.startswith(END_GRAZING)
     last = br.points[-1]
     _, info = periodic_orbit(m, last.speed, last, full_output=True)
-    assert grazing_margins(m, info["events"])["band"] < 1e-2
+    assert grazing_margins(m, info.events)["band"] < 1e-2
 
 
 def test_continue_branch_no_cycle_is_an_input_error(case_model, V0):

@@ -104,6 +104,10 @@ class _AppendixASource:
     def units(self):
         return _SI_UNITS
 
+    def reference_stiffness(self):
+        """k_theta: the stiffness that sets the amplitude scale C_cf / k_theta of the friction."""
+        return self.gear.torsional_stiffness
+
     def parameters(self):
         return {f.name: float(getattr(self.gear, f.name)) for f in fields(self.gear)}
 

@@ -1,0 +1,386 @@
+"""Pseudo-arclength continuation of a branch of limit cycles in ground speed (or any named
+parameter of the system, through :meth:`~shimmylib.system.ShimmySystem.with_parameter`)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..cycles import Branch, TurningPoint
+from ..errors import ShimmyInputError
+from ..linear import linear_shimmy_speed
+from ..system.nonlinearities import FreeplaySpring
+from ..system.system import as_system
+from .common import amplitude_scale, check_speed
+from .section import ShootingProblem
+from .shooting import finish, grazing_margins, limit_cycles, periodic_orbit
+from .simulation import ConvergenceError
+from .tolerances import BRANCH_TOL, SYMMETRIC_RTOL
+
+__all__ = [
+    "continue_branch",
+    "END_RANGE",
+    "END_GRAZING",
+    "END_AMPLITUDE_ZERO",
+    "END_AMPLITUDE_UNBOUNDED",
+    "END_MAX_POINTS",
+    "END_FAILED",
+    "END_STICKING",
+]
+
+#: Reasons a branch ends (:attr:`shimmylib.cycles.Branch.end_reason` starts with one).
+END_RANGE = "range asked for"
+END_GRAZING = "grazing the freeplay band"
+END_AMPLITUDE_ZERO = "amplitude to zero"
+END_AMPLITUDE_UNBOUNDED = "amplitude without bound"
+END_MAX_POINTS = "max_points reached"
+END_FAILED = "continuation failed"
+END_STICKING = "onset of sticking"
+
+
+class _Continuation:
+    """Scaled unknowns z = (ln w, other states / (w s), tau omega0 / pi, p / p0) and residual R(z).
+
+    ``p`` is the ground speed (``parameter=None``) or the named parameter, at the fixed speed.
+    """
+
+    def __init__(self, system, v0, omega0, shape0, p0, fd_rel=1e-7, half=True, parameter=None, speed=None):
+        self.system = system
+        self.half = half
+        self.v0 = v0
+        self.p0 = p0
+        self.omega0 = omega0
+        self.fd = fd_rel
+        self.parameter = parameter
+        self.fixed_speed = speed
+        self._problems = {}
+        ref = ShootingProblem(system, v0, half=half)
+        self.ip, self.rest, self.others, self.n = ref.ip, ref.rest, ref.others, ref.n
+        #: size of each state relative to the pivot on the linear mode at V0
+        self.rel = shape0 / shape0[ref.pivot]
+        self.srest = self.rel[[self.others[p] for p in self.rest]]
+
+    def problem(self, v):
+        p = self._problems.get(v)
+        if p is None:
+            if len(self._problems) > 64:
+                self._problems.clear()
+            if self.parameter is None:
+                p = ShootingProblem(self.system, v * self.p0, half=self.half)
+            else:
+                p = ShootingProblem(self.system.with_parameter(self.parameter, v * self.p0), self.fixed_speed,
+                                    half=self.half)
+            self._problems[v] = p
+        return p
+
+    @property
+    def _tau_unit(self):
+        return (1.0 if self.half else 2.0) * math.pi / self.omega0
+
+    def x_of(self, z):
+        w = math.exp(z[self.ip])
+        x = np.empty(self.n)
+        x[self.ip] = w
+        x[self.rest] = z[self.rest] * w * self.srest
+        x[-1] = z[self.n - 1] * self._tau_unit
+        return x
+
+    def z_of(self, x, value):
+        w = x[self.ip]
+        z = np.empty(self.n + 1)
+        z[self.ip] = math.log(w)
+        z[self.rest] = x[self.rest] / (w * self.srest)
+        z[self.n - 1] = x[-1] / self._tau_unit
+        z[self.n] = value / self.p0
+        return z
+
+    def rscale(self, w):
+        return w * self.rel
+
+    def residual(self, z, jacobian=True):
+        """R(z) (n,) and dR/dz (n, n + 1)."""
+        x = self.x_of(z)
+        w = x[self.ip]
+        p = self.problem(z[self.n])
+        R, J, res = p.residual(x, jacobian=jacobian)
+        c = self.rscale(w)
+        Rs = R / c
+        if not jacobian:
+            return Rs, None, res
+        dx_dz = np.zeros((self.n, self.n))
+        dx_dz[self.ip, self.ip] = w
+        for p_, s in zip(self.rest, self.srest):
+            dx_dz[p_, self.ip] = x[p_]
+            dx_dz[p_, p_] = w * s
+        dx_dz[-1, -1] = self._tau_unit
+        Jz = (J @ dx_dz) / c[:, None]
+        Jz[:, self.ip] -= Rs  # d(1/w)/d ln w
+        h = self.fd * max(abs(z[self.n]), 1.0)
+        Rp = self.problem(z[self.n] + h).residual(x, jacobian=False)[0] / c
+        Rm = self.problem(z[self.n] - h).residual(x, jacobian=False)[0] / c
+        Jv = (Rp - Rm) / (2 * h)
+        return Rs, np.column_stack([Jz, Jv]), res
+
+    def tangent(self, Jfull, t_prev=None):
+        _, _, vt = np.linalg.svd(Jfull)
+        t = vt[-1]
+        if t_prev is not None and t @ t_prev < 0:
+            t = -t
+        return t / np.linalg.norm(t)
+
+    def correct(self, z_pred, t, tol=BRANCH_TOL, max_iter=10, fixed_v=None):
+        """Newton on [R(z); t.(z - z_pred)] = 0 (or on R with the parameter fixed)."""
+        z = z_pred.copy()
+        last = math.inf
+        k_v = self.n
+        for k in range(max_iter):
+            R, J, res = self.residual(z)
+            rn = float(np.max(np.abs(R)))
+            if fixed_v is None:
+                F = np.append(R, t @ (z - z_pred))
+                A = np.vstack([J, t])
+            else:
+                F = np.append(R, z[k_v] - fixed_v)
+                A = np.vstack([J, np.eye(self.n + 1)[k_v]])
+            if rn <= tol and abs(F[-1]) <= 1e-12:
+                return z, J, k
+            if k >= 3 and rn > 0.5 * last:
+                return None, None, k
+            last = rn
+            try:
+                dz = np.linalg.solve(A, -F)
+            except np.linalg.LinAlgError:
+                return None, None, k
+            if np.max(np.abs(dz[:k_v])) > 0.5:
+                return None, None, k
+            z = z + dz
+        R, J, res = self.residual(z)
+        if float(np.max(np.abs(R))) <= tol:
+            return z, J, max_iter
+        return None, None, max_iter
+
+    def cycle(self, z, J=None):
+        p = self.problem(z[self.n])
+        x = self.x_of(z)
+        R, _, _ = p.residual(x, jacobian=True)
+        rn = float(np.max(np.abs(R) / p.scales(x[p.ip])))
+        return finish(p, x, rn)
+
+
+def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, ds=0.05, ds_min=1e-6,
+                    ds_max=0.25, amplitude_max=None, amplitude_min=None, tol=BRANCH_TOL, half_period=None,
+                    graze_tol=1e-4, parameter=None, speed=None):
+    """Pseudo-arclength continuation of a branch of limit cycles in ground speed.
+
+    The branch is continued in the scaled unknowns ``z = (ln w, y0/(w ys), tau omega0/pi,
+    V/V0)`` of the half-period shooting problem (:mod:`shimmylib.exact.section`): a tangent
+    predictor (the null vector of ``[dR/dz]``, ``dR/dV`` by central differences of the exact
+    flow), a Newton corrector on the hyperplane normal to the tangent, and step-size
+    control. Stability along the branch comes from the Floquet multipliers of each point.
+    A turning point (fold) is a sign change of the speed component of the tangent; it is
+    located by a secant iteration on the arclength for the zero of that component, to
+    ``|dV/ds| < 1e-9`` (far better than 1e-4 in V/V0, since V is stationary there).
+
+    Parameters
+    ----------
+    model : ShimmySystem or ShimmyModel
+    speed_from, speed_to : float
+        Ground speeds, m/s. The branch starts at ``speed_from`` and moves toward ``speed_to``.
+        With ``parameter``: the values of that parameter (SI) instead.
+    start : LimitCycle or (amplitude, omega) or int, optional
+        The cycle to start from (refined by shooting at ``speed_from``); an int picks that
+        index of :func:`~shimmylib.exact.shooting.limit_cycles` at ``speed_from``; default
+        the smallest-amplitude cycle.
+    max_points : int
+    ds, ds_min, ds_max : float
+        Initial, smallest and largest arclength step in the scaled unknowns.
+    amplitude_max : float, optional
+        Amplitude counted as "without bound"; default min(1, 1e4 x amplitude scale).
+    amplitude_min : float, optional
+        Amplitude counted as "to zero"; default 1e-3 x amplitude scale.
+    half_period : bool or None
+        Continue the half-period (symmetric) or the full-period problem; None: the half
+        problem if the start cycle is symmetric, else the full one.
+    graze_tol : float
+        The branch ends at a grazing when a :func:`grazing_margins` value falls below this;
+        when the corrector fails, margins below 1e-2 name the cause.
+    parameter : str, optional
+        Continue in this named parameter of the system (``"torsional_damping"``,
+        ``"coulomb_friction"``, ``"<entry>.<field>"``) at the fixed ground ``speed``.
+    speed : float, optional
+        The ground speed of a ``parameter`` continuation, m/s.
+
+    Returns
+    -------
+    Branch
+        ``points`` in branch order, ``turning_points``, ``end_reason`` (starting with one of
+        the ``END_*`` reasons of this module, with details), ``reference_speed`` V0. With
+        ``parameter``, ``Branch.parameter`` names it and ``Branch.values`` holds its value at
+        each point (the turning points' ``speed`` is then that parameter's value).
+
+    Raises
+    ------
+    ShimmyInputError
+        For a bad speed, or no limit cycle to continue at ``speed_from``.
+    """
+    system = as_system(model)
+    if parameter is None:
+        speed_from = check_speed(speed_from)
+        speed_to = check_speed(speed_to)
+        at = lambda v: (system, v)  # noqa: E731
+    else:
+        speed = check_speed(speed)
+        system.with_parameter(parameter, float(speed_from))  # checks the name and value
+        at = lambda v: (system.with_parameter(parameter, v), speed)  # noqa: E731
+    if speed_from == speed_to:
+        raise ShimmyInputError("speed_ratio: the branch needs two different speeds (from and to)")
+    crit = linear_shimmy_speed(system)
+    v0, omega0 = crit.speed, crit.omega
+    p0 = v0 if parameter is None else abs(float(speed_from))
+    label = "V/V0" if parameter is None else f"{parameter}/{p0:.6g}"
+    if not system.nonlinearities:
+        raise ShimmyInputError("coulomb/freeplay: both are zero; a branch needs at least one nonlinearity")
+    scale = amplitude_scale(system)
+    amp_max = amplitude_max if amplitude_max is not None else min(1.0, 1e4 * scale)
+    amp_min = amplitude_min if amplitude_min is not None else 1e-3 * scale
+    fp_out = [t.half_width for t in system.terms_of(FreeplaySpring) if t.state == system.output]
+    # ---- the starting cycle -----------------------------------------------------------
+    sys_from, v_from = at(float(speed_from))
+    if isinstance(start, (int, np.integer)) and not isinstance(start, bool) or start is None:
+        cycles = limit_cycles(sys_from, v_from)
+        idx = 0 if start is None else int(start)
+        if not cycles or not (-len(cycles) <= idx < len(cycles)):
+            raise ShimmyInputError(f"speed_ratio: no limit cycle to continue at {label} = {speed_from / p0:.6g}")
+        lc0 = cycles[idx]
+    else:
+        try:
+            lc0 = periodic_orbit(sys_from, v_from, start)
+        except ConvergenceError:
+            raise ShimmyInputError(
+                f"speed_ratio: no limit cycle to continue at {label} = {speed_from / p0:.6g} from the start given"
+            ) from None
+    p_ref = ShootingProblem(system, v0, half=True)
+    q0 = np.array(lc0.state)
+    if half_period is None:  # symmetric start cycle: phi_{T/2}(q0) = -q0
+        ps = ShootingProblem(sys_from, v_from, half=True)
+        R = ps.residual(ps.x_of(q0, lc0.period / 2), jacobian=False)[0]
+        half_period = bool(np.max(np.abs(R) / ps.scales(q0[ps.pivot])) < SYMMETRIC_RTOL)
+    cont = _Continuation(system, v0, omega0, p_ref.shape, p0, half=half_period, parameter=parameter, speed=speed)
+    kv = cont.n
+    z = cont.z_of(p_ref.x_of(q0, lc0.period / (2 if half_period else 1)), float(speed_from))
+    zc, J, _ = cont.correct(z, None, tol=tol, fixed_v=z[kv])
+    if zc is None:
+        raise ShimmyInputError(f"speed_ratio: no limit cycle to continue at {label} = {speed_from / p0:.6g}")
+    z = zc
+    t = cont.tangent(J)
+    direction = 1.0 if speed_to > speed_from else -1.0
+    if t[kv] * direction < 0:
+        t = -t
+    v_lo, v_hi = sorted((speed_from / p0, speed_to / p0))
+    v_target = speed_to / p0
+    lc, info = cont.cycle(z)
+    margins = grazing_margins(system, info.events)
+    points = [lc]
+    values = [z[kv] * p0]
+    turning = []
+    end_reason = ""
+    h = ds
+    while True:
+        if len(points) >= max_points:
+            end_reason = f"{END_MAX_POINTS} ({max_points})"
+            break
+        zn, Jn, its = cont.correct(z + h * t, t, tol=tol)
+        if zn is None:
+            h *= 0.5
+            if h < ds_min:
+                where = f"at {label} = {z[kv]:.6g}, amplitude {points[-1].amplitude:.6g} rad"
+                if margins["band"] < 1e-2:
+                    end_reason = f"{END_GRAZING} ({where}; band margin {margins['band']:.2g})"
+                elif margins["stick"] < 1e-2:
+                    end_reason = f"{END_STICKING} ({where}; stick margin {margins['stick']:.2g})"
+                else:
+                    end_reason = f"{END_FAILED} (no convergence {where}, step {h:.3g})"
+                break
+            continue
+        tn = cont.tangent(Jn, t)
+        # ---- leaving the range: land exactly on its end -----------------------------
+        if zn[kv] > v_hi or zn[kv] < v_lo:
+            edge = v_hi if zn[kv] > v_hi else v_lo
+            zt, _, _ = cont.correct(z + (zn - z) * (edge - z[kv]) / (zn[kv] - z[kv]), t, tol=tol, fixed_v=edge)
+            if zt is not None:
+                lc, _ = cont.cycle(zt)
+                points.append(lc)
+                values.append(zt[kv] * p0)
+            where = "reached" if edge == v_target else "left the range at"
+            end_reason = f"{END_RANGE} ({where} {label} = {edge:.6g})"
+            break
+        # ---- a fold between z and zn --------------------------------------------------
+        if t[kv] * tn[kv] < 0:
+            zf = _locate_fold(cont, z, t, h, tol)
+            if zf is not None:
+                lcf, _ = cont.cycle(zf)
+                turning.append(TurningPoint(speed=lcf.speed if parameter is None else zf[kv] * p0,
+                                            amplitude=lcf.amplitude))
+        lc, info = cont.cycle(zn)
+        margins = grazing_margins(system, info.events)
+        z, t = zn, tn
+        points.append(lc)
+        values.append(z[kv] * p0)
+        if margins["band"] < graze_tol or (fp_out and lc.amplitude <= max(fp_out) * (1 + graze_tol)):
+            end_reason = (f"{END_GRAZING} (amplitude {lc.amplitude:.6g} rad at {label} = {z[kv]:.6g}; "
+                          f"band margin {margins['band']:.2g})")
+            break
+        if margins["stick"] < graze_tol:
+            end_reason = f"{END_STICKING} (amplitude {lc.amplitude:.6g} rad at {label} = {z[kv]:.6g})"
+            break
+        if lc.amplitude >= amp_max:
+            end_reason = f"{END_AMPLITUDE_UNBOUNDED} (amplitude {lc.amplitude:.4g} rad at {label} = {z[kv]:.6g})"
+            break
+        if lc.amplitude <= amp_min:
+            end_reason = f"{END_AMPLITUDE_ZERO} (amplitude {lc.amplitude:.4g} rad at {label} = {z[kv]:.6g})"
+            break
+        if its <= 3:
+            h = min(ds_max, h * 1.5)
+        elif its >= 6:
+            h = max(ds_min, h * 0.5)
+    br = Branch(points=points, turning_points=turning, end_reason=end_reason, reference_speed=v0)
+    if parameter is not None:
+        br.parameter = parameter
+        br.values = values
+    return br
+
+
+def _locate_fold(cont, z, t, h, tol, max_iter=30):
+    """Secant iteration on the arclength s in (0, h) from z for the zero of dp/ds."""
+    kv = cont.n
+
+    def tv(s):
+        zs, Js, _ = cont.correct(z + s * t, t, tol=tol)
+        if zs is None:
+            return None, None
+        return cont.tangent(Js, t)[kv], zs
+
+    a, fa = 0.0, t[kv]
+    b = h
+    fb, zb = tv(b)
+    if fb is None:
+        return None
+    best = zb
+    for _ in range(max_iter):
+        s = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not (min(a, b) < s < max(a, b)):
+            s = 0.5 * (a + b)
+        fs, zs = tv(s)
+        if fs is None:
+            return best
+        best = zs
+        if abs(fs) < 1e-9:
+            return zs
+        if (fs > 0) == (fb > 0):
+            b, fb = s, fs
+            fa *= 0.5
+        else:
+            a, fa = b, fb
+            b, fb = s, fs
+    return best

@@ -1,0 +1,809 @@
+"""The exact flow of a piecewise-affine system, built from the system object alone.
+
+Between switchings every term is affine, so ``M q' + K(V) q = sum of terms`` reads
+``q' = A_m q + b_m`` in the mode ``m`` = (each term's region or sign), and the motion is
+the closed form ``q(t) = q*_m + P exp(Lambda t) P^-1 (q(0) - q*_m)`` of the
+eigendecomposition ``A_m = P Lambda P^-1`` (a singular ``A_m`` through the augmented
+system ``[[A, b], [0, 0]]``; a defective one through ``expm``).
+
+Modes
+-----
+A :class:`~shimmylib.system.FreeplaySpring` is in region -1, 0 (inside its band) or +1; a
+:class:`~shimmylib.system.CoulombFriction` slides with sgn = +1 or -1, is off (gated by
+its freeplay entry, Eq. 99), or is *stuck* (:data:`~shimmylib.system.STUCK`).
+
+Sticking (Filippov's convention for ``sgn(0) = 0``, Eqs. 2, 56, A17)
+--------------------------------------------------------------------
+When a Coulomb term's state reaches 0, the friction force needed to hold it there is
+found from the equations with that state pinned at 0: the unknowns are the other
+derivatives and the friction force ``lambda``; the *static force* is ``T = -lambda`` (for the
+Appendix A gear, ``T = -k1 theta - k3 y + k_theta clip(theta, -theta_fp, theta_fp)``). If
+``|T| <= level`` the state sticks (its row gives ``T``, the other rows the reduced motion,
+e.g. the tyre relaxing, ``lambda y' = -V (k4 theta + y)``) until ``|T|`` reaches the level,
+when it slips in the direction of ``T``; otherwise it reverses. A stuck system whose
+static forces stay inside their levels for ever is *at rest* (:attr:`FlowResult.at_rest`).
+
+Events
+------
+Every surface ``c . q = d`` of the mode (each term's, the exit surfaces ``T = +-level`` of a
+stuck term, the extremum of the output angle and, if asked, its zero) is a root of a
+sum of exponentials: bracketed on a sampling grid a fraction of the fastest period apart
+(with the extrema of each switching function whose derivative is not itself watched, so
+that a double crossing or a grazing within a sample interval is not missed) and polished
+by a safeguarded Newton iteration that stops at the rounding noise of the function. The
+state transition matrix is ``P exp(Lambda t) P^-1`` on each piece, and the saltation matrix
+``S = I + (f+ - f-) n^T / (n^T f-)`` is applied at each switching, so the monodromy matrix
+of a periodic orbit comes out exact.
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+from dataclasses import dataclass, field
+from itertools import product
+
+import numpy as np
+import scipy.linalg
+
+from ..errors import ShimmyInputError
+from ..system.nonlinearities import STUCK, CoulombFriction, FreeplaySpring
+from ..system.system import as_system
+from .tolerances import (
+    CONSTANT_TOL,
+    DEFECTIVE_COND,
+    EPS,
+    PARALLEL_TOL,
+    REGION_TOL,
+    ROOT_NOISE,
+    SAMPLE_FRACTION,
+    SAMPLES_PER_CHUNK,
+    SIDE_TOL,
+    SINGULAR_COND,
+)
+
+__all__ = [
+    "PiecewiseAffineFlow",
+    "FlowResult",
+    "SwitchEvent",
+    "REVERSAL",
+    "STICK",
+    "UNSTICK",
+    "EXTREMUM",
+    "GRAZE",
+    "BAND_EXIT",
+    "BAND_ENTRY",
+    "ZERO_UP",
+    "ZERO_DOWN",
+    "PEAK_KINDS",
+    "STOP_REST",
+    "STOP_MAX_EVENTS",
+]
+
+#: Event kinds: a Coulomb term's state through 0 (reversal), stuck there (stick), leaving it
+#: (unstick), touching 0 and turning back (graze); an extremum of the output angle; a
+#: freeplay band edge crossed outwards (band_exit) or inwards (band_entry); the output
+#: angle through 0 upwards or downwards (observed only).
+REVERSAL, STICK, UNSTICK, EXTREMUM, GRAZE = "reversal", "stick", "unstick", "extremum", "graze"
+BAND_EXIT, BAND_ENTRY, ZERO_UP, ZERO_DOWN = "band_exit", "band_entry", "zero_up", "zero_down"
+#: Event kinds at which the output's rate vanishes in the Appendix A gear (extrema of theta).
+PEAK_KINDS = (REVERSAL, STICK, EXTREMUM, GRAZE)
+#: Stop reasons besides an event kind.
+STOP_REST, STOP_MAX_EVENTS = "rest", "max_events"
+
+# surface tags
+_COULOMB, _EDGE, _PEAK, _ZERO, _EXIT = "coulomb", "edge", "peak", "zero", "exit"
+
+
+@dataclass(frozen=True)
+class SwitchEvent:
+    """One located event of the exact integration.
+
+    Attributes
+    ----------
+    time : float
+        s.
+    state : numpy.ndarray
+        The state at the event (the system's states, SI).
+    kind : str
+        One of the event kinds of this module (:data:`REVERSAL`, ...).
+    term : str or None
+        The nonlinearity involved, if any.
+    peak : bool
+        The output angle has an extremum here (its rate vanishes).
+    """
+
+    time: float
+    state: np.ndarray
+    kind: str
+    term: str = None
+    peak: bool = False
+
+
+@dataclass
+class FlowResult:
+    """The result of :meth:`PiecewiseAffineFlow.propagate`.
+
+    Attributes
+    ----------
+    q : numpy.ndarray
+        Final state.
+    t : float
+        Final time, s.
+    Phi : numpy.ndarray or None
+        State transition matrix with saltations (if asked for).
+    f : numpy.ndarray
+        Vector field at the end.
+    events : list of SwitchEvent
+    segments : list of (t0, mode, q0)
+        The affine pieces (if recorded).
+    mode : tuple
+        Final mode.
+    stopped : str or None
+        The event kind the propagation stopped on, :data:`STOP_REST` or :data:`STOP_MAX_EVENTS`.
+    at_rest : bool
+        Stuck for ever.
+    """
+
+    q: np.ndarray
+    t: float
+    Phi: np.ndarray
+    f: np.ndarray
+    events: list
+    segments: list
+    mode: tuple
+    stopped: str
+    at_rest: bool
+
+    def __getitem__(self, key):  # the dict-style access of earlier versions
+        return getattr(self, key)
+
+
+class _Surface:
+    """A surface c . q = d of one mode, with what crossing it means (tags)."""
+
+    __slots__ = ("c", "d", "tags", "unit", "track", "key")
+
+    def __init__(self, c, d, tag):
+        self.c = np.asarray(c, dtype=float)
+        self.d = float(d)
+        self.tags = [tag]
+        nz = np.flatnonzero(self.c)
+        self.unit = int(nz[0]) if len(nz) == 1 and self.c[nz[0]] == 1.0 else None
+        self.track = True
+        self.key = None
+
+    def same(self, c, d):
+        return self.d == d and np.array_equal(self.c, c)
+
+
+class _Mode:
+    """The affine field q' = A q + b of one mode and its closed-form solution."""
+
+    def __init__(self, key, A, b, stuck=(), static=None):
+        self.key = key
+        self.A = A
+        self.b = b
+        self.stuck = stuck
+        self.static = static or {}
+        n = len(b)
+        self.n = n
+        self.defective = False
+        self.augmented = np.linalg.cond(A) > SINGULAR_COND or bool(np.any(np.all(A == 0.0, axis=1)))
+        if not self.augmented:
+            self.qs = -np.linalg.solve(A, b)
+            lam, P = np.linalg.eig(A)
+            self.lam = lam.astype(complex)
+            self.P = P.astype(complex)
+            self.Pinv = np.linalg.inv(self.P)
+            self.Pin = self.Pinv
+        else:
+            Aa = np.zeros((n + 1, n + 1))
+            Aa[:n, :n] = A
+            Aa[:n, n] = b
+            self.Aaug = Aa
+            lam, P = np.linalg.eig(Aa)
+            self.qs = np.zeros(n)
+            if np.linalg.cond(P) > DEFECTIVE_COND:
+                self.defective = True
+                lam = np.linalg.eigvals(A)
+                self.lam = lam.astype(complex)
+            else:
+                self.lam = lam.astype(complex)
+                Pc = P.astype(complex)
+                Pinv = np.linalg.inv(Pc)
+                self.P = Pc[:n]
+                self.Pinv = Pinv
+                self.Pin = Pinv[:, :n]
+        self.laml = [complex(x) for x in self.lam]
+        #: states held fixed in this mode (zero row of A and b): copied exactly
+        self.fixed = np.flatnonzero(np.all(A == 0.0, axis=1) & (b == 0.0))
+        self.surfaces = []
+        self.surfaces_zero = []
+        self.h = None
+
+    def coeffs(self, q0):
+        if not self.augmented:
+            return self.Pinv @ (q0 - self.qs)
+        return self.Pinv @ np.append(q0, 1.0)
+
+    def state(self, q0, t):
+        if self.defective:
+            q = (scipy.linalg.expm(self.Aaug * t) @ np.append(q0, 1.0))[: self.n]
+        else:
+            c = self.coeffs(q0)
+            q = self.qs + (self.P @ (c * np.exp(self.lam * t))).real
+        if len(self.fixed):
+            q[self.fixed] = q0[self.fixed]
+        return q
+
+    def transition(self, t):
+        if self.defective:
+            Phi = scipy.linalg.expm(self.Aaug * t)[: self.n, : self.n]
+        else:
+            Phi = ((self.P * np.exp(self.lam * t)) @ self.Pin).real
+        if len(self.fixed):
+            Phi[self.fixed] = np.eye(self.n)[self.fixed]
+        return Phi
+
+    def field(self, q):
+        return self.A @ q + self.b
+
+
+def _root(F, a, b, sa, ga=None, gb=None, noise=0.0):
+    """Root of F on [a, b] where F has the sign ``sa`` at a and the other sign at b.
+
+    Safeguarded Newton iteration (F returns value and derivative), bisection when a step
+    leaves the bracket. Stops when |F| is at the rounding ``noise`` of the function (no point
+    bisecting further), when the bracket is a few ulps wide, or when the Newton step is.
+    ``ga``, ``gb`` (sampled values at the ends, if known) give a secant starting point.
+    """
+    x = 0.5 * (a + b)
+    if ga is not None and gb is not None and ga * sa > 0 and gb * sa < 0:
+        xs = a - ga * (b - a) / (gb - ga)
+        if a < xs < b:
+            x = xs
+    for _ in range(200):
+        g, dg = F(x)
+        if g == 0.0 or abs(g) <= noise:
+            return x
+        if (g > 0) == (sa > 0):
+            a = x
+        else:
+            b = x
+        if b - a <= 4 * EPS * max(abs(b), 1e-300):
+            return x
+        xn = x - g / dg if dg != 0.0 else a - 1.0
+        if not (a < xn < b):
+            xn = 0.5 * (a + b)
+        if abs(xn - x) <= 2 * EPS * abs(x):
+            return xn
+        x = xn
+    return x
+
+
+def _exp_sum(w, lam, s0):
+    """t -> (s0 + Re sum w_k exp(lam_k t), its derivative): a switching function in closed form."""
+    pairs = list(zip(w, lam))
+
+    def F(t):
+        v = 0j
+        dv = 0j
+        for wk, lk in pairs:
+            e = wk * cmath.exp(lk * t)
+            v += e
+            dv += e * lk
+        return s0 + v.real, dv.real
+
+    return F
+
+
+def stuck_field(M, K, b, stuck):
+    """The field of a mode with the states of the Coulomb terms ``stuck`` held at 0 (Filippov).
+
+    ``M q' + K q = b + sum_i lambda_i e_(row_i)`` with ``q_i = q_i' = 0``: the unknowns are the
+    other derivatives and the friction forces lambda_i. Returns (A, b, [(tau_i, tau0_i)]) with
+    ``q' = A q + b`` and the static force ``T_i = -lambda_i = tau_i . q + tau0_i``.
+    """
+    n = len(b)
+    pinned = [t.state for t in stuck]
+    free = [k for k in range(n) if k not in pinned]
+    Kp = np.array(K, dtype=float)
+    Kp[:, pinned] = 0.0
+    aug = np.zeros((n, n))
+    aug[:, : len(free)] = M[:, free]
+    for k, t in enumerate(stuck):
+        aug[t.row, len(free) + k] = -1.0
+    X = np.linalg.solve(aug, np.column_stack([Kp, b]))
+    X[np.abs(X) <= PARALLEL_TOL * np.abs(X).max(axis=0, keepdims=True)] = 0.0  # rounding of the solve
+    A = np.zeros((n, n))
+    bs = np.zeros(n)
+    A[free] = -X[: len(free), :n]
+    bs[free] = X[: len(free), n]
+    static = [(X[len(free) + k, :n].copy(), -float(X[len(free) + k, n])) for k in range(len(stuck))]
+    return A, bs, static
+
+
+def _sgn(x):
+    return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
+
+
+class PiecewiseAffineFlow:
+    """The exact flow of a piecewise-affine :class:`~shimmylib.system.ShimmySystem` at one speed.
+
+    Parameters
+    ----------
+    system : ShimmySystem (or an object with a ``system`` attribute)
+    speed : float
+        Ground speed V, m/s.
+    """
+
+    def __init__(self, system, speed):
+        system = as_system(system)
+        if not system.piecewise_affine:
+            raise ShimmyInputError("method: the exact piecewise-affine flow needs piecewise-affine terms; "
+                                   "use the smooth flow (shimmylib.exact.smooth) for this system")
+        self.system = system
+        self.speed = float(speed)
+        self.n = n = system.n_states
+        self.out = system.output
+        self.M = system.mass_matrix()
+        self.K = system.stiffness_matrix(self.speed)
+        self.terms = system.nonlinearities
+        self.freeplay = [i for i, t in enumerate(self.terms) if isinstance(t, FreeplaySpring)]
+        self.coulomb = [i for i, t in enumerate(self.terms) if isinstance(t, CoulombFriction)]
+        names = {t.name: i for i, t in enumerate(self.terms)}
+        self.gate = {i: names[self.terms[i].gated_by] for i in self.coulomb if self.terms[i].gated_by is not None}
+        self._modes = {}
+        lam_max = 0.0
+        for engaged in product((True, False), repeat=len(self.freeplay)):
+            Kt = self.K
+            for j, e in zip(self.freeplay, engaged):
+                if e:
+                    Kt = Kt + self.terms[j].engaged_stiffness()
+            lam_max = max(lam_max, np.abs(np.linalg.eigvals(-np.linalg.solve(self.M, Kt))).max())
+        #: sampling step for event bracketing (see module docstring)
+        self.h = SAMPLE_FRACTION / lam_max
+        self._eye = np.eye(n)
+        self._eye.setflags(write=False)
+
+    # ---- modes ------------------------------------------------------------------------
+    def active(self, mode, i):
+        """Coulomb term i acts in ``mode`` (Eq. 99: not inside its gate's band)."""
+        g = self.gate.get(i)
+        return g is None or mode[g] != 0
+
+    def _affine_sum(self, mode, skip=()):
+        Kt = self.K
+        b = np.zeros(self.n)
+        for i, (t, m) in enumerate(zip(self.terms, mode)):
+            if i in skip or m == STUCK:
+                continue
+            J, bi = t.affine(m)
+            Kt = Kt + J
+            b = b + bi
+        return Kt, b
+
+    def mode_data(self, mode):
+        md = self._modes.get(mode)
+        if md is None:
+            md = self._build(mode)
+            self._modes[mode] = md
+        return md
+
+    def _build(self, mode):
+        n = self.n
+        stuck = tuple(i for i in self.coulomb if mode[i] == STUCK)
+        Kt, bt = self._affine_sum(mode)
+        if not stuck:
+            md = _Mode(mode, -np.linalg.solve(self.M, Kt), np.linalg.solve(self.M, bt))
+        else:
+            A, b, static = stuck_field(self.M, Kt, bt, [self.terms[i] for i in stuck])
+            static = dict(zip(stuck, static))
+            md = _Mode(mode, A, b, stuck, static)
+        md.h = self.h
+        lam_abs = np.abs(md.lam).max() if len(md.lam) else 0.0
+        if lam_abs > 0:
+            md.h = min(self.h, SAMPLE_FRACTION / lam_abs)
+        md.surfaces = self._surfaces(md, False)
+        md.surfaces_zero = self._surfaces(md, True)
+        return md
+
+    def _surfaces(self, md, observe_zero):
+        """The surfaces watched in a mode, merged where they coincide, with extremum tracking."""
+        mode = md.key
+        out = []
+
+        def add(c, d, tag):
+            for s in out:
+                if s.same(c, d):
+                    s.tags.append(tag)
+                    return
+            out.append(_Surface(c, d, tag))
+
+        for i in self.coulomb:
+            t = self.terms[i]
+            if mode[i] == STUCK:
+                tau, tau0 = md.static[i]
+                add(tau, t.level - tau0, (_EXIT, i, 1))
+                add(tau, -t.level - tau0, (_EXIT, i, -1))
+            else:
+                add(self._eye[t.state], 0.0, (_COULOMB, i))
+        for j in self.freeplay:
+            t = self.terms[j]
+            e = self._eye[t.state]
+            if mode[j] >= 0:
+                add(e, t.half_width, (_EDGE, j, 1))
+            if mode[j] <= 0:
+                add(e, -t.half_width, (_EDGE, j, -1))
+        # the extremum of the output angle: its rate (row `out` of the field) vanishes
+        c = md.A[self.out].copy()
+        d = -float(md.b[self.out])
+        if np.any(c != 0.0):
+            big = np.abs(c).max()
+            k = int(np.argmax(np.abs(c)))
+            if (np.all(np.abs(np.delete(c, k)) <= PARALLEL_TOL * big)
+                    and abs(d) <= PARALLEL_TOL * np.abs(md.b).max()):
+                c, d = self._eye[k].copy(), 0.0  # q_out' = a q_k: the extremum is q_k = 0
+            add(c, d, (_PEAK,))
+        if observe_zero and not any(self.terms[j].state == self.out and mode[j] != 0 for j in self.freeplay):
+            add(self._eye[self.out], 0.0, (_ZERO,))
+        for s in out:
+            s.key = (tuple(s.c), s.d)
+        # extremum tracking unless the surface's derivative is watched: g' = a g_o with d_o = 0
+        bmax = np.abs(md.b).max()
+        for s in out:
+            r = s.c @ md.A
+            r0 = float(s.c @ md.b)
+            rn = np.abs(r).max()
+            if rn == 0.0:
+                s.track = False
+                continue
+            for o in out:
+                if o is s or o.d != 0.0:
+                    continue
+                a = (r @ o.c) / (o.c @ o.c)
+                if (np.abs(r - a * o.c).max() <= PARALLEL_TOL * rn
+                        and abs(r0) <= PARALLEL_TOL * np.abs(s.c).sum() * bmax):
+                    s.track = False
+                    break
+        return out
+
+    def region_tol(self, j):
+        return REGION_TOL * self.terms[j].half_width
+
+    def static_force(self, mode, i, q):
+        """Static force on Coulomb term i at q (its state held at 0) with the others in ``mode``."""
+        m = list(mode)
+        m[i] = STUCK
+        tau, tau0 = self.mode_data(tuple(m)).static[i]
+        return float(tau @ q + tau0)
+
+    def initial_mode(self, q):
+        """The mode of a state q (Filippov convention where a Coulomb state is 0)."""
+        terms = self.terms
+        mode = [0] * len(terms)
+        for i in self.coulomb:
+            mode[i] = int(_sgn(q[terms[i].state]))
+        # directions of the freeplay states from a provisional field (regions by value)
+        for j in self.freeplay:
+            t = terms[j]
+            x = q[t.state]
+            mode[j] = 1 if x > t.half_width else (-1 if x < -t.half_width else 0)
+        md = self.mode_data(tuple(0 if m == STUCK else m for m in mode))
+        f = md.field(q)
+        for j in self.freeplay:
+            t = terms[j]
+            mode[j] = t.region(float(q[t.state]), _sgn(f[t.state]), self.region_tol(j))
+        for i in self.coulomb:
+            t = terms[i]
+            if not self.active(mode, i):
+                mode[i] = 0
+            elif q[t.state] == 0.0:
+                mode[i] = 0
+                T = self.static_force(tuple(mode), i, q)
+                mode[i] = STUCK if t.sticks(T) else t.slip_mode(T)
+        return tuple(mode)
+
+    def field(self, mode, q):
+        """The vector field q' of the mode at q."""
+        return self.mode_data(mode).field(q)
+
+    def state_in_mode(self, mode, q0, t):
+        return self.mode_data(mode).state(q0, t)
+
+    def transition(self, mode, t):
+        """State transition matrix of the mode over a time t (exact)."""
+        return self.mode_data(mode).transition(t)
+
+    # ---- one affine segment: the first event ------------------------------------------
+    def _side(self, s, g, gp, gpp, scale):
+        """The side of surface s the motion is on or moves to."""
+        if abs(g) > SIDE_TOL * scale:
+            return 1.0 if g > 0 else -1.0
+        if gp != 0.0:
+            return 1.0 if gp > 0 else -1.0
+        if gpp != 0.0:
+            return 1.0 if gpp > 0 else -1.0
+        return 0.0
+
+    def next_event(self, md, q0, horizon, observe_zero, sides=None):
+        """First event of the mode from q0 within ``horizon`` s: (t, surface, side) or None.
+
+        ``sides`` maps surface keys to the side the motion moves to after the event just
+        passed (whatever the rounding of the state).
+        """
+        surfaces = md.surfaces_zero if observe_zero else md.surfaces
+        if md.defective:
+            return self._next_event_expm(md, q0, horizon, surfaces, sides)
+        c = md.coeffs(q0)
+        lam = md.lam
+        laml = md.laml
+        Pc = md.P * c[None, :]
+        lam_abs = float(np.abs(lam).max()) + 1e-300
+        funcs = []
+        for s in surfaces:
+            w = s.c @ Pc
+            s0 = float(s.c @ md.qs) - s.d
+            wl = w * lam
+            size = float(np.abs(w).sum() + abs(s0) + abs(s.d))
+            if float(np.abs(wl).sum()) <= CONSTANT_TOL * size * lam_abs:
+                continue  # constant in this mode: never crossed
+            g0 = float(w.sum().real) + s0
+            if s.tags[0][0] == _EXIT:
+                side = -float(s.tags[0][2])  # a stuck term starts inside its exit surfaces
+            elif sides is not None and s.key in sides:
+                side = sides[s.key]
+            else:
+                side = self._side(s, g0, float(wl.sum().real), float((wl * lam).sum().real), size)
+            if side == 0.0:
+                continue
+            funcs.append([s, w, s0, wl, side, size, None])
+        if not funcs:
+            return None
+        cols = []
+        for f in funcs:
+            f[6] = len(cols)
+            cols.append(f[1])
+            if f[0].track:
+                cols.append(f[3])
+        Wm = np.column_stack(cols)
+        h = md.h
+        n_s = SAMPLES_PER_CHUNK
+        grid = h * np.arange(n_s + 1)
+        t0 = 0.0
+        first = True
+        dprev = {}
+        while t0 < horizon:
+            if t0 + n_s * h >= horizon:
+                m = int((horizon - t0) / h) + 1  # samples strictly below the horizon
+                while m > 1 and t0 + grid[m - 1] >= horizon:
+                    m -= 1
+                ts = np.empty(m + 1)
+                ts[:m] = t0 + grid[:m]
+                ts[m] = horizon
+            else:
+                ts = t0 + grid
+            vals = (np.exp(ts[:, None] * lam) @ Wm).real
+            flags = np.zeros(len(ts) - 1, dtype=bool)
+            per = []
+            for k, (s, w, s0, wl, side, size, col) in enumerate(funcs):
+                g = vals[:, col] + s0
+                fl = g[1:] * side <= 0
+                dsg = None
+                if s.track:
+                    dsg = np.sign(vals[:, col + 1])
+                    if first:
+                        if abs(g[0]) <= SIDE_TOL * size or dsg[0] == 0:
+                            dsg[0] = side
+                    elif k in dprev:
+                        dsg[0] = dprev[k]
+                    dprev[k] = dsg[-1]
+                    fl = fl | (dsg[1:] != dsg[:-1])
+                flags |= fl
+                per.append((g, dsg, fl))
+            first = False
+            for i in np.flatnonzero(flags) + 1:
+                a, b = float(ts[i - 1]), float(ts[i])
+                best = None
+                # tracked surfaces first: an untracked one is monotone until the first of their roots
+                for (s, w, s0, wl, side, size, col), (g, dsg, fl) in zip(funcs, per):
+                    if dsg is None or not fl[i - 1]:
+                        continue
+                    F = _exp_sum(w.tolist(), laml, s0)
+                    noise = ROOT_NOISE * size
+                    tr = None
+                    if dsg[i] != dsg[i - 1]:
+                        Fd = _exp_sum(wl.tolist(), laml, 0.0)
+                        te = _root(Fd, a, b, dsg[i - 1] if dsg[i - 1] != 0 else -dsg[i],
+                                   vals[i - 1, col + 1], vals[i, col + 1],
+                                   noise=ROOT_NOISE * float(np.abs(wl).sum()))
+                        ge = F(te)[0]
+                        if ge * side <= 0:
+                            tr = _root(F, a, te, side, g[i - 1], ge, noise=noise)
+                        elif g[i] * side <= 0:
+                            tr = _root(F, te, b, side, ge, g[i], noise=noise)
+                    elif g[i] * side <= 0:
+                        tr = _root(F, a, b, side, g[i - 1], g[i], noise=noise)
+                    if tr is not None and (best is None or tr < best[0]):
+                        best = (tr, s, side)
+                tc = best[0] if best is not None else b
+                for (s, w, s0, wl, side, size, col), (g, dsg, fl) in zip(funcs, per):
+                    if dsg is not None:
+                        continue
+                    F = _exp_sum(w.tolist(), laml, s0)
+                    gc = g[i] if tc == b else F(tc)[0]
+                    if gc * side <= 0:
+                        tr = _root(F, a, tc, side, g[i - 1], gc, noise=ROOT_NOISE * size)
+                        if best is None or tr < best[0]:
+                            best = (tr, s, side)
+                if best is not None:
+                    return best
+            t0 = float(ts[-1])
+        return None
+
+    def _next_event_expm(self, md, q0, horizon, surfaces, sides):
+        """next_event for a defective mode: states by expm on the grid, roots by bisection-Newton."""
+        def q_at(t):
+            return md.state(q0, t)
+
+        funcs = []
+        f0 = md.field(q0)
+        for s in surfaces:
+            g0 = float(s.c @ q0) - s.d
+            gp0 = float(s.c @ f0)
+            size = float(np.abs(s.c).max() * (np.abs(q0).max() + 1e-300) + abs(s.d))
+            side = self._side(s, g0, gp0, float(s.c @ (md.A @ f0)), size)
+            if s.tags[0][0] == _EXIT:
+                side = -float(s.tags[0][2])
+            elif sides is not None and s.key in sides:
+                side = sides[s.key]
+            if side != 0.0:
+                funcs.append((s, side, size))
+        h = md.h
+        t0 = 0.0
+        qa = q0
+        while t0 < horizon and funcs:
+            t1 = min(t0 + h, horizon)
+            qb = q_at(t1)
+            best = None
+            for s, side, size in funcs:
+                gb = float(s.c @ qb) - s.d
+                if gb * side <= 0:
+                    F = lambda t, s=s: (float(s.c @ q_at(t)) - s.d, float(s.c @ md.field(q_at(t))))  # noqa: E731
+                    tr = _root(F, t0, t1, side, float(s.c @ qa) - s.d, gb, noise=ROOT_NOISE * size)
+                    if best is None or tr < best[0]:
+                        best = (tr, s, side)
+            if best is not None:
+                return best
+            t0, qa = t1, qb
+        return None
+
+    # ---- the event-driven loop --------------------------------------------------------
+    def _at_rest(self, md, q):
+        """A stuck mode that never leaves: every exit surface stays uncrossed as t -> oo."""
+        re = md.lam.real
+        nz = np.abs(md.lam) > CONSTANT_TOL * (np.abs(md.lam).max() + 1e-300)
+        if np.any(re[nz] >= 0):
+            return False
+        horizon = 40.0 / np.abs(re[nz]).min() if np.any(nz) else 1.0
+        return self.next_event(md, q, horizon, False) is None
+
+    def propagate(self, q0, t_end, *, jacobian=False, observe_zero=False, stop_on=(), max_events=1_000_000,
+                  record=True):
+        """Propagate q0 over [0, t_end] (or to the first event whose kind is in ``stop_on``).
+
+        Returns
+        -------
+        FlowResult
+        """
+        q = np.array(q0, dtype=float)
+        mode = self.initial_mode(q)
+        t = 0.0
+        Phi = np.eye(self.n) if jacobian else None
+        events = []
+        segments = []
+        stopped = None
+        at_rest = False
+        sides = None
+        while t < t_end:
+            if record:
+                segments.append((t, mode, q.copy()))
+            md = self.mode_data(mode)
+            ev = self.next_event(md, q, t_end - t, observe_zero, sides)
+            if ev is None:
+                tau = t_end - t
+                if jacobian:
+                    Phi = md.transition(tau) @ Phi
+                if md.stuck and self._at_rest(md, q):
+                    at_rest = True
+                    if STOP_REST in stop_on:
+                        stopped = STOP_REST
+                q = md.state(q, tau)
+                t = t_end
+                break
+            dt, surf, side = ev
+            q_new = md.state(q, dt)
+            if jacobian:
+                Phi = md.transition(dt) @ Phi
+            t += dt
+            kind, new_mode, term, peak, sides = self._switch(md, q_new, surf, side)
+            if surf.unit is not None and surf.d == 0.0 and any(tg[0] in (_COULOMB, _PEAK) for tg in surf.tags):
+                if kind in (REVERSAL, STICK, GRAZE, EXTREMUM):
+                    q_new[surf.unit] = 0.0
+            if jacobian and new_mode != mode:
+                fm = md.field(q_new)
+                fpl = self.field(new_mode, q_new)
+                nvec = surf.c
+                Phi = (np.eye(self.n) + np.outer(fpl - fm, nvec) / (nvec @ fm)) @ Phi
+            q = q_new
+            mode = new_mode
+            events.append(SwitchEvent(t, q.copy(), kind, term, peak))
+            if kind in stop_on:
+                stopped = kind
+                break
+            if len(events) >= max_events:
+                stopped = STOP_MAX_EVENTS
+                break
+        f_end = self.field(mode, q)
+        return FlowResult(q, t, Phi, f_end, events, segments, mode, stopped, at_rest)
+
+    def _switch(self, md, q, surf, side):
+        """(kind, new mode, term name, peak?, {surface key: side after}) at an event on ``surf``."""
+        kind, mode, term, peak, after = self._switch_side(md, q, surf, side)
+        sides = {surf.key: after}
+        if kind == UNSTICK:
+            t = self.terms[surf.tags[0][1]]
+            sides[(tuple(self._eye[t.state]), 0.0)] = after
+        return kind, mode, term, peak, sides
+
+    def _switch_side(self, md, q, surf, side):
+        mode = list(md.key)
+        terms = self.terms
+        peak = any(tg[0] == _PEAK for tg in surf.tags)
+        direction = -side  # crossing from side `side` to the other
+        for tg in surf.tags:
+            if tg[0] == _COULOMB and mode[tg[1]] in (1, -1):
+                i = tg[1]
+                t = terms[i]
+                s = mode[i]
+                T = self.static_force(md.key, i, q)
+                s_new = -s
+                if s_new * T > t.level:
+                    mode[i] = s_new
+                    return REVERSAL, tuple(mode), t.name, peak, float(s_new)
+                if t.sticks(T):
+                    mode[i] = STUCK
+                    return STICK, tuple(mode), t.name, peak, 0.0
+                return GRAZE, md.key, t.name, peak, float(s)
+            if tg[0] == _EXIT:
+                i, sg = tg[1], tg[2]
+                mode[i] = sg
+                return UNSTICK, tuple(mode), terms[i].name, peak, float(sg)
+        for tg in surf.tags:
+            if tg[0] == _EDGE:
+                j, edge = tg[1], tg[2]
+                t = terms[j]
+                if edge > 0:
+                    r_new = 1 if direction > 0 else 0
+                else:
+                    r_new = -1 if direction < 0 else 0
+                mode[j] = r_new
+                for i in self.coulomb:
+                    if self.gate.get(i) == j:
+                        if self.active(mode, i):
+                            if mode[i] == 0:
+                                x = q[terms[i].state]
+                                mode[i] = int(_sgn(x)) if x != 0 else 0
+                        elif mode[i] != STUCK:
+                            mode[i] = 0
+                kind = BAND_EXIT if r_new != 0 else BAND_ENTRY
+                return kind, tuple(mode), t.name, peak, float(direction)
+        if peak:
+            f = md.field(q)
+            acc = float(surf.c @ (md.A @ f)) if surf.unit is None else float(f[surf.unit])
+            d = math.copysign(1.0, acc) if acc != 0 else -side
+            return EXTREMUM, md.key, None, True, d
+        if any(tg[0] == _ZERO for tg in surf.tags):
+            return (ZERO_UP if direction > 0 else ZERO_DOWN), md.key, None, False, float(direction)
+        return "crossing", md.key, None, False, float(direction)

@@ -1,0 +1,134 @@
+"""The reduced section map and its scan over amplitude: where the cycles are."""
+
+import math
+
+import numpy as np
+
+from .flow import STOP_REST, ZERO_DOWN, ZERO_UP
+from .section import ShootingProblem
+
+__all__ = ["scan_section_map", "section_return", "reduced_map", "bracket_refine"]
+
+
+def section_return(problem, w, y, jacobian=True):
+    """Return to the section output = 0 from q0 = (pivot w, others y).
+
+    Half map (``problem.half``): P(q0) = -q at the next downward crossing; full map:
+    P(q0) = q at the next upward crossing. DP = -+(I - f n^T / n^T f) Phi, n = e_output.
+
+    Returns (P_w, P_y, DP over the unknowns, tau) or None when the gear comes to rest first.
+    """
+    flow = problem.flow
+    q0 = problem.state_of(problem.x_from(w, y, 0.0))
+    stop = ZERO_DOWN if problem.half else ZERO_UP
+    res = flow.propagate(q0, 40 * np.pi / problem.omega_lin, jacobian=jacobian, observe_zero=True,
+                         stop_on=(stop, STOP_REST), record=False)
+    if res.stopped != stop:
+        return None
+    sign = -1.0 if problem.half else 1.0
+    q = res.q
+    DP = None
+    if jacobian:
+        f = res.f
+        e = np.eye(problem.n)[problem.out]
+        Pj = (np.eye(problem.n) - np.outer(f, e) / f[problem.out]) @ res.Phi
+        DP = sign * Pj[np.ix_(problem.others, problem.others)]
+    x = sign * np.append(q[problem.others], 0.0)
+    Pw, Py = problem.split(x)
+    return Pw, Py, DP, res.t
+
+
+def reduced_map(problem, w, y_guess, max_iter=30):
+    """G(w) = P_w(w, y*(w)) - w where P_y(w, y*) = y*; returns (G, y*, tau) or None."""
+    y = y_guess
+    rest = problem.rest
+    for _ in range(max_iter):
+        r = section_return(problem, w, y)
+        if r is None:
+            return None
+        Pw, Py, DP, tau = r
+        F = np.atleast_1d(np.asarray(Py, dtype=float) - y)
+        ya = np.atleast_1d(np.asarray(y, dtype=float))
+        if np.all(np.abs(F) <= 1e-12 * np.maximum(np.abs(ya), 1e-300) + 1e-300):
+            return Pw - w, y, tau
+        D = DP[np.ix_(rest, rest)] - np.eye(len(rest))
+        if len(rest) == 1:
+            d = D[0, 0]
+            if d == 0:
+                return None
+            step = -F / d
+        else:
+            try:
+                step = -np.linalg.solve(D, F)
+            except np.linalg.LinAlgError:
+                return None
+        ya = ya + step
+        y = float(ya[0]) if len(rest) == 1 else ya
+        if np.all(np.abs(step) <= 1e-13 * np.abs(ya)):
+            r = section_return(problem, w, y, jacobian=False)
+            if r is None:
+                return None
+            return r[0] - w, y, r[3]
+    return None
+
+
+def scan_section_map(model, speed, amplitudes, half_period=True):
+    """The reduced half-period Poincare map on an amplitude grid.
+
+    For each trial amplitude ``a`` the pivot state on the section is fixed at its value on
+    the linear mode of peak ``a``, the other states y* are solved so that the half return
+    map P (output = 0 upwards -> downwards, then q -> -q) fixes them, and ``G = P_w - w``
+    is the growth of the pivot (theta_dot) over half a period. A sign change of G brackets
+    a symmetric cycle: from - to + going up in amplitude an unstable one, from + to - a
+    stable one. With ``half_period=False`` the full return map is used, and G brackets
+    every cycle that crosses output = 0 once each way per period, symmetric or not.
+
+    Returns
+    -------
+    list of (w, G or None, y*, tau)
+        G is None where the gear comes to rest within the half period.
+    """
+    problem = ShootingProblem(model, speed, half=half_period)
+    out = []
+    for a in amplitudes:
+        q = problem.section_state(a)
+        w, y0 = problem.split(problem.x_of(q, 0.0))
+        w = a * problem.omega_lin / problem.gain
+        r = reduced_map(problem, w, y0)
+        out.append((w, None, y0, None) if r is None else (w, r[0], r[1], r[2]))
+    return out
+
+
+def bracket_refine(problem, w_lo, g_lo, w_hi, g_hi, y_guess, iters=40):
+    """Bisection-secant (Illinois) in log w on G between a sign change; returns (w, y, tau)."""
+    sgn = 1.0 if w_lo > 0 else -1.0  # the pivot's sign on the upward side
+    a, b = math.log(sgn * w_lo), math.log(sgn * w_hi)
+    fa, fb = g_lo / w_lo, g_hi / w_hi
+    y = y_guess
+    best = None
+    side = 0
+    for _ in range(iters):
+        c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not (min(a, b) < c < max(a, b)):
+            c = 0.5 * (a + b)
+        w = sgn * math.exp(c)
+        r = reduced_map(problem, w, y * (w / (sgn * math.exp(b))))
+        if r is None:
+            fc = -1.0
+        else:
+            fc = r[0] / w
+            y = r[1]
+            best = (w, r[1], r[2])
+        if (fc > 0) == (fb > 0):
+            b, fb = c, fc
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        else:
+            a, fa = c, fc
+            if side == 1:
+                fb *= 0.5
+            side = 1
+        if abs(b - a) < 1e-7 or abs(fc) < 1e-9:
+            break
+    return best

@@ -1,0 +1,117 @@
+"""The shooting problem on the section ``output = 0`` (upwards), for any system.
+
+A cycle is represented by its upward crossing of output = 0, ``q0`` with ``q0[output] = 0``
+and the *pivot* state (the one that carries the output's rate, theta_dot for Appendix A)
+on the upward side, and its period T; the unknowns are the other states of q0 and
+``tau`` = T (full map, ``R = phi_T(q0) - q0``) or T/2 (half map, for the q -> -q symmetric
+cycles of odd terms, ``R = phi_{T/2}(q0) + q0``). The Jacobian is exact: ``dR/dq0 = Phi(tau)
++- I`` with ``Phi`` the state transition matrix including the saltation matrices, and
+``dR/dtau = f(phi_tau(q0))``.
+"""
+
+import numpy as np
+
+from ..system.system import as_system
+from .common import oscillatory_eigenvector
+from .flow import PiecewiseAffineFlow
+
+__all__ = ["ShootingProblem", "make_flow"]
+
+
+def make_flow(system, speed):
+    """The exact flow of a system: closed-form piecewise-affine, or the event-located DOP853 one."""
+    system = as_system(system)
+    if system.piecewise_affine:
+        return PiecewiseAffineFlow(system, speed)
+    from .smooth import SmoothFlow
+
+    return SmoothFlow(system, speed)
+
+
+class ShootingProblem:
+    """Shooting residual at one speed, with component scales for relative norms."""
+
+    def __init__(self, model, speed, half=True):
+        system = as_system(model)
+        self.system = self.model = system
+        self.speed = float(speed)
+        self.flow = make_flow(system, speed)
+        self.half = half
+        lam, u = oscillatory_eigenvector(system, speed)
+        self.omega_lin = float(abs(lam.imag))
+        self.u = u
+        #: |component| per unit output amplitude on the linear mode
+        self.shape = np.abs(u)
+        n = system.n_states
+        self.n = n
+        self.out = out = system.output
+        self.others = [k for k in range(n) if k != out]
+        A = system.state_matrix(speed)
+        self.pivot = max(self.others, key=lambda j: abs(A[out, j] * u[j]))
+        #: q_out' ~ gain * q_pivot on the section
+        self.gain = float(A[out, self.pivot])
+        self.ip = self.others.index(self.pivot)
+        self.rest = [p for p in range(n - 1) if p != self.ip]  # positions of the non-pivot unknowns
+        self._eye = np.eye(n)
+
+    # ---- unknowns ----------------------------------------------------------------------
+    def state_of(self, x):
+        q0 = np.zeros(self.n)
+        q0[self.others] = x[:-1]
+        return q0
+
+    def x_of(self, q0, tau):
+        return np.append(np.asarray(q0, dtype=float)[self.others], tau)
+
+    def x_from(self, w, y, tau):
+        x = np.empty(self.n)
+        x[self.ip] = w
+        x[self.rest] = y
+        x[-1] = tau
+        return x
+
+    def split(self, x):
+        """(w, y): the pivot value and the other unknowns (a float when there is one)."""
+        y = x[self.rest]
+        return x[self.ip], (float(y[0]) if len(y) == 1 else y)
+
+    def upward(self, x):
+        return x[self.ip] * self.gain > 0 and x[-1] > 0
+
+    def section_state(self, amplitude, omega=None):
+        """q0 on the section of the linear mode of peak output = amplitude."""
+        q = (amplitude * self.u).imag  # Re(-i a u): the phase where the output is 0 going up
+        if omega is not None and omega > 0:
+            q[self.pivot] = amplitude * omega / self.gain
+        q[self.out] = 0.0
+        return q
+
+    # ---- residual ----------------------------------------------------------------------
+    def residual(self, x, jacobian=True):
+        """R(x) and dR/dx for x = (other states, tau), tau = T or T/2."""
+        q0 = self.state_of(x)
+        res = self.flow.propagate(q0, x[-1], jacobian=jacobian, record=False)
+        if jacobian:
+            self.last = (np.array(x, dtype=float), res)
+        sign = 1.0 if self.half else -1.0
+        R = res.q + sign * q0
+        if not jacobian:
+            return R, None, res
+        Phi = res.Phi
+        J = np.column_stack([Phi[:, j] + sign * self._eye[:, j] for j in self.others] + [res.f])
+        return R, J, res
+
+    def amplitude_of(self, w):
+        return abs(w * self.gain) / self.omega_lin
+
+    def scales(self, w):
+        return np.maximum(self.amplitude_of(w) * self.shape, 1e-300)
+
+    def step_scales(self, x):
+        """Newton's variable scaling: each unknown's size on the linear mode, and |tau|."""
+        w = abs(x[self.ip])
+        D = np.empty(self.n)
+        for p, j in enumerate(self.others):
+            D[p] = w if j == self.pivot else max(w * self.shape[j] / self.shape[self.pivot], 1e-300)
+        D[-1] = abs(x[-1])
+        return D

@@ -1,0 +1,420 @@
+"""Exact periodic orbits: Newton shooting, Floquet multipliers (with saltation), all cycles at a speed.
+
+Everything here is built on the exact flow of :mod:`shimmylib.exact.flow` (matrix
+exponentials between located switchings, saltation matrices at each switching) or, for
+smooth terms, the event-located DOP853 flow with its variational equations
+(:mod:`shimmylib.exact.smooth`), so residuals and monodromy matrices are exact to rounding
+(resp. to the integrator's tolerance). The section and unknowns are those of
+:mod:`shimmylib.exact.section`.
+
+Floquet multipliers are the eigenvalues of the monodromy matrix ``Phi(T)`` of the full
+period. One of them is 1 (the direction of the flow); the cycle is stable when the
+others lie inside the unit circle. A cycle with a stick phase has a zero multiplier
+(the sliding phase collapses the stuck state and the output).
+
+Residuals are reported relative: the largest component of ``|R|`` divided by the
+amplitude of that component over the cycle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..cycles import LimitCycle
+from ..errors import ShimmyInputError
+from ..system.nonlinearities import FreeplaySpring
+from ..system.system import as_system
+from .common import amplitude_scale, check_speed, static_force
+from .flow import BAND_ENTRY, BAND_EXIT, REVERSAL, STOP_REST, ZERO_UP
+from .scan import bracket_refine, reduced_map, scan_section_map
+from .section import ShootingProblem
+from .simulation import ConvergenceError
+from .tolerances import NEWTON_TOL, SAME_CYCLE_RTOL, STALL_TOL
+
+__all__ = ["periodic_orbit", "limit_cycles", "floquet_multipliers", "grazing_margins", "ShootingResult"]
+
+
+@dataclass
+class ShootingResult:
+    """The details of a shooting solution (``periodic_orbit(..., full_output=True)[1]``).
+
+    Attributes
+    ----------
+    x : numpy.ndarray
+        The unknowns (other states on the section, tau).
+    residual : float
+        Relative residual.
+    monodromy : numpy.ndarray
+        Full-period monodromy matrix.
+    events : list of SwitchEvent
+        The events of the period (half period for the half map).
+    period : float
+        s.
+    half : bool
+        Solved with the half-period map.
+    """
+
+    x: np.ndarray
+    residual: float
+    monodromy: np.ndarray
+    events: list = field(default_factory=list)
+    period: float = float("nan")
+    half: bool = True
+
+    def __getitem__(self, key):  # the dict-style access of earlier versions
+        return getattr(self, key)
+
+
+def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
+    """Damped Newton iteration on the shooting residual; returns (x, relative residual)."""
+    x = np.array(x, dtype=float)
+    R, J, _ = problem.residual(x)
+    c = problem.scales(x[problem.ip])
+    rn = float(np.max(np.abs(R) / c))
+    r2 = float(np.linalg.norm(R / c))  # merit function of the line search
+    for _ in range(max_iter):
+        if rn <= tol:
+            return x, rn
+        D = problem.step_scales(x)
+        try:
+            dz = np.linalg.solve((J / c[:, None]) * D[None, :], -R / c)
+        except np.linalg.LinAlgError:
+            break
+        dz *= min(1.0, 0.5 / max(np.max(np.abs(dz)), 1e-300))  # at most 50 % change per step
+        step = 1.0
+        for _ in range(12):
+            xn = x + step * dz * D
+            if problem.upward(xn):
+                Rn, Jn, _ = problem.residual(xn)
+                cn = problem.scales(xn[problem.ip])
+                rnn = float(np.max(np.abs(Rn) / cn))
+                r2n = float(np.linalg.norm(Rn / cn))
+                if r2n < r2 or rnn <= tol:
+                    break
+            step *= 0.5
+        else:
+            break
+        x, R, J, c, rn, r2 = xn, Rn, Jn, cn, rnn, r2n
+    if rn <= tol or rn <= STALL_TOL:
+        return x, rn  # converged, or stalled at the rounding floor of an ill-conditioned cycle
+    raise ConvergenceError(f"periodic_orbit: Newton did not converge (relative residual {rn:.3g}) at V = {problem.speed:g} m/s")
+
+
+def floquet_multipliers(monodromy):
+    """Eigenvalues of the monodromy matrix, ordered by distance from 1 (the trivial one first)."""
+    mu = np.linalg.eigvals(monodromy)
+    return tuple(complex(m) for m in sorted(mu, key=lambda m: abs(m - 1.0)))
+
+
+def finish(problem, x, residual, full_period=False):
+    """Amplitude, monodromy matrix and multipliers at the solution.
+
+    Full map: the monodromy matrix is the state transition matrix of the last Newton
+    evaluation (or of a fresh full-period integration). Half map: the terms are odd, so
+    D phi_t(-q) = D phi_t(q) and phi_{T/2}(q0) = -q0 give ``Phi(T) = Phi(T/2)^2``, the
+    shown equivalent of integrating the second half (tests hold the two against each
+    other); ``full_period=True`` integrates the whole period instead. The amplitude is the
+    largest |output| at an extremum, over the half period for a symmetric cycle.
+    """
+    tau = x[-1]
+    T = 2 * tau if problem.half else tau
+    q0 = problem.state_of(x)
+    last = getattr(problem, "last", None)
+    if not full_period and last is not None and np.array_equal(last[0], x):
+        res = last[1]
+        Phi = res.Phi @ res.Phi if problem.half else res.Phi
+    else:
+        res = problem.flow.propagate(q0, T, jacobian=True, record=False)
+        Phi = res.Phi
+    peaks = [abs(e.state[problem.out]) for e in res.events if e.peak]
+    amp = max(peaks) if peaks else float("nan")
+    mult = floquet_multipliers(Phi)
+    stable = bool(max((abs(m) for m in mult[1:]), default=0.0) < 1.0)
+    lc = LimitCycle(speed=problem.speed, amplitude=float(amp), omega=float(2 * np.pi / T), stable=stable,
+                    method="shooting", multipliers=mult, state=tuple(float(v) for v in q0))
+    info = ShootingResult(np.array(x), residual, Phi, res.events, T, problem.half)
+    return lc, info
+
+
+def grazing_margins(model, events):
+    """How close a cycle is to a discontinuity-induced (grazing) bifurcation.
+
+    Parameters
+    ----------
+    model : ShimmySystem or ShimmyModel
+    events : list of SwitchEvent
+        The events of one full period (``periodic_orbit(..., full_output=True)[1].events``).
+
+    Returns
+    -------
+    dict
+        ``band``: the smallest |rate| (the pivot state, theta_dot) at a crossing of a freeplay
+        band edge, relative to the largest |rate| at an event (0: an extremum touches the
+        band edge, the orbit grazes the band); ``stick``: the smallest ``(|T| - level)/level``
+        of the static force at a friction reversal (0: the reversal turns into a stick, the
+        onset of sticking). ``inf`` where the cycle has no such event.
+    """
+    system = as_system(model)
+    row = system.state_matrix(1.0)[system.output]
+    k = int(np.argmax(np.abs(row)))
+    rates = [abs(e.state[k]) for e in events]
+    wmax = max(rates, default=0.0)
+    band = [abs(e.state[k]) for e in events if e.kind in (BAND_EXIT, BAND_ENTRY)]
+    margins = {"band": min(band) / wmax if band and wmax > 0 else math.inf, "stick": math.inf}
+    rev = [e for e in events if e.kind == REVERSAL]
+    if rev:
+        vals = []
+        for e in rev:
+            t = system.term(e.term)
+            if t.level > 0:
+                vals.append((abs(static_force(system, e.state, e.term)) - t.level) / t.level)
+        if vals:
+            margins["stick"] = min(vals)
+    return margins
+
+
+def _guess_to_x(problem, guess):
+    """Turn a guess (LimitCycle, (amplitude, omega), or a state) into x = (others, tau)."""
+    flow = problem.flow
+    period_lin = 2 * np.pi / problem.omega_lin
+    state = None
+    omega = None
+    amp = None
+    n = problem.n
+    out = problem.out
+    if isinstance(guess, LimitCycle):
+        amp, omega = guess.amplitude, guess.omega
+        if len(guess.state) == n:
+            state = np.array(guess.state, dtype=float)
+    else:
+        g = np.asarray(guess, dtype=float).ravel()
+        if g.shape == (2,):
+            amp, omega = float(g[0]), float(g[1])
+        elif g.shape == (n,):
+            state = g
+        else:
+            raise ShimmyInputError(f"guess: got {guess!r}; expected a LimitCycle, (amplitude, omega) or a state")
+    if state is not None and not (state[out] == 0.0 and state[problem.pivot] * problem.gain > 0):
+        # move the state to the section: next upward crossing of output = 0
+        res = flow.propagate(state, 20 * period_lin, observe_zero=True, stop_on=(ZERO_UP, STOP_REST), record=False)
+        if res.stopped != ZERO_UP:
+            raise ConvergenceError("periodic_orbit: the guessed state does not cross theta = 0 upwards")
+        state = res.q.copy()
+        state[out] = 0.0
+    if state is not None and omega is None:
+        res = flow.propagate(state, 20 * period_lin, observe_zero=True, stop_on=(ZERO_UP, STOP_REST), record=False)
+        if res.stopped != ZERO_UP:
+            raise ConvergenceError("periodic_orbit: the guessed state does not return to theta = 0")
+        omega = 2 * np.pi / res.t
+    if state is None:
+        if not (amp is not None and amp > 0 and math.isfinite(amp)):
+            raise ShimmyInputError(f"guess: amplitude {amp!r}; expected an angle above 0 rad")
+        if not (omega is not None and omega > 0 and math.isfinite(omega)):
+            omega = problem.omega_lin
+        state = problem.section_state(amp, omega)
+    T = 2 * np.pi / omega
+    return problem.x_of(state, T / 2 if problem.half else T)
+
+
+def periodic_orbit(model, speed, guess, *, half_period=None, tol=NEWTON_TOL, max_iter=40, full_output=False,
+                   full_period_monodromy=False):
+    """A periodic orbit by Newton shooting from a guess, with Floquet multipliers.
+
+    The guess is placed on the section output = 0 (upwards) and Newton's method is
+    applied to the half- or full-period residual with its exact Jacobian. If that fails
+    from a poor guess, the reduced section map is bracketed near the guess and refined
+    first (:func:`shimmylib.exact.scan.scan_section_map`).
+
+    Parameters
+    ----------
+    model : ShimmySystem or ShimmyModel
+    speed : float
+        Ground speed V, m/s.
+    guess : LimitCycle or (amplitude, omega) or array_like of n
+        A LimitCycle (its ``state`` is used when present, else amplitude and omega); a pair
+        (peak output, angular frequency in rad/s), placed on the linear oscillatory mode;
+        or a state on or near the cycle.
+    half_period : bool or None
+        True: the half-period map with the q -> -q symmetry; False: the full-period map
+        (any cycle); None (default): the half map, then the full map if that fails.
+    tol : float
+        Relative residual to reach.
+    full_output : bool
+        Also return a :class:`ShootingResult`.
+    full_period_monodromy : bool
+        Integrate the whole period for the monodromy matrix even for the half map.
+
+    Returns
+    -------
+    LimitCycle
+        ``method="shooting"``, multipliers of the full-period monodromy matrix (the trivial
+        one first), ``state`` the point where the output crosses 0 upwards.
+
+    Raises
+    ------
+    ConvergenceError
+        If Newton's method does not converge.
+    """
+    speed = check_speed(speed)
+    tries = (True, False) if half_period is None else (bool(half_period),)
+    err = None
+    for half in tries:
+        problem = ShootingProblem(model, speed, half=half)
+        try:
+            x0 = _guess_to_x(problem, guess)
+        except ConvergenceError as exc:
+            err = exc
+            continue
+        for attempt in (_newton_direct, _newton_after_reduced_map):
+            try:
+                x, rn = attempt(problem, x0, tol, max_iter)
+            except ConvergenceError as exc:
+                err = exc
+                continue
+            lc, info = finish(problem, x, rn, full_period=full_period_monodromy)
+            return (lc, info) if full_output else lc
+    raise err
+
+
+def _newton_direct(problem, x0, tol, max_iter):
+    return _newton(problem, x0, tol=tol, max_iter=max_iter)
+
+
+def _newton_after_reduced_map(problem, x0, tol, max_iter, widen=1.25, max_steps=8):
+    """Fallback for a poor guess: the root of the reduced section map G(w) near w0.
+
+    The other unknowns and tau are made consistent with w by the reduced map; then G is
+    bracketed by geometric steps from w0 (factor ``widen``, up to ``max_steps`` each way,
+    nearest bracket first) and the Illinois iteration refines it before Newton.
+    """
+    w0, y0 = problem.split(x0)
+    base = reduced_map(problem, w0, y0)
+    if base is None:
+        raise ConvergenceError("periodic_orbit: the guess comes to rest before returning to theta = 0")
+    g0, y_0, _ = base
+    prev = {1: (w0, g0, y_0), -1: (w0, g0, y_0)}
+    for k in range(1, max_steps + 1):
+        for d in (1, -1):
+            w_prev, g_prev, y_prev = prev[d]
+            if g_prev is None:
+                continue
+            w = w0 * widen ** (d * k)
+            r = reduced_map(problem, w, y_prev * w / w_prev)
+            if r is None:
+                prev[d] = (w, None, y_prev)
+                continue
+            if np.sign(r[0]) != np.sign(g_prev):
+                lo, hi = sorted([(w_prev, g_prev, y_prev), (w, r[0], r[1])], key=lambda v: abs(v[0]))
+                best = bracket_refine(problem, lo[0], lo[1], hi[0], hi[1], hi[2])
+                if best is None:
+                    break
+                return _newton(problem, problem.x_from(*best), tol=tol, max_iter=max_iter)
+            prev[d] = (w, r[0], r[1])
+    raise ConvergenceError("periodic_orbit: no cycle found near the guess (reduced section map has no sign change)")
+
+
+def default_amplitude_range(system):
+    """Peak output range searched for cycles: from the band edge of a freeplay on the output
+    (or 1e-2 of the amplitude scale) to 1e4 times the amplitude scale, capped at 1."""
+    scale = amplitude_scale(system)
+    fp = [t.half_width for t in system.terms_of(FreeplaySpring) if t.state == system.output]
+    lo = max(fp) * 1.0001 if fp else 1e-2 * scale
+    return (lo, min(1.0, 1e4 * scale))
+
+
+def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None, n_scan=72,
+                 use_perturbation=True, tol=NEWTON_TOL):
+    """Every limit cycle at one speed, stable and unstable, by shooting.
+
+    Cycles are found two ways, and each is polished by :func:`periodic_orbit`:
+
+    1. scans of the reduced half-period and full-period Poincare maps over a logarithmic
+       amplitude grid (:func:`~shimmylib.exact.scan.scan_section_map`), whose sign changes
+       bracket the symmetric cycles and the asymmetric ones (stick-slip cycles at low
+       speed break the q -> -q symmetry), refined by an Illinois iteration; this stands on
+       its own, outside the range of validity of the perturbation method;
+    2. the guesses given, or else the perturbation method's cycles
+       (:func:`shimmylib.multiple_scales.limit_cycles`).
+
+    Parameters
+    ----------
+    model : ShimmySystem or ShimmyModel
+    speed : float
+        m/s.
+    guesses : list, optional
+        Guesses as accepted by :func:`periodic_orbit`.
+    scan : bool
+        Do the scan (1).
+    amplitude_range : (float, float), optional
+        Peak output range of the scan; default :func:`default_amplitude_range`.
+    n_scan : int
+        Grid points of the scan.
+    use_perturbation : bool
+        Add the perturbation cycles as guesses when ``guesses`` is None.
+
+    Returns
+    -------
+    list of LimitCycle
+        Sorted by amplitude, none twice (cycles closer than 1e-6 relative in amplitude
+        and frequency are the same; an asymmetric cycle stands for itself and its
+        mirror image -q(t), which has the same amplitude and frequency).
+    """
+    speed = check_speed(speed)
+    system = as_system(model)
+    if not system.nonlinearities:
+        return []  # the linear gear has no isolated cycle
+    if amplitude_range is None:
+        amplitude_range = default_amplitude_range(system)
+    lo, hi = amplitude_range
+    if not (0 < lo < hi):
+        raise ShimmyInputError(f"amplitude_range: got {amplitude_range!r}; expected 0 < low < high (rad)")
+    trial = []
+    if guesses is None and use_perturbation:
+        try:
+            from .. import multiple_scales
+
+            guesses = multiple_scales.limit_cycles(system, speed)
+        except Exception:  # the perturbation method is only a source of guesses here
+            guesses = []
+    for g in guesses or []:
+        trial.append(("guess", g))
+    problems = {True: ShootingProblem(system, speed, half=True), False: ShootingProblem(system, speed, half=False)}
+    if scan:
+        # the grid is in w = pivot at output = 0, as a peak on the linear mode; relaxation
+        # cycles cross output = 0 much slower than that, so the grid starts 100x lower
+        grid = np.geomspace(1e-2 * lo, hi, n_scan)
+        for half in (True, False):
+            problem = problems[half]
+            table = scan_section_map(system, speed, grid, half_period=half)
+            for (w1, g1, y1, t1), (w2, g2, y2, t2) in zip(table[:-1], table[1:]):
+                s1 = -1.0 if g1 is None else np.sign(g1)
+                s2 = -1.0 if g2 is None else np.sign(g2)
+                if s1 == s2 or s1 == 0 or s2 == 0:
+                    continue
+                gl = g1 if g1 is not None else -w1
+                gh = g2 if g2 is not None else -w2
+                y_start = y2 if g2 is not None else y1
+                best = bracket_refine(problem, w1, gl, w2, gh, y_start)
+                if best is not None:
+                    trial.append(("scan", half, problem.x_from(*best)))
+    found = []
+    for item in trial:
+        try:
+            if item[0] == "scan":
+                _, half, x0 = item
+                x, rn = _newton(problems[half], x0, tol=tol)
+                lc, _ = finish(problems[half], x, rn)
+            else:
+                lc = periodic_orbit(system, speed, item[1], tol=tol)
+        except (ConvergenceError, ShimmyInputError, np.linalg.LinAlgError, FloatingPointError):
+            continue
+        if not (math.isfinite(lc.amplitude) and lc.amplitude > 0):
+            continue
+        if any(abs(lc.amplitude - o.amplitude) <= SAME_CYCLE_RTOL * o.amplitude
+               and abs(lc.omega - o.omega) <= SAME_CYCLE_RTOL * o.omega for o in found):
+            continue
+        found.append(lc)
+    return sorted(found, key=lambda c: c.amplitude)

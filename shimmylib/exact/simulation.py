@@ -1,0 +1,271 @@
+"""Time histories of a system: :func:`simulate` (exact or the paper's RK4) and the stable
+cycle reached by long integration (:func:`stable_limit_cycle`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..cycles import LimitCycle
+from ..errors import ShimmyInputError
+from ..system.system import as_system
+from .common import amplitude_scale, check_speed, converged, oscillatory_eigenvector
+from .flow import STOP_REST, ZERO_UP, PiecewiseAffineFlow
+from .paper import PAPER_TIME_STEP, paper_events, rk4_paper, sampled_extrema
+from .tolerances import CYCLE_RTOL_EXACT, CYCLE_RTOL_PAPER
+
+__all__ = ["Trajectory", "ConvergenceError", "simulate", "stable_limit_cycle", "METHODS"]
+
+#: Integrators of :func:`simulate`.
+METHODS = ("exact", "paper")
+
+
+class ConvergenceError(RuntimeError):
+    """A numerical procedure did not meet its stated convergence test."""
+
+
+@dataclass
+class Trajectory:
+    """A time history of the system.
+
+    Attributes
+    ----------
+    times : numpy.ndarray
+        Output times, s. Exact method: the start, every event and the end; paper method:
+        every ``record_every``-th Runge-Kutta step.
+    states : numpy.ndarray
+        ``(len(times), n)`` array of the states.
+    events : list of SwitchEvent
+        Exact method: every switching, located to machine precision. Paper method: sign
+        changes between steps, with times by linear interpolation.
+    method : str
+    speed : float
+        m/s.
+    at_rest : bool
+        The gear ended stuck for ever (exact method).
+    output : int
+        Index of the output angle.
+    """
+
+    times: np.ndarray
+    states: np.ndarray
+    events: list
+    method: str
+    speed: float
+    at_rest: bool = False
+    _segments: list = field(default_factory=list, repr=False)
+    _flow: object = field(default=None, repr=False)
+    output: int = 1
+
+    @property
+    def theta(self):
+        """The output angle at :attr:`times`."""
+        return self.states[:, self.output]
+
+    def peaks(self):
+        """(times, output) at the extrema of the output angle.
+
+        Exact method: the events where its rate vanishes. Paper method: the sampled extrema.
+        """
+        if self.method == "exact":
+            ev = [e for e in self.events if e.peak]
+            return np.array([e.time for e in ev]), np.array([e.state[self.output] for e in ev])
+        k = sampled_extrema(self.states[:, self.output])
+        return self.times[k], self.states[k, self.output]
+
+    def sample(self, t):
+        """The state at times ``t`` (s), exact for the exact method, linear between steps otherwise."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        n = self.states.shape[1]
+        if self.method != "exact":
+            return np.column_stack([np.interp(t, self.times, self.states[:, i]) for i in range(n)])
+        starts = np.array([s[0] for s in self._segments])
+        out = np.empty((len(t), n))
+        for j, tj in enumerate(t):
+            k = max(0, int(np.searchsorted(starts, tj, side="right")) - 1)
+            t0, mode, q0 = self._segments[k]
+            out[j] = self._flow.state_in_mode(mode, q0, tj - t0)
+        return out
+
+
+def simulate(model, speed, q0, t_end, *, method="exact", dt=PAPER_TIME_STEP, observe_zero=True,
+             record_every=1, stop_on=(), max_events=1_000_000):
+    """Integrate the system from the state q0 over [0, t_end].
+
+    Parameters
+    ----------
+    model : ShimmySystem or ShimmyModel
+    speed : float
+        Ground speed V, m/s.
+    q0 : array_like
+        Initial state (SI, in the system's state order).
+    t_end : float
+        s.
+    method : {"exact", "paper"}
+        ``"exact"``: event-driven piecewise-exact propagation (:mod:`shimmylib.exact.flow`);
+        ``"paper"``: fixed-step RK4 with step ``dt``, nonsmooth terms at every stage.
+    dt : float
+        Runge-Kutta step for ``"paper"`` (default the paper's 1.0e-5 s).
+    observe_zero : bool
+        Exact method: also locate the crossings of the output through 0.
+    record_every : int
+        Paper method: keep every n-th step in :attr:`Trajectory.states`.
+    stop_on : tuple of str
+        Exact method: stop at the first event of one of these kinds (``"rest"``: when the
+        gear sticks for ever).
+    max_events : int
+        Exact method: stop after this many events.
+
+    Returns
+    -------
+    Trajectory
+    """
+    system = as_system(model)
+    speed = check_speed(speed)
+    n = system.n_states
+    q0 = np.asarray(q0, dtype=float)
+    if q0.shape != (n,) or not np.all(np.isfinite(q0)):
+        raise ShimmyInputError(f"q0: got {q0!r}; expected {n} finite numbers ({', '.join(system.states)})")
+    if not (math.isfinite(t_end) and t_end >= 0):
+        raise ShimmyInputError(f"t_end: got {t_end!r}; expected a finite time of at least 0 s")
+    if method == "exact":
+        if not system.piecewise_affine:
+            from .smooth import SmoothFlow
+
+            flow = SmoothFlow(system, speed)
+        else:
+            flow = PiecewiseAffineFlow(system, speed)
+        res = flow.propagate(q0, float(t_end), observe_zero=observe_zero, stop_on=tuple(stop_on),
+                             max_events=max_events)
+        times = [0.0] + [e.time for e in res.events] + [res.t]
+        states = [q0] + [e.state for e in res.events] + [res.q]
+        return Trajectory(np.array(times), np.array(states), res.events, "exact", speed,
+                          res.at_rest, res.segments, flow, system.output)
+    if method == "paper":
+        if not (math.isfinite(dt) and dt > 0):
+            raise ShimmyInputError(f"dt: got {dt!r}; expected a time step above 0 s")
+        times, states, ev = rk4_paper(system, speed, q0, float(t_end), float(dt), max(1, int(record_every)))
+        return Trajectory(times, states, paper_events(ev, dt, n), "paper", speed, output=system.output)
+    raise ShimmyInputError(f"method: got {method!r}; expected 'exact' or 'paper'")
+
+
+def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", rtol=None, n_cycles=5,
+                       max_periods=4000, dt=PAPER_TIME_STEP, growth_factor=1e3):
+    """The stable limit cycle reached by long integration from a given initial amplitude.
+
+    The gear is released at output = ``initial_amplitude`` on the linear oscillatory
+    mode and integrated until the motion settles. Cycle k runs from one upward crossing
+    of output = 0 to the next; its period T_k is their time difference and its peak the
+    largest |output| at an extremum within it (so that cycles with several extrema per
+    period, as in stick-slip and relaxation oscillations, are handled).
+
+    Convergence test (stated): the last ``n_cycles`` successive differences satisfy
+    ``|theta_k - theta_{k-1}| <= rtol theta_k`` and ``|T_k - T_{k-1}| <= rtol T_k``,
+    *and* the geometric tail bound ``|d_k| rho / (1 - rho) <= rtol`` (relative) holds,
+    where ``rho < 1`` is the largest ratio ``|d_k / d_{k-1}|`` over those cycles (an
+    estimate of the distance still to go, which protects against slow convergence when a
+    Floquet multiplier is close to 1). Successive differences below ``100 eps`` pass as
+    rounding noise.
+
+    Parameters
+    ----------
+    model : ShimmySystem or ShimmyModel
+    speed : float
+        m/s.
+    initial_amplitude : float, optional
+        Default 10 x :func:`~shimmylib.exact.common.amplitude_scale`, or 1e-3 for a linear gear.
+    method : {"exact", "paper"}
+    rtol : float, optional
+        Default 1e-11 (exact), 1e-3 (paper: with its fixed step the switchings fall
+        anywhere within a step, and the peaks jitter by about 1e-4 relative at dt = 1e-5 s).
+    n_cycles : int
+    max_periods : int
+        Give up (:class:`ConvergenceError`) after this many linear periods.
+    dt : float
+        RK step of the paper method.
+    growth_factor : float
+        Motion "grows without bound" when a peak exceeds this times the larger of the
+        initial amplitude and the amplitude scale.
+
+    Returns
+    -------
+    LimitCycle or None
+        ``method="integration"``; None if the motion decays to rest (or to zero) or grows
+        without bound.
+
+    Raises
+    ------
+    ConvergenceError
+        If the convergence test is not met within ``max_periods``.
+    """
+    system = as_system(model)
+    speed = check_speed(speed)
+    if method not in METHODS:
+        raise ShimmyInputError(f"method: got {method!r}; expected 'exact' or 'paper'")
+    out = system.output
+    scale = amplitude_scale(system)
+    a0 = float(initial_amplitude) if initial_amplitude is not None else (10 * scale if scale > 0 else 1e-3)
+    if not (math.isfinite(a0) and a0 > 0):
+        raise ShimmyInputError(f"initial_amplitude: got {initial_amplitude!r}; expected an angle above 0 rad")
+    if rtol is None:
+        rtol = CYCLE_RTOL_EXACT if method == "exact" else CYCLE_RTOL_PAPER
+    lam, u = oscillatory_eigenvector(system, speed)
+    q = (a0 * u).real
+    period0 = 2 * np.pi / abs(lam.imag)
+    chunk = 20 * period0
+    big = growth_factor * max(a0, scale)
+    extrema = []  # (time, output) of every extremum of the output
+    zeros = []  # times of its upward crossings of 0
+    t_off = 0.0
+    if method == "exact":
+        if system.piecewise_affine:
+            flow = PiecewiseAffineFlow(system, speed)
+        else:
+            from .smooth import SmoothFlow
+
+            flow = SmoothFlow(system, speed)
+    while t_off < max_periods * period0:
+        if method == "exact":
+            res = flow.propagate(q, chunk, observe_zero=True, stop_on=(STOP_REST,), record=False)
+            for e in res.events:
+                if e.peak:
+                    extrema.append((t_off + e.time, e.state[out]))
+                elif e.kind == ZERO_UP:
+                    zeros.append(t_off + e.time)
+            q = res.q
+            if res.at_rest:
+                return None
+        else:
+            times, states, _ = rk4_paper(system, speed, q, chunk, dt, 1)
+            th = states[:, out]
+            d2 = th[:-2] - 2 * th[1:-1] + th[2:]
+            for k in sampled_extrema(th):
+                dd = d2[k - 1]
+                x = 0.5 * (th[k - 1] - th[k + 1]) / dd if dd != 0 else 0.0
+                # quadratic interpolation of the sampled extremum
+                extrema.append((t_off + times[k], th[k] - 0.25 * (th[k - 1] - th[k + 1]) * x))
+            up = np.flatnonzero((th[:-1] < 0) & (th[1:] >= 0))
+            for k in up:
+                zeros.append(t_off + times[k] + dt * (-th[k]) / (th[k + 1] - th[k]))
+            q = states[-1]
+        t_off += chunk
+        recent = [abs(p) for _, p in extrema[-4:]]
+        if recent and max(recent) > big:
+            return None
+        if recent and max(recent) < 1e-9 * a0 and scale == 0:
+            return None
+        if len(zeros) > n_cycles + 3:
+            z = np.array(zeros[-(n_cycles + 3):])
+            per = np.diff(z)
+            et = np.array([t for t, _ in extrema])
+            ev = np.array([p for _, p in extrema])
+            amp = np.array([np.max(np.abs(ev[(et >= a) & (et < b)]), initial=0.0) for a, b in zip(z[:-1], z[1:])])
+            if np.all(amp > 0) and converged(amp, rtol) and converged(per, rtol):
+                return LimitCycle(speed=speed, amplitude=float(amp[-1]), omega=float(2 * np.pi / per[-1]),
+                                  stable=True, method="integration", multipliers=(),
+                                  state=tuple(float(x) for x in q))
+    raise ConvergenceError(
+        f"stable_limit_cycle: no convergence to rtol={rtol:g} within {max_periods} periods at V = {speed:g} m/s"
+    )

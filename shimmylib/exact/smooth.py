@@ -1,0 +1,3 @@
+"""placeholder"""
+class SmoothFlow:
+    def __init__(self, *a): raise NotImplementedError

@@ -1,0 +1,43 @@
+"""Every tolerance of the exact numerics, in one place, with what it is for."""
+
+import numpy as np
+
+__all__ = ["EPS", "REGION_TOL", "SIDE_TOL", "ROOT_NOISE", "PARALLEL_TOL", "CONSTANT_TOL", "DEFECTIVE_COND",
+           "SINGULAR_COND", "SAMPLE_FRACTION", "SAMPLES_PER_CHUNK", "NEWTON_TOL", "STALL_TOL", "BRANCH_TOL",
+           "SAME_CYCLE_RTOL", "SYMMETRIC_RTOL", "CYCLE_RTOL_EXACT", "CYCLE_RTOL_PAPER", "ROUNDING_NOISE"]
+
+EPS = float(np.finfo(float).eps)
+#: A state within this many ulps (times the band half width) of a freeplay edge is on it.
+REGION_TOL = 8 * EPS
+#: A switching function within this many ulps of its scale is on its surface (side from the motion).
+SIDE_TOL = 64 * EPS
+#: The root finder stops when |g| is below this many ulps of the size of its terms.
+ROOT_NOISE = 4 * EPS
+#: Two surface rows are parallel (one the derivative of the other) to this relative tolerance.
+PARALLEL_TOL = 1e-12
+#: A switching function whose rate is below this (relative) is constant in the mode.
+CONSTANT_TOL = 1e-13
+#: Eigenvector matrices worse conditioned than this: the mode is propagated by expm.
+DEFECTIVE_COND = 1e10
+#: Mode matrices worse conditioned than this: the particular solution comes from the augmented system.
+SINGULAR_COND = 1e12
+#: Event bracketing step: this over the largest |eigenvalue| (about 1/16 of the fastest period).
+SAMPLE_FRACTION = 0.4
+#: Samples per bracketing chunk.
+SAMPLES_PER_CHUNK = 24
+#: Relative residual of the shooting problem.
+NEWTON_TOL = 1e-12
+#: Newton may stall at rounding level short of NEWTON_TOL on an ill-conditioned cycle (near a
+#: grazing); a residual below this is accepted (and reported).
+STALL_TOL = 1e-10
+#: Corrector tolerance of the continuation.
+BRANCH_TOL = 1e-11
+#: Cycles closer than this (relative, amplitude and frequency) are the same.
+SAME_CYCLE_RTOL = 1e-6
+#: A start cycle whose half-period residual is below this is symmetric.
+SYMMETRIC_RTOL = 1e-6
+#: Default convergence tolerance of long integration, exact and paper methods.
+CYCLE_RTOL_EXACT = 1e-11
+CYCLE_RTOL_PAPER = 1e-3
+#: Successive differences below this many ulps pass as rounding noise.
+ROUNDING_NOISE = 100 * EPS
