@@ -3,12 +3,12 @@
 For V/V0 = 0.92 with freeplay only (1e-4 rad) and with both nonlinearities (100 lbf*in,
 1e-4 rad), in one process:
 
-* **shooting** -- :func:`shimmylib.orbits.periodic_orbit` from the perturbation method's
+* **shooting** -- :func:`shimmylib.exact.periodic_orbit` from the perturbation method's
   cycle (the guess the tool itself uses), exact piecewise flow, relative residual <= 1e-10;
 * **brute force** -- ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-8, atol 1e-12) on the
   plain right-hand side of Eq. (95) (sgn(0) = 0), from the same guess on the linear mode,
   run in chunks of 20 periods until the per-cycle peak and period pass the convergence
-  test of :func:`shimmylib.integration.stable_limit_cycle` at rtol 1e-5 (successive
+  test of :func:`shimmylib.exact.stable_limit_cycle` at rtol 1e-5 (successive
   agreement and the geometric tail bound), peaks and zero crossings located by
   solve_ivp's events. Started *on* the exact cycle, RK45 at rtol 1e-8 drifts off it by
   ~3e-6 in amplitude with cycle-to-cycle noise of ~1e-6 (freeplay only, V/V0 = 0.92), so
@@ -36,10 +36,11 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from shimmylib import ShimmyModel, appendix_b, nonlinearities_from
-from shimmylib.integration import _STUCK, _converged, _Flow, _oscillatory_eigenvector
+from shimmylib.exact import PiecewiseAffineFlow, continue_branch, converged, oscillatory_eigenvector, periodic_orbit
+from shimmylib.exact.section import ShootingProblem
 from shimmylib.linear import linear_shimmy_speed
-from shimmylib.model import ANGLE, RATE, TYRE
-from shimmylib.orbits import continue_branch, periodic_orbit
+from shimmylib.model import ANGLE, RATE
+from shimmylib.system import STUCK
 
 CASES = [("freeplay only", "0 lbf*in", "1e-4 rad"), ("both", "100 lbf*in", "1e-4 rad")]
 RATIO = 0.92
@@ -79,7 +80,7 @@ def brute_force(model, speed, q0, period_guess, rtol_cycle=1e-5, n_cycles=5, max
             pt = np.array([p[0] for p in peaks])
             pv = np.array([p[1] for p in peaks])
             amp = np.array([pv[(pt >= a) & (pt < b)].max() for a, b in zip(z[:-1], z[1:])])
-            if _converged(amp, rtol_cycle) and _converged(per, rtol_cycle):
+            if converged(amp, rtol_cycle) and converged(per, rtol_cycle):
                 return amp[-1], 2 * np.pi / per[-1], t0
     raise RuntimeError("brute force did not reach steady state")
 
@@ -88,42 +89,41 @@ def brute_force(model, speed, q0, period_guess, rtol_cycle=1e-5, n_cycles=5, max
 # reference: event-located DOP853 at rtol 1e-13, restarted at each switching
 # --------------------------------------------------------------------------------------
 def dop853_flow(flow, q0, T, peaks=None):
-    """Integrate the piecewise-affine field with DOP853 between switchings located by events."""
+    """Integrate the piecewise-affine field with DOP853 between switchings located by events.
+
+    The modes, their fields and the switching rules are the flow's; the motion between
+    switchings is DOP853's, not the closed form.
+    """
     q = np.array(q0, dtype=float)
-    mode, side_rate, _ = flow.initial_mode(q)
+    mode = flow.initial_mode(q)
     t = 0.0
-    fp = flow.fp
+    sides = None
     while t < T:
-        r, s = mode
-        if s == _STUCK:
+        if STUCK in mode:
             raise RuntimeError("the reference integrator does not handle sticking")
-        md = flow.mode_data(r, s)
+        md = flow.mode_data(mode)
 
         def f(_t, x, A=md.A, b=md.b):
             return A @ x + b
 
-        evs, names = [], []
+        evs = []
+        fq = md.field(q)
+        for surf in md.surfaces:
+            g0 = surf.c @ q - surf.d
+            if sides is not None and surf.key in sides:
+                side = sides[surf.key]
+            elif abs(g0) > 1e-12 * max(abs(surf.d), abs(surf.c @ q), 1e-300):
+                side = math.copysign(1.0, g0)
+            else:
+                side = math.copysign(1.0, surf.c @ fq)
 
-        def ev_rate(_t, x):
-            return x[RATE]
+            def ev(_t, x, c=surf.c, d=surf.d):
+                return c @ x - d
 
-        ev_rate.terminal = True
-        ev_rate.direction = -side_rate
-        evs.append(ev_rate)
-        names.append("rate")
-        if flow.has_fp:
-            for lev, name in ([(fp, "band+"), (-fp, "band-")] if r == 0 else [((fp if r == 1 else -fp), "band+" if r == 1 else "band-")]):
-                d = q[ANGLE] - lev
-                side = side_rate if abs(d) < 1e-12 * fp else math.copysign(1.0, d)
-
-                def ev(_t, x, lev=lev):
-                    return x[ANGLE] - lev
-
-                ev.terminal = True
-                ev.direction = -side
-                evs.append(ev)
-                names.append(name)
-        sol = solve_ivp(f, (0.0, T - t), q, method="DOP853", rtol=1e-13, atol=1e-18, events=evs)
+            ev.terminal = True
+            ev.direction = -side
+            evs.append((ev, surf, side))
+        sol = solve_ivp(f, (0.0, T - t), q, method="DOP853", rtol=1e-13, atol=1e-18, events=[e[0] for e in evs])
         hit = [(sol.t_events[i][0], i) for i in range(len(evs)) if len(sol.t_events[i])
                and sol.t_events[i][0] > 1e-13]
         if not hit:
@@ -131,8 +131,9 @@ def dop853_flow(flow, q0, T, peaks=None):
         dt, i = min(hit)
         q = sol.y_events[i][0].copy()
         t += dt
-        kind, mode, side_rate, _ = flow._switch(mode, q, names[i], side_rate)
-        if names[i] == "rate":
+        _, surf, side = evs[i]
+        kind, mode, _, peak, sides = flow._switch(md, q, surf, side)
+        if peak:
             if peaks is not None:
                 peaks.append(abs(q[ANGLE]))
             q[RATE] = 0.0
@@ -141,12 +142,13 @@ def dop853_flow(flow, q0, T, peaks=None):
 
 def reference_cycle(model, speed, lc):
     """Newton shooting (FD Jacobian) on the DOP853 flow from the exact cycle; (amplitude, omega)."""
-    flow = _Flow(model, speed)
-    x = np.array([lc.state[RATE], lc.state[TYRE], lc.period / 2])
+    flow = PiecewiseAffineFlow(model, speed)
+    sec = ShootingProblem(model, speed)
+    x = sec.x_of(np.array(lc.state), lc.period / 2)
 
     def R(x):
-        q0 = np.array([x[0], 0.0, x[1]])
-        return dop853_flow(flow, q0, x[2]) + q0
+        q0 = sec.state_of(x)
+        return dop853_flow(flow, q0, x[-1]) + q0
 
     for _ in range(3):
         r0 = R(x)
@@ -158,8 +160,8 @@ def reference_cycle(model, speed, lc):
             J[:, j] = (R(x + d) - R(x - d)) / (2 * h)
         x = x - np.linalg.solve(J, r0)
     peaks = []
-    dop853_flow(flow, np.array([x[0], 0.0, x[1]]), 2 * x[2], peaks)
-    return max(peaks), np.pi / x[2]
+    dop853_flow(flow, sec.state_of(x), 2 * x[-1], peaks)
+    return max(peaks), np.pi / x[-1]
 
 
 def main():
@@ -182,7 +184,7 @@ def main():
             times.append(time.perf_counter() - t)
         t_shoot = min(times)
         # brute force from the same guess, on the linear mode
-        lam, u = _oscillatory_eigenvector(model, V)
+        lam, u = oscillatory_eigenvector(model, V)
         q0 = (guess[0] * u).real
         t = time.perf_counter()
         amp_bf, om_bf, t_sim = brute_force(model, V, q0, 2 * np.pi / guess[1])
@@ -201,12 +203,12 @@ def main():
         print(f"  reference (DOP853 rtol 1e-13, events, shooting; {t_ref:.1f} s): "
               f"amplitude {amp_ref:.12e} rad, {om_ref / (2 * np.pi):.12f} Hz")
         print(f"  shooting           : {t_shoot * 1e3:9.2f} ms  amplitude {lc.amplitude:.12e} rad, "
-              f"{lc.frequency_hz:.12f} Hz, residual {info['residual']:.1e}, error {err_shoot:.1e}")
+              f"{lc.frequency_hz:.12f} Hz, residual {info.residual:.1e}, error {err_shoot:.1e}")
         print(f"  solve_ivp RK45     : {t_bf * 1e3:9.2f} ms  amplitude {amp_bf:.12e} rad, "
               f"{om_bf / (2 * np.pi):.12f} Hz ({t_sim:.1f} s simulated), error {err_bf:.1e}")
         print(f"  speedup {speedup:.0f}x, error {ratio:.0f}x smaller"
               + ("  (shooting error at the reference's own accuracy)" if err_shoot < 1e-12 else ""))
-        assert info["residual"] <= 1e-10
+        assert info.residual <= 1e-10
         worst_speedup = min(worst_speedup, speedup)
         worst_ratio = min(worst_ratio, ratio)
     # a whole branch through the Fig. 3 turning point

@@ -177,6 +177,44 @@ class _Surface:
         return self.d == d and np.array_equal(self.c, c)
 
 
+class _Watch:
+    """The surfaces of a mode as arrays: rows C, offsets D, extremum tracking, fixed sides."""
+
+    __slots__ = ("surfaces", "C", "D", "track_list", "fixed_list", "keys", "CP", "S0list", "absS0D", "CPl")
+
+    def __init__(self, surfaces, n):
+        self.surfaces = surfaces
+        m = len(surfaces)
+        self.C = np.array([s.c for s in surfaces]).reshape(m, n)
+        self.D = np.array([s.d for s in surfaces])
+        self.track_list = [bool(s.track) for s in surfaces]
+        self.fixed_list = [-float(s.tags[0][2]) if s.tags[0][0] == _EXIT else 0.0 for s in surfaces]
+        self.keys = [s.key for s in surfaces]
+        self.CP = None
+
+    def prepare(self, md):
+        """The per-mode products of the closed form: C P and C q* - D."""
+        self.CP = self.C @ md.P
+        self.CPl = self.CP.tolist()
+        S0 = self.C @ md.qs - self.D
+        self.S0list = S0.tolist()
+        self.absS0D = (np.abs(S0) + np.abs(self.D)).tolist()
+
+
+class _LazyWatch(dict):
+    """Builds a mode's watch sets on first use (with and without the zero of the output)."""
+
+    def __init__(self, flow, md):
+        super().__init__()
+        self.flow = flow
+        self.md = md
+
+    def __missing__(self, observe_zero):
+        w = _Watch(self.flow._surfaces(self.md, observe_zero), self.md.n)
+        self[observe_zero] = w
+        return w
+
+
 class _Mode:
     """The affine field q' = A q + b of one mode and its closed-form solution."""
 
@@ -189,10 +227,11 @@ class _Mode:
         n = len(b)
         self.n = n
         self.defective = False
-        self.augmented = np.linalg.cond(A) > SINGULAR_COND or bool(np.any(np.all(A == 0.0, axis=1)))
+        lam, P = np.linalg.eig(A)
+        la = np.abs(lam)
+        self.augmented = bool(la.min() <= la.max() / SINGULAR_COND)
         if not self.augmented:
             self.qs = -np.linalg.solve(A, b)
-            lam, P = np.linalg.eig(A)
             self.lam = lam.astype(complex)
             self.P = P.astype(complex)
             self.Pinv = np.linalg.inv(self.P)
@@ -216,11 +255,22 @@ class _Mode:
                 self.Pinv = Pinv
                 self.Pin = Pinv[:, :n]
         self.laml = [complex(x) for x in self.lam]
+        self.lamp = np.stack([np.ones_like(self.lam), self.lam, self.lam**2], axis=1)
+        self.abslam = np.abs(self.lam)
+        self.abslam_list = self.abslam.tolist()
+        self.lam_max = float(self.abslam.max()) + 1e-300 if len(self.lam) else 1e-300
         #: states held fixed in this mode (zero row of A and b): copied exactly
-        self.fixed = np.flatnonzero(np.all(A == 0.0, axis=1) & (b == 0.0))
-        self.surfaces = []
-        self.surfaces_zero = []
+        self.fixed = np.flatnonzero(np.all(A == 0.0, axis=1) & (b == 0.0)) if self.augmented else ()
+        self._watch = {}
         self.h = None
+
+    @property
+    def surfaces(self):
+        """The surfaces watched in this mode (without the zero of the output)."""
+        return self.watch(False).surfaces
+
+    def watch(self, observe_zero):
+        return self._watch[bool(observe_zero)]
 
     def coeffs(self, q0):
         if not self.augmented:
@@ -355,13 +405,18 @@ class PiecewiseAffineFlow:
         names = {t.name: i for i, t in enumerate(self.terms)}
         self.gate = {i: names[self.terms[i].gated_by] for i in self.coulomb if self.terms[i].gated_by is not None}
         self._modes = {}
+        self._static = {}
         lam_max = 0.0
+        #: -M^-1 (K + engaged freeplay springs) for each pattern of engaged springs
+        self._A_engaged = {}
         for engaged in product((True, False), repeat=len(self.freeplay)):
             Kt = self.K
             for j, e in zip(self.freeplay, engaged):
                 if e:
                     Kt = Kt + self.terms[j].engaged_stiffness()
-            lam_max = max(lam_max, np.abs(np.linalg.eigvals(-np.linalg.solve(self.M, Kt))).max())
+            A = -np.linalg.solve(self.M, Kt)
+            self._A_engaged[engaged] = A
+            lam_max = max(lam_max, np.abs(np.linalg.eigvals(A)).max())
         #: sampling step for event bracketing (see module docstring)
         self.h = SAMPLE_FRACTION / lam_max
         self._eye = np.eye(n)
@@ -396,7 +451,8 @@ class PiecewiseAffineFlow:
         stuck = tuple(i for i in self.coulomb if mode[i] == STUCK)
         Kt, bt = self._affine_sum(mode)
         if not stuck:
-            md = _Mode(mode, -np.linalg.solve(self.M, Kt), np.linalg.solve(self.M, bt))
+            A = self._A_engaged[tuple(mode[j] != 0 for j in self.freeplay)]
+            md = _Mode(mode, A, np.linalg.solve(self.M, bt))
         else:
             A, b, static = stuck_field(self.M, Kt, bt, [self.terms[i] for i in stuck])
             static = dict(zip(stuck, static))
@@ -405,22 +461,27 @@ class PiecewiseAffineFlow:
         lam_abs = np.abs(md.lam).max() if len(md.lam) else 0.0
         if lam_abs > 0:
             md.h = min(self.h, SAMPLE_FRACTION / lam_abs)
-        md.surfaces = self._surfaces(md, False)
-        md.surfaces_zero = self._surfaces(md, True)
+        md.grid = md.h * np.arange(SAMPLES_PER_CHUNK + 1)
+        if not md.defective:
+            md.grid_exp = np.exp(md.grid[:, None] * md.lam[None, :])
+        md._watch = _LazyWatch(self, md)
         return md
 
     def _surfaces(self, md, observe_zero):
         """The surfaces watched in a mode, merged where they coincide, with extremum tracking."""
         mode = md.key
-        out = []
+        out = {}
 
         def add(c, d, tag):
-            for s in out:
-                if s.same(c, d):
-                    s.tags.append(tag)
-                    return
-            out.append(_Surface(c, d, tag))
+            key = (tuple(c.tolist()), float(d))
+            s = out.get(key)
+            if s is None:
+                s = out[key] = _Surface(c, d, tag)
+                s.key = key
+            else:
+                s.tags.append(tag)
 
+        eye = self._eye
         for i in self.coulomb:
             t = self.terms[i]
             if mode[i] == STUCK:
@@ -428,46 +489,52 @@ class PiecewiseAffineFlow:
                 add(tau, t.level - tau0, (_EXIT, i, 1))
                 add(tau, -t.level - tau0, (_EXIT, i, -1))
             else:
-                add(self._eye[t.state], 0.0, (_COULOMB, i))
+                add(eye[t.state], 0.0, (_COULOMB, i))
         for j in self.freeplay:
             t = self.terms[j]
-            e = self._eye[t.state]
             if mode[j] >= 0:
-                add(e, t.half_width, (_EDGE, j, 1))
+                add(eye[t.state], t.half_width, (_EDGE, j, 1))
             if mode[j] <= 0:
-                add(e, -t.half_width, (_EDGE, j, -1))
+                add(eye[t.state], -t.half_width, (_EDGE, j, -1))
         # the extremum of the output angle: its rate (row `out` of the field) vanishes
-        c = md.A[self.out].copy()
+        row = md.A[self.out].tolist()
         d = -float(md.b[self.out])
-        if np.any(c != 0.0):
-            big = np.abs(c).max()
-            k = int(np.argmax(np.abs(c)))
-            if (np.all(np.abs(np.delete(c, k)) <= PARALLEL_TOL * big)
-                    and abs(d) <= PARALLEL_TOL * np.abs(md.b).max()):
-                c, d = self._eye[k].copy(), 0.0  # q_out' = a q_k: the extremum is q_k = 0
-            add(c, d, (_PEAK,))
+        big = max(abs(x) for x in row)
+        if big > 0.0:
+            k = max(range(len(row)), key=lambda j: abs(row[j]))
+            bmax = float(np.abs(md.b).max())
+            if all(abs(x) <= PARALLEL_TOL * big for j, x in enumerate(row) if j != k) and abs(d) <= PARALLEL_TOL * bmax:
+                add(eye[k], 0.0, (_PEAK,))  # q_out' = a q_k: the extremum is q_k = 0
+            else:
+                add(np.array(row), d, (_PEAK,))
         if observe_zero and not any(self.terms[j].state == self.out and mode[j] != 0 for j in self.freeplay):
-            add(self._eye[self.out], 0.0, (_ZERO,))
-        for s in out:
-            s.key = (tuple(s.c), s.d)
+            add(eye[self.out], 0.0, (_ZERO,))
+        surfaces = list(out.values())
         # extremum tracking unless the surface's derivative is watched: g' = a g_o with d_o = 0
-        bmax = np.abs(md.b).max()
-        for s in out:
-            r = s.c @ md.A
-            r0 = float(s.c @ md.b)
-            rn = np.abs(r).max()
+        bmax = float(np.abs(md.b).max())
+        R = np.array([s.c for s in surfaces]) @ md.A
+        R0 = (np.array([s.c for s in surfaces]) @ md.b).tolist()
+        for s, r, r0 in zip(surfaces, R.tolist(), R0):
+            rn = max(abs(x) for x in r)
             if rn == 0.0:
                 s.track = False
                 continue
-            for o in out:
+            for o in surfaces:
                 if o is s or o.d != 0.0:
                     continue
-                a = (r @ o.c) / (o.c @ o.c)
-                if (np.abs(r - a * o.c).max() <= PARALLEL_TOL * rn
-                        and abs(r0) <= PARALLEL_TOL * np.abs(s.c).sum() * bmax):
+                if abs(r0) > PARALLEL_TOL * float(np.abs(s.c).sum()) * bmax:
+                    break
+                if o.unit is not None:
+                    u = o.unit
+                    par = all(abs(x) <= PARALLEL_TOL * rn for j, x in enumerate(r) if j != u)
+                else:
+                    ra = np.array(r)
+                    a = (ra @ o.c) / (o.c @ o.c)
+                    par = np.abs(ra - a * o.c).max() <= PARALLEL_TOL * rn
+                if par:
                     s.track = False
                     break
-        return out
+        return surfaces
 
     def region_tol(self, j):
         return REGION_TOL * self.terms[j].half_width
@@ -476,7 +543,18 @@ class PiecewiseAffineFlow:
         """Static force on Coulomb term i at q (its state held at 0) with the others in ``mode``."""
         m = list(mode)
         m[i] = STUCK
-        tau, tau0 = self.mode_data(tuple(m)).static[i]
+        m = tuple(m)
+        st = self._static.get(m)
+        if st is None:
+            md = self._modes.get(m)
+            if md is not None:
+                st = md.static
+            else:
+                Kt, bt = self._affine_sum(m)
+                stuck = tuple(k for k in self.coulomb if m[k] == STUCK)
+                st = dict(zip(stuck, stuck_field(self.M, Kt, bt, [self.terms[k] for k in stuck])[2]))
+            self._static[m] = st
+        tau, tau0 = st[i]
         return float(tau @ q + tau0)
 
     def initial_mode(self, q):
@@ -533,47 +611,67 @@ class PiecewiseAffineFlow:
         ``sides`` maps surface keys to the side the motion moves to after the event just
         passed (whatever the rounding of the state).
         """
-        surfaces = md.surfaces_zero if observe_zero else md.surfaces
+        wt = md.watch(observe_zero)
         if md.defective:
-            return self._next_event_expm(md, q0, horizon, surfaces, sides)
-        c = md.coeffs(q0)
+            return self._next_event_expm(md, q0, horizon, wt.surfaces, sides)
+        if not wt.surfaces:
+            return None
+        if wt.CP is None:
+            wt.prepare(md)
         lam = md.lam
         laml = md.laml
-        Pc = md.P * c[None, :]
-        lam_abs = float(np.abs(lam).max()) + 1e-300
-        funcs = []
-        for s in surfaces:
-            w = s.c @ Pc
-            s0 = float(s.c @ md.qs) - s.d
-            wl = w * lam
-            size = float(np.abs(w).sum() + abs(s0) + abs(s.d))
-            if float(np.abs(wl).sum()) <= CONSTANT_TOL * size * lam_abs:
+        absl = md.abslam_list
+        cl = md.coeffs(q0).tolist()
+        S0 = wt.S0list
+        fixed = wt.fixed_list
+        keys = wt.keys
+        lam_max = md.lam_max
+        live, sidel, tracked, rows, drows = [], [], [], [], []
+        size, rate = {}, {}
+        for k in range(len(S0)):
+            w = [a * b for a, b in zip(wt.CPl[k], cl)]  # g_k(t) = S0_k + Re sum_j w_j exp(lam_j t)
+            wl = [a * b for a, b in zip(w, laml)]
+            sz = sum(abs(a) for a in w) + wt.absS0D[k]
+            rt = sum(abs(a) * b for a, b in zip(w, absl))
+            if rt <= CONSTANT_TOL * sz * lam_max:
                 continue  # constant in this mode: never crossed
-            g0 = float(w.sum().real) + s0
-            if s.tags[0][0] == _EXIT:
-                side = -float(s.tags[0][2])  # a stuck term starts inside its exit surfaces
-            elif sides is not None and s.key in sides:
-                side = sides[s.key]
+            g0 = sum(w).real + S0[k]
+            if fixed[k] != 0.0:
+                sd = fixed[k]  # a stuck term starts inside its exit surfaces
+            elif sides and keys[k] in sides:
+                sd = sides[keys[k]]
+            elif abs(g0) > SIDE_TOL * sz:
+                sd = 1.0 if g0 > 0 else -1.0
             else:
-                side = self._side(s, g0, float(wl.sum().real), float((wl * lam).sum().real), size)
-            if side == 0.0:
-                continue
-            funcs.append([s, w, s0, wl, side, size, None])
-        if not funcs:
+                gp = sum(wl).real
+                gpp = sum(a * b for a, b in zip(wl, laml)).real
+                if gp != 0.0:
+                    sd = 1.0 if gp > 0 else -1.0
+                elif gpp != 0.0:
+                    sd = 1.0 if gpp > 0 else -1.0
+                else:
+                    continue
+            live.append(k)
+            sidel.append(sd)
+            rows.append(w)
+            size[k], rate[k] = sz, rt
+            if wt.track_list[k]:
+                tracked.append(len(live) - 1)
+                drows.append((wl, abs(g0) <= SIDE_TOL * sz))
+        if not live:
             return None
-        cols = []
-        for f in funcs:
-            f[6] = len(cols)
-            cols.append(f[1])
-            if f[0].track:
-                cols.append(f[3])
-        Wm = np.column_stack(cols)
+        m_live = len(live)
+        Wm = np.array(rows + [d[0] for d in drows]).T
+        sidea = np.array(sidel)
+        S0l = [S0[k] for k in live]
+        s0s = np.array(S0l) * sidea
+        on_first = [d[1] for d in drows]
         h = md.h
         n_s = SAMPLES_PER_CHUNK
-        grid = h * np.arange(n_s + 1)
+        E = md.grid_exp
+        grid = md.grid
         t0 = 0.0
-        first = True
-        dprev = {}
+        dprev = None
         while t0 < horizon:
             if t0 + n_s * h >= horizon:
                 m = int((horizon - t0) / h) + 1  # samples strictly below the horizon
@@ -582,61 +680,63 @@ class PiecewiseAffineFlow:
                 ts = np.empty(m + 1)
                 ts[:m] = t0 + grid[:m]
                 ts[m] = horizon
+                vals = (np.exp(ts[:, None] * lam) @ Wm).real
             else:
                 ts = t0 + grid
-            vals = (np.exp(ts[:, None] * lam) @ Wm).real
-            flags = np.zeros(len(ts) - 1, dtype=bool)
-            per = []
-            for k, (s, w, s0, wl, side, size, col) in enumerate(funcs):
-                g = vals[:, col] + s0
-                fl = g[1:] * side <= 0
-                dsg = None
-                if s.track:
-                    dsg = np.sign(vals[:, col + 1])
-                    if first:
-                        if abs(g[0]) <= SIDE_TOL * size or dsg[0] == 0:
-                            dsg[0] = side
-                    elif k in dprev:
-                        dsg[0] = dprev[k]
-                    dprev[k] = dsg[-1]
-                    fl = fl | (dsg[1:] != dsg[:-1])
-                flags |= fl
-                per.append((g, dsg, fl))
-            first = False
+                vals = (E @ (Wm if t0 == 0.0 else np.exp(t0 * lam)[:, None] * Wm)).real
+            cross = vals[1:, :m_live] * sidea + s0s <= 0
+            flags = cross.any(axis=1)
+            dsg = None
+            if tracked:
+                dsg = np.sign(vals[:, m_live:])
+                if dprev is None:
+                    for jt, j in enumerate(tracked):
+                        if on_first[jt] or dsg[0, jt] == 0:
+                            dsg[0, jt] = sidel[j]
+                else:
+                    dsg[0] = dprev
+                dprev = dsg[-1].copy()
+                flags |= (dsg[1:] != dsg[:-1]).any(axis=1)
             for i in np.flatnonzero(flags) + 1:
                 a, b = float(ts[i - 1]), float(ts[i])
                 best = None
                 # tracked surfaces first: an untracked one is monotone until the first of their roots
-                for (s, w, s0, wl, side, size, col), (g, dsg, fl) in zip(funcs, per):
-                    if dsg is None or not fl[i - 1]:
+                for jt, j in enumerate(tracked):
+                    k = live[j]
+                    sd = sidel[j]
+                    ext_here = dsg[i, jt] != dsg[i - 1, jt]
+                    if not (ext_here or cross[i - 1, j]):
                         continue
-                    F = _exp_sum(w.tolist(), laml, s0)
-                    noise = ROOT_NOISE * size
+                    F = _exp_sum(rows[j], laml, S0l[j])
+                    noise = ROOT_NOISE * size[k]
+                    ga, gb = vals[i - 1, j] + S0l[j], vals[i, j] + S0l[j]
                     tr = None
-                    if dsg[i] != dsg[i - 1]:
-                        Fd = _exp_sum(wl.tolist(), laml, 0.0)
-                        te = _root(Fd, a, b, dsg[i - 1] if dsg[i - 1] != 0 else -dsg[i],
-                                   vals[i - 1, col + 1], vals[i, col + 1],
-                                   noise=ROOT_NOISE * float(np.abs(wl).sum()))
+                    if ext_here:
+                        Fd = _exp_sum(drows[jt][0], laml, 0.0)
+                        d0 = dsg[i - 1, jt]
+                        te = _root(Fd, a, b, d0 if d0 != 0 else -dsg[i, jt], vals[i - 1, m_live + jt],
+                                   vals[i, m_live + jt], noise=ROOT_NOISE * rate[k])
                         ge = F(te)[0]
-                        if ge * side <= 0:
-                            tr = _root(F, a, te, side, g[i - 1], ge, noise=noise)
-                        elif g[i] * side <= 0:
-                            tr = _root(F, te, b, side, ge, g[i], noise=noise)
-                    elif g[i] * side <= 0:
-                        tr = _root(F, a, b, side, g[i - 1], g[i], noise=noise)
+                        if ge * sd <= 0:
+                            tr = _root(F, a, te, sd, ga, ge, noise=noise)
+                        elif gb * sd <= 0:
+                            tr = _root(F, te, b, sd, ge, gb, noise=noise)
+                    elif gb * sd <= 0:
+                        tr = _root(F, a, b, sd, ga, gb, noise=noise)
                     if tr is not None and (best is None or tr < best[0]):
-                        best = (tr, s, side)
+                        best = (tr, wt.surfaces[k], sd)
                 tc = best[0] if best is not None else b
-                for (s, w, s0, wl, side, size, col), (g, dsg, fl) in zip(funcs, per):
-                    if dsg is not None:
+                for j in range(m_live):
+                    k = live[j]
+                    if wt.track_list[k]:
                         continue
-                    F = _exp_sum(w.tolist(), laml, s0)
-                    gc = g[i] if tc == b else F(tc)[0]
-                    if gc * side <= 0:
-                        tr = _root(F, a, tc, side, g[i - 1], gc, noise=ROOT_NOISE * size)
+                    sd = sidel[j]
+                    F = _exp_sum(rows[j], laml, S0l[j])
+                    gc = vals[i, j] + S0l[j] if tc == b else F(tc)[0]
+                    if gc * sd <= 0:
+                        tr = _root(F, a, tc, sd, vals[i - 1, j] + S0l[j], gc, noise=ROOT_NOISE * size[k])
                         if best is None or tr < best[0]:
-                            best = (tr, s, side)
+                            best = (tr, wt.surfaces[k], sd)
                 if best is not None:
                     return best
             t0 = float(ts[-1])
