@@ -50,10 +50,11 @@ def amplitude_scale(system):
         elif isinstance(t, CoulombFriction):
             k = [f.stiffness for f in system.terms_of(FreeplaySpring) if f.row == t.row]
             ref = getattr(system.source, "reference_stiffness", None)
+            ref = ref() if ref is not None else None
             if k:
                 kref = k[0]
-            elif ref is not None:
-                kref = ref()
+            elif ref:
+                kref = ref
             else:
                 kref = abs(system.linear_stiffness_matrix(0.0)[t.row, system.output])
             out = max(out, t.level / kref)
