@@ -12,7 +12,7 @@ from ..errors import ShimmyInputError
 from ..linear import linear_shimmy_speed
 from ..system.nonlinearities import FreeplaySpring
 from ..system.system import as_system
-from .common import amplitude_scale, check_speed
+from .common import amplitude_scale, check_speed, oscillatory_eigenvector
 from .section import ShootingProblem
 from .shooting import finish, grazing_margins, limit_cycles, periodic_orbit
 from .simulation import ConvergenceError
@@ -170,7 +170,7 @@ class _Continuation:
 
 def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, ds=0.05, ds_min=1e-6,
                     ds_max=0.25, amplitude_max=None, amplitude_min=None, tol=BRANCH_TOL, half_period=None,
-                    graze_tol=1e-4, parameter=None, speed=None):
+                    graze_tol=1e-4, parameter=None, speed=None, speed_range=None):
     """Pseudo-arclength continuation of a branch of limit cycles in ground speed.
 
     The branch is continued in the scaled unknowns ``z = (ln w, y0/(w ys), tau omega0/pi,
@@ -210,6 +210,14 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
         ``"coulomb_friction"``, ``"<entry>.<field>"``) at the fixed ground ``speed``.
     speed : float, optional
         The ground speed of a ``parameter`` continuation, m/s.
+    speed_range : (float, float), optional
+        Ground speeds (m/s; with ``parameter``, its values) the branch stays within;
+        default ``(speed_from, speed_to)``. A wider range lets the branch run on through a
+        fold (issue 12: continue until the branch folds or leaves the range).
+
+    Without a destabilizing critical speed (a gear stable at every speed) the unknowns are
+    scaled by ``speed_from`` and its linear frequency instead of V0, omega0, messages give
+    speeds in m/s, and ``reference_speed`` is NaN.
 
     Returns
     -------
@@ -235,10 +243,20 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
         at = lambda v: (system.with_parameter(parameter, v), speed)  # noqa: E731
     if speed_from == speed_to:
         raise ShimmyInputError("speed_ratio: the branch needs two different speeds (from and to)")
-    crit = linear_shimmy_speed(system)
-    v0, omega0 = crit.speed, crit.omega
+    # ---- issue 12: a gear without V0 is continued at absolute speeds ------------------
+    try:
+        crit = linear_shimmy_speed(system)
+        v0, omega0, has_v0 = crit.speed, crit.omega, True
+    except ShimmyInputError:
+        v_ref = float(speed_from) if parameter is None else speed
+        v0, omega0, has_v0 = v_ref, float(abs(oscillatory_eigenvector(system, v_ref)[0].imag)), False
     p0 = v0 if parameter is None else abs(float(speed_from))
-    label = "V/V0" if parameter is None else f"{parameter}/{p0:.6g}"
+
+    def at(r):  # a scaled value z[n] = p / p0 in words
+        if parameter is not None:
+            return f"{parameter} = {r * p0:.6g}"
+        return f"V/V0 = {r:.6g}" if has_v0 else f"V = {r * v0:.6g} m/s"
+    # ---- end issue 12 -----------------------------------------------------------------
     if not system.nonlinearities:
         raise ShimmyInputError("coulomb/freeplay: both are zero; a branch needs at least one nonlinearity")
     scale = amplitude_scale(system)
@@ -251,14 +269,14 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
         cycles = limit_cycles(sys_from, v_from)
         idx = 0 if start is None else int(start)
         if not cycles or not (-len(cycles) <= idx < len(cycles)):
-            raise ShimmyInputError(f"speed_ratio: no limit cycle to continue at {label} = {speed_from / p0:.6g}")
+            raise ShimmyInputError(f"speed_ratio: no limit cycle to continue at {at(speed_from / p0)}")
         lc0 = cycles[idx]
     else:
         try:
             lc0 = periodic_orbit(sys_from, v_from, start)
         except ConvergenceError:
             raise ShimmyInputError(
-                f"speed_ratio: no limit cycle to continue at {label} = {speed_from / p0:.6g} from the start given"
+                f"speed_ratio: no limit cycle to continue at {at(speed_from / p0)} from the start given"
             ) from None
     p_ref = ShootingProblem(system, v0, half=True)
     q0 = np.array(lc0.state)
@@ -271,13 +289,13 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
     z = cont.z_of(p_ref.x_of(q0, lc0.period / (2 if half_period else 1)), float(speed_from))
     zc, J, _ = cont.correct(z, None, tol=tol, fixed_v=z[kv])
     if zc is None:
-        raise ShimmyInputError(f"speed_ratio: no limit cycle to continue at {label} = {speed_from / p0:.6g}")
+        raise ShimmyInputError(f"speed_ratio: no limit cycle to continue at {at(speed_from / p0)}")
     z = zc
     t = cont.tangent(J)
     direction = 1.0 if speed_to > speed_from else -1.0
     if t[kv] * direction < 0:
         t = -t
-    v_lo, v_hi = sorted((speed_from / p0, speed_to / p0))
+    v_lo, v_hi = sorted(np.array(speed_range if speed_range is not None else (speed_from, speed_to), float) / p0)
     v_target = speed_to / p0
     lc, info = cont.cycle(z)
     margins = grazing_margins(system, info.events)
@@ -294,7 +312,7 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
         if zn is None:
             h *= 0.5
             if h < ds_min:
-                where = f"at {label} = {z[kv]:.6g}, amplitude {points[-1].amplitude:.6g} rad"
+                where = f"at {at(z[kv])}, amplitude {points[-1].amplitude:.6g} rad"
                 if margins["band"] < 1e-2:
                     end_reason = f"{END_GRAZING} ({where}; band margin {margins['band']:.2g})"
                 elif margins["stick"] < 1e-2:
@@ -313,9 +331,10 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
                 points.append(lc)
                 values.append(zt[kv] * p0)
             where = "reached" if edge == v_target else "left the range at"
-            end_reason = f"{END_RANGE} ({where} {label} = {edge:.6g})"
+            end_reason = f"{END_RANGE} ({where} {at(edge)})"
             break
         # ---- a fold between z and zn --------------------------------------------------
+        n_turning = len(turning)
         if t[kv] * tn[kv] < 0:
             zf = _locate_fold(cont, z, t, h, tol)
             if zf is not None:
@@ -323,28 +342,36 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
                 turning.append(TurningPoint(speed=lcf.speed if parameter is None else zf[kv] * p0,
                                             amplitude=lcf.amplitude))
         lc, info = cont.cycle(zn)
+        # ---- issue 12: a step that lands inside the freeplay band found no isolated cycle ----
+        if fp_out and lc.amplitude < max(fp_out) * (1 - graze_tol):
+            del turning[n_turning:]  # a fold "found" on the way there is no fold of the branch
+            end_reason = (f"{END_GRAZING} (amplitude {points[-1].amplitude:.6g} rad at {at(z[kv])}; the next step "
+                          f"fell inside the freeplay band)")
+            break
+        # ---- end issue 12 -------------------------------------------------------------
         margins = grazing_margins(system, info.events)
         z, t = zn, tn
         points.append(lc)
         values.append(z[kv] * p0)
         if margins["band"] < graze_tol or (fp_out and lc.amplitude <= max(fp_out) * (1 + graze_tol)):
-            end_reason = (f"{END_GRAZING} (amplitude {lc.amplitude:.6g} rad at {label} = {z[kv]:.6g}; "
+            end_reason = (f"{END_GRAZING} (amplitude {lc.amplitude:.6g} rad at {at(z[kv])}; "
                           f"band margin {margins['band']:.2g})")
             break
         if margins["stick"] < graze_tol:
-            end_reason = f"{END_STICKING} (amplitude {lc.amplitude:.6g} rad at {label} = {z[kv]:.6g})"
+            end_reason = f"{END_STICKING} (amplitude {lc.amplitude:.6g} rad at {at(z[kv])})"
             break
         if lc.amplitude >= amp_max:
-            end_reason = f"{END_AMPLITUDE_UNBOUNDED} (amplitude {lc.amplitude:.4g} rad at {label} = {z[kv]:.6g})"
+            end_reason = f"{END_AMPLITUDE_UNBOUNDED} (amplitude {lc.amplitude:.4g} rad at {at(z[kv])})"
             break
         if lc.amplitude <= amp_min:
-            end_reason = f"{END_AMPLITUDE_ZERO} (amplitude {lc.amplitude:.4g} rad at {label} = {z[kv]:.6g})"
+            end_reason = f"{END_AMPLITUDE_ZERO} (amplitude {lc.amplitude:.4g} rad at {at(z[kv])})"
             break
         if its <= 3:
             h = min(ds_max, h * 1.5)
         elif its >= 6:
             h = max(ds_min, h * 0.5)
-    br = Branch(points=points, turning_points=turning, end_reason=end_reason, reference_speed=v0)
+    br = Branch(points=points, turning_points=turning, end_reason=end_reason,
+                reference_speed=v0 if has_v0 else float("nan"))
     if parameter is not None:
         br.parameter = parameter
         br.values = values
