@@ -236,11 +236,11 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
     if parameter is None:
         speed_from = check_speed(speed_from)
         speed_to = check_speed(speed_to)
-        at = lambda v: (system, v)  # noqa: E731
+        system_at = lambda v: (system, v)  # noqa: E731
     else:
         speed = check_speed(speed)
         system.with_parameter(parameter, float(speed_from))  # checks the name and value
-        at = lambda v: (system.with_parameter(parameter, v), speed)  # noqa: E731
+        system_at = lambda v: (system.with_parameter(parameter, v), speed)  # noqa: E731
     if speed_from == speed_to:
         raise ShimmyInputError("speed_ratio: the branch needs two different speeds (from and to)")
     # ---- issue 12: a gear without V0 is continued at absolute speeds ------------------
@@ -264,7 +264,7 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
     amp_min = amplitude_min if amplitude_min is not None else 1e-3 * scale
     fp_out = [t.half_width for t in system.terms_of(FreeplaySpring) if t.state == system.output]
     # ---- the starting cycle -----------------------------------------------------------
-    sys_from, v_from = at(float(speed_from))
+    sys_from, v_from = system_at(float(speed_from))
     if isinstance(start, (int, np.integer)) and not isinstance(start, bool) or start is None:
         cycles = limit_cycles(sys_from, v_from)
         idx = 0 if start is None else int(start)
