@@ -388,9 +388,9 @@ class PiecewiseAffineFlow:
         Ground speed V, m/s.
     """
 
-    def __init__(self, system, speed):
+    def __init__(self, system, speed, _smooth_ok=False):
         system = as_system(system)
-        if not system.piecewise_affine:
+        if not system.piecewise_affine and not _smooth_ok:
             raise ShimmyInputError("method: the exact piecewise-affine flow needs piecewise-affine terms; "
                                    "use the smooth flow (shimmylib.exact.smooth) for this system")
         self.system = system

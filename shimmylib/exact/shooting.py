@@ -325,7 +325,7 @@ def default_amplitude_range(system):
     return (lo, min(1.0, 1e4 * scale))
 
 
-def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None, n_scan=72,
+def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None, n_scan=None,
                  use_perturbation=True, tol=NEWTON_TOL):
     """Every limit cycle at one speed, stable and unstable, by shooting.
 
@@ -350,8 +350,9 @@ def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None,
         Do the scan (1).
     amplitude_range : (float, float), optional
         Peak output range of the scan; default :func:`default_amplitude_range`.
-    n_scan : int
-        Grid points of the scan.
+    n_scan : int, optional
+        Grid points of the scan; default 72 (18 for a system with smooth terms, whose flow
+        is integrated numerically).
     use_perturbation : bool
         Add the perturbation cycles as guesses when ``guesses`` is None.
 
@@ -368,6 +369,8 @@ def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None,
         return []  # the linear gear has no isolated cycle
     if amplitude_range is None:
         amplitude_range = default_amplitude_range(system)
+    if n_scan is None:
+        n_scan = 72 if system.piecewise_affine else 18
     lo, hi = amplitude_range
     if not (0 < lo < hi):
         raise ShimmyInputError(f"amplitude_range: got {amplitude_range!r}; expected 0 < low < high (rad)")

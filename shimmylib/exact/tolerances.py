@@ -4,7 +4,7 @@ import numpy as np
 
 __all__ = ["EPS", "REGION_TOL", "SIDE_TOL", "ROOT_NOISE", "PARALLEL_TOL", "CONSTANT_TOL", "DEFECTIVE_COND",
            "SINGULAR_COND", "SAMPLE_FRACTION", "SAMPLES_PER_CHUNK", "NEWTON_TOL", "STALL_TOL", "BRANCH_TOL",
-           "SAME_CYCLE_RTOL", "SYMMETRIC_RTOL", "CYCLE_RTOL_EXACT", "CYCLE_RTOL_PAPER", "ROUNDING_NOISE"]
+           "SAME_CYCLE_RTOL", "SYMMETRIC_RTOL", "SMOOTH_RTOL", "SMOOTH_ATOL", "CYCLE_RTOL_EXACT", "CYCLE_RTOL_PAPER", "ROUNDING_NOISE"]
 
 EPS = float(np.finfo(float).eps)
 #: A state within this many ulps (times the band half width) of a freeplay edge is on it.
@@ -39,5 +39,8 @@ SYMMETRIC_RTOL = 1e-6
 #: Default convergence tolerance of long integration, exact and paper methods.
 CYCLE_RTOL_EXACT = 1e-11
 CYCLE_RTOL_PAPER = 1e-3
+#: DOP853 tolerances of the smooth flow (relative; absolute per unit of the state's size).
+SMOOTH_RTOL = 1e-11
+SMOOTH_ATOL = 1e-13
 #: Successive differences below this many ulps pass as rounding noise.
 ROUNDING_NOISE = 100 * EPS

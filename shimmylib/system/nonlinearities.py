@@ -273,6 +273,13 @@ class QuadraticDamper(Nonlinearity):
         out[..., self.row] = -self.coefficient * x * np.abs(x)
         return out
 
+    #: No switching: one mode, with no affine part (the force is smooth, the flow adds it).
+    modes: ClassVar[tuple] = (0,)
+
+    def affine(self, mode):
+        """(0, 0): the damper has no affine part (its smooth force is added by the smooth flow)."""
+        return np.zeros((self.n_states, self.n_states)), np.zeros(self.n_states)
+
     def jacobian_row(self, q):
         """d force[row] / d q: -2 c |q_state| e_state."""
         g = np.zeros(self.n_states)
