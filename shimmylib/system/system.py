@@ -157,6 +157,17 @@ class ShimmySystem:
         return bool(self.terms_of(CoulombFriction))
 
     @property
+    def nonlinear(self):
+        """A summary as :class:`~shimmylib.parameters.Nonlinearities`: the level of the one Coulomb term
+        and the half width of the one freeplay spring (0 without; the largest if several)."""
+        from ..parameters import Nonlinearities
+
+        cf = self.terms_of(CoulombFriction)
+        fp = self.terms_of(FreeplaySpring)
+        return Nonlinearities(max((t.level for t in cf), default=0.0), max((t.half_width for t in fp), default=0.0),
+                              friction_gated_by_freeplay=any(t.gated_by is not None for t in cf) or not cf)
+
+    @property
     def piecewise_affine(self):
         return all(t.piecewise_affine for t in self.nonlinearities)
 
