@@ -184,6 +184,16 @@ def system_from_file(path=None, *, coulomb_friction=None, freeplay=None, frictio
     from .model import ShimmyModel
     from .parameters import Nonlinearities
 
+    # issue 8: a [state_space] gear file is read by shimmylib.system (its entries' levels, overridden)
+    if path is not None and _has_state_space(path):
+        from .system import load_system
+
+        system = load_system(path, coulomb_friction=coulomb_friction, freeplay=freeplay,
+                             friction_gated_by_freeplay=friction_gated_by_freeplay)
+        label = Path(path).name
+        sources = {name: ("given" if given is not None else f"[[nonlinearity]] of {label}")
+                   for name, given in (("coulomb_friction", coulomb_friction), ("freeplay", freeplay))}
+        return system, sources
     gear, from_file = read_gear_file(path)
     label = Path(path).name if path is not None else "appendix_b.toml"
     values, sources = {}, {}
@@ -196,6 +206,16 @@ def system_from_file(path=None, *, coulomb_friction=None, freeplay=None, frictio
             values[name], sources[name] = 0.0, "default 0"
     nonlinear = Nonlinearities(friction_gated_by_freeplay=friction_gated_by_freeplay, **values)
     return ShimmyModel(gear, nonlinear), sources
+
+
+def _has_state_space(path):
+    import tomllib
+
+    try:
+        with Path(path).open("rb") as fh:
+            return "state_space" in tomllib.load(fh)
+    except (OSError, tomllib.TOMLDecodeError):
+        return False  # read_gear_file names the problem
 
 
 def reference_speed(system, speed_range=None):
