@@ -153,3 +153,31 @@ def test_override_needs_a_single_entry(tmp_path):
     s = load_system(_write(tmp_path, two))
     with pytest.raises(ShimmyInputError, match=r"^coulomb_friction: the system has 2 coulomb entries \(strut, strut2\)"):
         s.with_parameter("coulomb_friction", "10 lbf*in")
+
+
+def test_shimmy_limit_cycles_on_a_state_space_gear_with_the_damper(capsys):
+    """`shimmy limit-cycles --params <state-space file with a damper>` by perturbation and by shooting."""
+    import json
+
+    from shimmylib.cli import main
+
+    damper = FILE.parent / "appendix_b_state_space_damper.toml"
+    system = load_system(damper)
+    assert [t.kind for t in system.nonlinearities] == ["freeplay_spring", "coulomb", "quadratic_damper"]
+    found = {}
+    for method in ("perturbation", "shooting"):
+        status = main(["limit-cycles", "--params", str(damper), "--speed-ratio", "0.92", "--method", method, "--json"])
+        out = json.loads(capsys.readouterr().out)
+        assert status == 0
+        found[method] = out["limit_cycles"]
+    # the same cycles as the library calls give (the CLI adds no numerics of its own)
+    V = 0.92 * linear_shimmy_speed(system).speed
+    (p,) = ms.limit_cycles(system, V)
+    assert [c["amplitude_rad"] for c in found["perturbation"]] == pytest.approx([p.amplitude], rel=1e-12)
+    first = found["shooting"][0]
+    s = periodic_orbit(system, V, (first["amplitude_rad"], 2 * np.pi * first["frequency_hz"]))  # a fixed point
+    assert [c["amplitude_rad"] for c in found["shooting"]] == pytest.approx([s.amplitude], rel=1e-9)
+    assert all(c["stable"] for c in found["shooting"])
+    # the damper damps: a smaller stable cycle than without it
+    undamped = limit_cycles(load_system(FILE), V)
+    assert found["shooting"][0]["amplitude_rad"] < undamped[0].amplitude
