@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import cmath
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from itertools import product
 
 import numpy as np
@@ -255,7 +255,6 @@ class _Mode:
                 self.Pinv = Pinv
                 self.Pin = Pinv[:, :n]
         self.laml = [complex(x) for x in self.lam]
-        self.lamp = np.stack([np.ones_like(self.lam), self.lam, self.lam**2], axis=1)
         self.abslam = np.abs(self.lam)
         self.abslam_list = self.abslam.tolist()
         self.lam_max = float(self.abslam.max()) + 1e-300 if len(self.lam) else 1e-300
@@ -827,26 +826,30 @@ class PiecewiseAffineFlow:
             if jacobian:
                 Phi = md.transition(dt) @ Phi
             t += dt
-            kind, new_mode, term, peak, sides = self._switch(md, q_new, surf, side)
-            if surf.unit is not None and surf.d == 0.0 and any(tg[0] in (_COULOMB, _PEAK) for tg in surf.tags):
-                if kind in (REVERSAL, STICK, GRAZE, EXTREMUM):
-                    q_new[surf.unit] = 0.0
-            if jacobian and new_mode != mode:
-                fm = md.field(q_new)
-                fpl = self.field(new_mode, q_new)
-                nvec = surf.c
-                Phi = (np.eye(self.n) + np.outer(fpl - fm, nvec) / (nvec @ fm)) @ Phi
-            q = q_new
-            mode = new_mode
-            events.append(SwitchEvent(t, q.copy(), kind, term, peak))
-            if kind in stop_on:
-                stopped = kind
-                break
-            if len(events) >= max_events:
-                stopped = STOP_MAX_EVENTS
+            q, mode, Phi, sides, stopped = self._after_event(md, q_new, surf, side, t, Phi, events, stop_on, max_events)
+            if stopped:
                 break
         f_end = self.field(mode, q)
         return FlowResult(q, t, Phi, f_end, events, segments, mode, stopped, at_rest)
+
+    def _after_event(self, md, q, surf, side, t, Phi, events, stop_on, max_events):
+        """Switch at an event: the new mode, the exact surface value, the saltation matrix, the record.
+
+        Returns (q, mode, Phi, sides, stopped).
+        """
+        kind, new_mode, term, peak, sides = self._switch(md, q, surf, side)
+        if surf.unit is not None and surf.d == 0.0 and any(tg[0] in (_COULOMB, _PEAK) for tg in surf.tags):
+            if kind in (REVERSAL, STICK, GRAZE, EXTREMUM):
+                q[surf.unit] = 0.0
+        if Phi is not None and new_mode != md.key:
+            # saltation S = I + (f+ - f-) n^T / (n^T f-)
+            fm = self.field(md.key, q)
+            fpl = self.field(new_mode, q)
+            nvec = surf.c
+            Phi = (np.eye(self.n) + np.outer(fpl - fm, nvec) / (nvec @ fm)) @ Phi
+        events.append(SwitchEvent(t, q.copy(), kind, term, peak))
+        stopped = kind if kind in stop_on else (STOP_MAX_EVENTS if len(events) >= max_events else None)
+        return q, new_mode, Phi, sides, stopped
 
     def _switch(self, md, q, surf, side):
         """(kind, new mode, term name, peak?, {surface key: side after}) at an event on ``surf``."""

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..system.nonlinearities import STUCK
-from .flow import _EXIT, _PEAK, EXTREMUM, GRAZE, REVERSAL, STICK, STOP_MAX_EVENTS, STOP_REST, FlowResult, PiecewiseAffineFlow, SwitchEvent
+from .flow import _EXIT, _PEAK, STOP_REST, FlowResult, PiecewiseAffineFlow
 from .tolerances import SMOOTH_ATOL, SMOOTH_RTOL
 
 __all__ = ["SmoothFlow"]
@@ -201,22 +201,8 @@ class SmoothFlow(PiecewiseAffineFlow):
                 break
             dt, surf, side = ev
             t += dt
-            kind, new_mode, term, peak, sides = self._switch(md, q_new, surf, side)
-            if surf.unit is not None and surf.d == 0.0 and kind in (REVERSAL, STICK, GRAZE, EXTREMUM):
-                q_new[surf.unit] = 0.0
-            if jacobian and new_mode != mode:
-                fm = self.field(mode, q_new)
-                fpl = self.field(new_mode, q_new)
-                nvec = surf.c
-                Phi = (np.eye(self.n) + np.outer(fpl - fm, nvec) / (nvec @ fm)) @ Phi
-            q = q_new
-            mode = new_mode
-            events.append(SwitchEvent(t, q.copy(), kind, term, peak))
-            if kind in stop_on:
-                stopped = kind
-                break
-            if len(events) >= max_events:
-                stopped = STOP_MAX_EVENTS
+            q, mode, Phi, sides, stopped = self._after_event(md, q_new, surf, side, t, Phi, events, stop_on, max_events)
+            if stopped:
                 break
         return FlowResult(q, t, Phi, self.field(mode, q), events, segments, mode, stopped, at_rest)
 

@@ -17,7 +17,7 @@ States and rows are zero-based indices; a :class:`~shimmylib.system.ShimmySystem
 each term to its number of states (and a gated friction term to its freeplay gate).
 """
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np

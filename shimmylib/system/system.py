@@ -120,21 +120,20 @@ class ShimmySystem:
         return -np.linalg.solve(self.mass, self.linear_stiffness_matrix(speed))
 
     # ---- the nonlinear terms -----------------------------------------------------------
-    def nonlinear_force(self, Q):
-        """Sum of the terms' forces at states Q, (..., n) -> (..., n) (right-hand side)."""
+    def _sum(self, method, Q):
         Q = np.asarray(Q, dtype=float)
         out = np.zeros(Q.shape)
         for t in self.nonlinearities:
-            out = out + t.force(Q)
+            out = out + getattr(t, method)(Q)
         return out
+
+    def nonlinear_force(self, Q):
+        """Sum of the terms' forces at states Q, (..., n) -> (..., n) (right-hand side)."""
+        return self._sum("force", Q)
 
     def linear_residual_force(self, Q):
         """The terms about the linear analysis' stiffness: pairs with :meth:`linear_stiffness_matrix`."""
-        Q = np.asarray(Q, dtype=float)
-        out = np.zeros(Q.shape)
-        for t in self.nonlinearities:
-            out = out + t.linear_residual_force(Q)
-        return out
+        return self._sum("linear_residual_force", Q)
 
     def switching_surfaces(self):
         """Every term's surfaces c . q = d, each once, in the order of the terms."""
