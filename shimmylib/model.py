@@ -76,13 +76,16 @@ class ShimmyModel:
 
     @property
     def coulomb_force_vector(self):
-        """F_cf = -{C_cf, 0, 0}^T, Eqs. (57), (A28)."""
-        return np.array([-self.nonlinear.coulomb_friction, 0.0, 0.0])
+        """F_cf = -{C_cf, 0, 0}^T, Eqs. (57), (A28): the friction term's force at theta_dot > 0 (outside any band)."""
+        q = np.array([1.0, 1.0, 0.0])
+        return self.friction_force(q) if self.nonlinear.has_friction else np.zeros(3)
 
     def freeplay_moment(self, theta):
-        """F_hat_fp(theta) = -k_theta clip(theta, -theta_fp, theta_fp), Eqs. (3), (77), (A22)."""
-        fp = self.nonlinear.freeplay
-        return -self.gear.torsional_stiffness * np.clip(theta, -fp, fp)
+        """F_hat_fp(theta) = -k_theta clip(theta, -theta_fp, theta_fp), Eqs. (3), (77), (A22) (the freeplay term's)."""
+        theta = np.asarray(theta, dtype=float)
+        q = np.zeros(theta.shape + (3,))
+        q[..., ANGLE] = theta
+        return -self.freeplay_force(q)[..., RATE]
 
     def _terms(self, cls, Q):
         Q = np.asarray(Q, dtype=float)

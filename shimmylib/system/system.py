@@ -203,17 +203,21 @@ class ShimmySystem:
                 out[alias] = float(getattr(self.terms_of(cls)[0], f))
         return out
 
+    def _term_field(self, name):
+        """(term, field) of an alias or of ``<entry>.<field>``."""
+        if name in ALIASES:
+            return self._single(name)
+        entry, _, f = name.partition(".")
+        t = self.term(entry)
+        if f not in t.fields:
+            raise ShimmyInputError(f"{name}: '{entry}' has no field '{f}'; expected one of {', '.join(t.fields)}")
+        return t, f
+
     def parameter_unit(self, name):
         """The SI unit of a named parameter (for pint input)."""
         if self.source is not None and name in self.source.units():
             return self.source.units()[name]
-        if name in ALIASES and "." not in name:
-            t, f = self._single(name)
-        else:
-            entry, _, f = name.partition(".")
-            t = self.term(entry)
-            if f not in t.fields:
-                raise ShimmyInputError(f"{name}: '{entry}' has no field '{f}'; expected one of {', '.join(t.fields)}")
+        t, f = self._term_field(name)
         p_row, p_state = t.fields[f]
         ru = self.row_units[t.row] if self.row_units else "1"
         su = self.state_units[t.state]
@@ -240,13 +244,7 @@ class ShimmySystem:
             raise ShimmyInputError(f"{name}: got {value!r}; expected a finite value")
         if self.source is not None and name in self.source.units():
             return self.source.rebuild(self, name, value)
-        if name in ALIASES:
-            t, f = self._single(name)
-        else:
-            entry, _, f = name.partition(".")
-            t = self.term(entry)
-            if f not in t.fields:
-                raise ShimmyInputError(f"{name}: '{entry}' has no field '{f}'; expected one of {', '.join(t.fields)}")
+        t, f = self._term_field(name)
         if value < 0:
             raise ShimmyInputError(f"{name}: got {value!r}; expected a value of at least 0")
         terms = tuple(replace(x, **{f: value}) if x.name == t.name else x for x in self.nonlinearities)
