@@ -128,9 +128,16 @@ def system_terms(system):
 
 def output_index(system):
     """The index of the reported output coordinate (theta) in the state vector."""
-    from .model import ANGLE
+    from .system.system import as_system
 
-    return ANGLE
+    return getattr(as_system(system), "output", 1)
+
+
+def _linear_stiffness(system, speed):
+    """K(V) paired with the terms of :func:`system_terms` (freeplay springs engaged, issue 8)."""
+    from .linear import linear_stiffness
+
+    return linear_stiffness(system, speed)
 
 
 # ------------------------------------------------------------------------------------------
@@ -251,7 +258,7 @@ class HarmonicBalance:
     def linear_response(self, s, speed):
         """(1/G(s), u(s)): ``G = e_out^T L(s)^-1 e_r`` and ``u = L^-1 e_r / G`` (u[out] = 1), vectorised in s."""
         s = np.atleast_1d(np.asarray(s, dtype=complex))
-        K = np.asarray(self.system.stiffness_matrix(speed), dtype=float)
+        K = np.asarray(_linear_stiffness(self.system, speed), dtype=float)
         L = s[:, None, None] * self.M + K
         e = np.zeros((len(s), self.n, 1), dtype=complex)
         e[:, self.input_row, 0] = 1.0
@@ -288,7 +295,7 @@ class HarmonicBalance:
         if self.frequency_range is not None:
             lo, hi = self.frequency_range
         else:
-            K = np.asarray(self.system.stiffness_matrix(speed), dtype=float)
+            K = np.asarray(_linear_stiffness(self.system, speed), dtype=float)
             lam = scipy.linalg.eigvals(-K, self.M)
             lam = lam[np.isfinite(lam)]
             ref = float(np.max(np.abs(lam))) if lam.size and np.max(np.abs(lam)) > 0 else 1.0
@@ -305,7 +312,7 @@ class HarmonicBalance:
         n = self.n
         A = np.zeros((n + 1, n + 1))
         B = np.zeros((n + 1, n + 1))
-        A[:n, :n] = np.asarray(self.system.stiffness_matrix(speed), dtype=float)
+        A[:n, :n] = np.asarray(_linear_stiffness(self.system, speed), dtype=float)
         A[self.input_row, n] = 1.0
         A[n, self.output] = 1.0
         B[:n, :n] = self.M
@@ -553,7 +560,7 @@ class HarmonicBalance:
         N = complex(self.describing_function(amplitude, 1j * omega, speed)[0])
         E = np.zeros((self.n, self.n))
         E[self.input_row, self.output] = 1.0
-        K = np.asarray(self.system.stiffness_matrix(speed), dtype=float) + N.real * E
+        K = np.asarray(_linear_stiffness(self.system, speed), dtype=float) + N.real * E
         M = self.M + (N.imag / omega) * E
         lam = scipy.linalg.eigvals(-K, M)
         return lam[np.isfinite(lam)]
@@ -585,7 +592,7 @@ class HarmonicBalance:
     # ---- branch in speed ----------------------------------------------------------------------
     def solve_speed(self, amplitude, speed_guess, omega_guess):
         """(V, omega) with D(X, i omega; V) = 0 at fixed X, by Newton-type iteration from a guess."""
-        scale = float(np.max(np.abs(self.system.stiffness_matrix(speed_guess))))
+        scale = float(np.max(np.abs(_linear_stiffness(self.system, speed_guess))))
 
         def f(z):
             v, w = z[0] * speed_guess, z[1] * omega_guess
