@@ -201,6 +201,20 @@ class _Watch:
         self.absS0D = (np.abs(S0) + np.abs(self.D)).tolist()
 
 
+    def clone(self):
+        """The same surfaces, without the per-mode products."""
+        w = object.__new__(_Watch)
+        for f in ("surfaces", "C", "D", "track_list", "fixed_list", "keys"):
+            setattr(w, f, getattr(self, f))
+        w.CP = None
+        return w
+
+
+#: Watch sets by (system, mode, observe_zero, the numbers they are made of): flows of one
+#: system at other speeds (continuation) reuse them when those numbers are the same.
+_WATCH_CACHE = {}
+
+
 class _LazyWatch(dict):
     """Builds a mode's watch sets on first use (with and without the zero of the output)."""
 
@@ -209,8 +223,25 @@ class _LazyWatch(dict):
         self.flow = flow
         self.md = md
 
+    def _fingerprint(self, observe_zero):
+        """Every number the surfaces and their extremum tracking are computed from."""
+        flow, md = self.flow, self.md
+        rows = sorted({flow.out} | {flow.terms[i].state for i in flow.coulomb + flow.freeplay})
+        parts = [md.A[rows].tobytes(), md.b[rows].tobytes(), float(np.abs(md.b).max())]
+        for i in sorted(md.static):
+            tau, tau0 = md.static[i]
+            parts += [tau.tobytes(), tau0, (tau @ md.A).tobytes(), float(tau @ md.b)]
+        return (flow.system, md.key, bool(observe_zero), tuple(parts))
+
     def __missing__(self, observe_zero):
-        w = _Watch(self.flow._surfaces(self.md, observe_zero), self.md.n)
+        key = self._fingerprint(observe_zero)
+        template = _WATCH_CACHE.get(key)
+        if template is None:
+            template = _Watch(self.flow._surfaces(self.md, observe_zero), self.md.n)
+            if len(_WATCH_CACHE) > 4096:
+                _WATCH_CACHE.clear()
+            _WATCH_CACHE[key] = template
+        w = template.clone()
         self[observe_zero] = w
         return w
 
@@ -421,6 +452,10 @@ class PiecewiseAffineFlow:
         self._eye = np.eye(n)
         self._eye.setflags(write=False)
 
+    def linear_state_matrix(self):
+        """A(V) of the linear analysis (every freeplay spring engaged), as the system's state_matrix."""
+        return self._A_engaged[tuple(True for _ in self.freeplay)]
+
     # ---- modes ------------------------------------------------------------------------
     def active(self, mode, i):
         """Coulomb term i acts in ``mode`` (Eq. 99: not inside its gate's band)."""
@@ -567,7 +602,10 @@ class PiecewiseAffineFlow:
             t = terms[j]
             x = q[t.state]
             mode[j] = 1 if x > t.half_width else (-1 if x < -t.half_width else 0)
-        md = self.mode_data(tuple(0 if m == STUCK else m for m in mode))
+        for i in self.coulomb:  # the provisional mode is a real one (gated terms off): no extra mode built
+            if not self.active(mode, i):
+                mode[i] = 0
+        md = self.mode_data(tuple(mode))
         f = md.field(q)
         for j in self.freeplay:
             t = terms[j]

@@ -37,7 +37,8 @@ class ShootingProblem:
         self.speed = float(speed)
         self.flow = make_flow(system, speed)
         self.half = half
-        lam, u = oscillatory_eigenvector(system, speed)
+        A = self.flow.linear_state_matrix()
+        lam, u = oscillatory_eigenvector(system, speed, A)
         self.omega_lin = float(abs(lam.imag))
         self.u = u
         #: |component| per unit output amplitude on the linear mode
@@ -46,7 +47,6 @@ class ShootingProblem:
         self.n = n
         self.out = out = system.output
         self.others = [k for k in range(n) if k != out]
-        A = system.state_matrix(speed)
         self.pivot = max(self.others, key=lambda j: abs(A[out, j] * u[j]))
         #: q_out' ~ gain * q_pivot on the section
         self.gain = float(A[out, self.pivot])

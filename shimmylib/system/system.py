@@ -76,9 +76,10 @@ class ShimmySystem:
         set_(self, "row_units", tuple(self.row_units))
         set_(self, "_key", (self.states, self.state_units, self.mass.tobytes(), self.stiffness.tobytes(),
                             self.stiffness_per_speed.tobytes(), self.nonlinearities, self.output, self.source))
+        set_(self, "_hash", hash(self._key))
 
     def __hash__(self):
-        return hash(self._key)
+        return self._hash
 
     def __eq__(self, other):
         return isinstance(other, ShimmySystem) and self._key == other._key
