@@ -210,6 +210,9 @@ class _Watch:
         return w
 
 
+#: The terms' affine parts (J, b) by (system, mode): they do not depend on the speed.
+_AFFINE_CACHE = {}
+
 #: Watch sets by (system, mode, observe_zero, the numbers they are made of): flows of one
 #: system at other speeds (continuation) reuse them when those numbers are the same.
 _WATCH_CACHE = {}
@@ -462,16 +465,23 @@ class PiecewiseAffineFlow:
         g = self.gate.get(i)
         return g is None or mode[g] != 0
 
-    def _affine_sum(self, mode, skip=()):
-        Kt = self.K
-        b = np.zeros(self.n)
-        for i, (t, m) in enumerate(zip(self.terms, mode)):
-            if i in skip or m == STUCK:
-                continue
-            J, bi = t.affine(m)
-            Kt = Kt + J
-            b = b + bi
-        return Kt, b
+    def _affine_sum(self, mode):
+        """K(V) + sum of the terms' J and the sum of their b in ``mode`` (force -J q + b)."""
+        key = (self.system, mode)
+        Jb = _AFFINE_CACHE.get(key)
+        if Jb is None:
+            J = np.zeros((self.n, self.n))
+            b = np.zeros(self.n)
+            for t, m in zip(self.terms, mode):
+                if m == STUCK:
+                    continue
+                Ji, bi = t.affine(m)
+                J = J + Ji
+                b = b + bi
+            if len(_AFFINE_CACHE) > 4096:
+                _AFFINE_CACHE.clear()
+            Jb = _AFFINE_CACHE[key] = (J, b)
+        return self.K + Jb[0], Jb[1].copy()
 
     def mode_data(self, mode):
         md = self._modes.get(mode)
