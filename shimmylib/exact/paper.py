@@ -1,6 +1,7 @@
-"""The paper's integrator (Sec. V): classical RK4 with a fixed step, the nonsmooth terms
-evaluated at every stage as a naive integrator does (``sgn(0) = 0``, Eq. 99; the clipped
-freeplay moment, Eq. 102).
+"""Our interpretation of the paper's integrator (Sec. V names "a variable-step Runge-Kutta
+algorithm and a time step" of 1.0e-5 s): classical RK4 with the fixed step, the nonsmooth
+terms evaluated at every stage as a naive integrator does (``sgn(0) = 0``, Eq. 99; the
+clipped freeplay moment, Eq. 102).
 
 It reads the same mode data as the exact flow (one definition of the force): at each stage
 every term's mode is read off the stage state and the field is that mode's affine
