@@ -1,8 +1,10 @@
 """shimmylib: nonlinear landing-gear shimmy after Gordon (2002), J. Aircraft 39(2).
 
-Modules follow the paper: :mod:`units`, :mod:`parameters` (Appendix B), :mod:`model`
-(Appendix A), :mod:`linear` (Sec. III.A), :mod:`multiple_scales` (Secs. II-IV),
-:mod:`closed_forms` (Sec. V), :mod:`integration`, :mod:`orbits`, :mod:`claims`,
+Packages show the architecture: :mod:`system` (the one gear definition every method reads:
+:class:`ShimmySystem`, its terms, the Appendix A gear, gear files) and :mod:`exact` (the exact
+numerics). Modules follow the paper: :mod:`units`, :mod:`parameters` (Appendix B),
+:mod:`linear` (Sec. III.A), :mod:`multiple_scales` (Secs. II-IV), :mod:`closed_forms`
+(Sec. V); :mod:`model`, :mod:`integration`, :mod:`orbits` keep the first layout's names; :mod:`claims`,
 :mod:`figures`, :mod:`report`, :mod:`cli`; :mod:`api` is the one dispatch
 (:func:`critical_speeds`, :func:`limit_cycles`, :func:`branch`) they share.
 """
