@@ -38,7 +38,9 @@ from ..errors import ShimmyInputError
 from ..integration import ConvergenceError
 from ..linear import linear_shimmy_speed
 from ..model import RATE, TYRE
-from ..orbits import _finish, _Problem, continue_branch, grazing_margins
+from ..exact.section import ShootingProblem
+from ..exact.shooting import finish
+from ..orbits import continue_branch, grazing_margins
 from .curves import FoldEnd, MapCurve, MapPoint, parameter_value, with_parameter
 
 __all__ = ["exact_fold_curves", "extrapolated_end", "FoldShooting", "fold_at"]
@@ -62,7 +64,7 @@ class FoldShooting:
         self.ps = ps
         crit = linear_shimmy_speed(model)
         self.v0, self.omega0 = crit.speed, crit.omega
-        p0 = _Problem(model, self.v0, half=True)
+        p0 = ShootingProblem(model, self.v0, half=True)
         self.ys = p0.shape[TYRE] / p0.shape[RATE]
         self.tau_unit = math.pi / self.omega0
         self.fd = fd_rel
@@ -85,7 +87,7 @@ class FoldShooting:
         if pr is None:
             if len(self._problems) > 128:
                 self._problems.clear()
-            pr = self._problems[key] = _Problem(self.model_at(pz * self.ps), v * self.v0, half=True)
+            pr = self._problems[key] = ShootingProblem(self.model_at(pz * self.ps), v * self.v0, half=True)
         return pr
 
     # ---- scaled residual --------------------------------------------------------------
@@ -187,7 +189,7 @@ class FoldShooting:
         pr = self.problem(z[3], z[4])
         x = self.x_of(z)
         R, _, _ = pr.residual(x, jacobian=True)
-        lc, info = _finish(pr, x, float(np.max(np.abs(R) / pr.scales(x[0]))))
+        lc, info = finish(pr, x, float(np.max(np.abs(R) / pr.scales(x[0]))))
         return lc, grazing_margins(pr.model, info["events"])
 
 
