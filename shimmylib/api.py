@@ -583,9 +583,10 @@ def with_parameter(system, name, value):
 
     Parameters
     ----------
-    system : ShimmyModel
+    system : ShimmyModel or ShimmySystem
     name : str
-        A field of :class:`shimmylib.parameters.GearParameters` (e.g. ``"torsional_damping"``),
+        A ShimmySystem takes any name of :meth:`ShimmySystem.with_parameter`; a ShimmyModel
+        a field of :class:`shimmylib.parameters.GearParameters` (e.g. ``"torsional_damping"``),
         or ``"coulomb_friction"`` / ``"freeplay"``.
     value : str or pint.Quantity
         In any units pint reads (``"150 N*m*s/rad"``).
@@ -593,7 +594,10 @@ def with_parameter(system, name, value):
     from dataclasses import replace
 
     from .parameters import nonlinearities_from
+    from .system import ShimmySystem
 
+    if isinstance(system, ShimmySystem):  # the system object names its own parameters (issue 8)
+        return system.with_parameter(name, value)
     nl = system.nonlinear
     if name in ("coulomb_friction", "freeplay"):
         values = {"coulomb_friction": Q_(nl.coulomb_friction, "N*m"), "freeplay": Q_(nl.freeplay, "rad"), name: value}

@@ -1,5 +1,6 @@
 """The one dispatch (shimmylib.api): the same answers as the methods it dispatches to."""
 
+import numpy as np
 import pytest
 
 import shimmylib
@@ -73,3 +74,16 @@ def test_with_parameter_varies_any_named_parameter(case_model):
     assert f.nonlinear.freeplay == 2e-4 and f.nonlinear.coulomb_friction == m.nonlinear.coulomb_friction
     with pytest.raises(ShimmyInputError, match="name: got 'stiffness'"):
         api.with_parameter(m, "stiffness", "1 N*m/rad")
+
+
+def test_with_parameter_on_a_system_object_uses_its_own_names():
+    """api.with_parameter on a ShimmySystem is the system's with_parameter (one definition)."""
+    from shimmylib.parameters import appendix_b
+    from shimmylib.system import appendix_a_system
+
+    system = appendix_a_system(appendix_b(), coulomb_friction=11.298, freeplay=1e-4)
+    varied = api.with_parameter(system, "torsional_damping", "2000 lbf*in*s/rad")
+    direct = system.with_parameter("torsional_damping", "2000 lbf*in*s/rad")
+    assert np.array_equal(varied.mass_matrix(), direct.mass_matrix())
+    # 2000 lbf*in*s/rad = 225.97 N*m*s/rad, against the paper's 256.25
+    assert varied.mass_matrix()[0, 1] == pytest.approx(225.9695, rel=1e-5)
