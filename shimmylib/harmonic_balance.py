@@ -152,27 +152,48 @@ def term_closed_forms(system, terms):
     """Closed-form describing functions of the built-in terms, one per term (None: use the quadrature).
 
     A closed form is ``N_term(X, omega)``, vectorised (broadcast), valid on the imaginary axis
-    s = i omega, in the convention of :meth:`HarmonicBalance.balance` (the term's torque per
-    unit peak theta, ``-e_r^T F1 / X``): the freeplay term (Eq. 3) gives
-    ``N_dz(X) - k_theta`` (:func:`dead_zone_describing_function`; K(V) holds k_theta), the
-    gated Coulomb friction (Eqs. 2, 99) ``i omega c_eq(X, omega)``
-    (:func:`coulomb_equivalent_damping`). A term that is not one of these bound methods of
-    ``system`` gets None.
+    s = i omega, in the convention of :meth:`HarmonicBalance.balance` (the term's force per
+    unit peak output, ``-e_r^T F1 / X``). The system's own terms supply them by their kind:
+
+    * a :class:`~shimmylib.system.FreeplaySpring` on the output coordinate (Eq. 3) gives
+      ``N_dz(X) - k`` (:func:`dead_zone_describing_function`; the linear part holds k engaged);
+    * a :class:`~shimmylib.system.CoulombFriction` on the output's rate (the row
+      ``q_out' = q_state`` of the system), gated (Eq. 99) by a freeplay on the output or not
+      gated, gives ``i omega c_eq(X, omega)`` (:func:`coulomb_equivalent_damping`).
+
+    Any other term, or a built-in term in another geometry, gets None and is integrated by
+    the switching-phase quadrature.
     """
+    from .system import CoulombFriction, FreeplaySpring
+    from .system.system import as_system
+
+    sys_ = as_system(system)
+    out_index = sys_.output
+    by_name = {t.name: t for t in sys_.nonlinearities}
+    # the output's rate: q_out' = q_j exactly, at every speed (a kinematic row)
+    rows = [sys_.state_matrix(v)[out_index] for v in (0.0, 1.0)]
+    rate = None
+    for j in range(sys_.n_states):
+        e = np.zeros(sys_.n_states)
+        e[j] = 1.0
+        if all(np.allclose(r, e, rtol=0, atol=1e-12 * max(1.0, np.abs(r).max())) for r in rows):
+            rate = j
     out = []
     for t in terms:
+        term = by_name.get(t.name)
         f = None
-        if t.force == getattr(system, "freeplay_force", None):
-            k, fp = system.gear.torsional_stiffness, system.nonlinear.freeplay
+        if isinstance(term, FreeplaySpring) and term.state == out_index:
 
-            def f(X, omega, k=k, fp=fp):
+            def f(X, omega, k=term.stiffness, fp=term.half_width):
                 return np.broadcast_to(dead_zone_describing_function(X, k, fp) - k, np.broadcast_shapes(np.shape(X), np.shape(omega)))
 
-        elif t.force == getattr(system, "friction_force", None):
-            nl = system.nonlinear
+        elif isinstance(term, CoulombFriction) and rate is not None and term.state == rate:
+            gate = term.gate if term.gated_by else ()
+            if not gate or gate[0] == out_index:
+                fp = gate[1] if gate else 0.0
 
-            def f(X, omega, c=nl.coulomb_friction, fp=nl.freeplay, gated=nl.friction_gated_by_freeplay):
-                return 1j * omega * coulomb_equivalent_damping(X, omega, c, fp, gated)
+                def f(X, omega, c=term.level, fp=fp, gated=bool(gate)):
+                    return 1j * omega * coulomb_equivalent_damping(X, omega, c, fp, gated)
 
         out.append(f)
     return out
@@ -355,7 +376,7 @@ class HarmonicBalance:
         """:meth:`axis_balance` at one (X, omega) (the same operations, without the batching)."""
         e = np.zeros(self.n, dtype=complex)
         e[self.input_row] = 1.0
-        x = np.linalg.solve(1j * omega * self.M + np.asarray(self.system.stiffness_matrix(speed), dtype=float), e)
+        x = np.linalg.solve(1j * omega * self.M + np.asarray(_linear_stiffness(self.system, speed), dtype=float), e)
         g = x[self.output]
         return complex(1.0 / g + self._axis_df(amplitude, np.asarray(float(omega)), x / g))
 

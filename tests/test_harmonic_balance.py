@@ -3,6 +3,7 @@
 import dataclasses
 import io
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -414,3 +415,23 @@ def test_general_method_on_another_system():
     for points in (7, 32, 1000):
         coarse = hbm.HarmonicBalance(sys, [Cubic()], output=1, frequency_range=(0.1, 10.0), frequency_points=points)
         assert coarse.frequency_roots(0.3, 1.0) == pytest.approx([1.0, np.sqrt(1.2)], rel=1e-12)
+
+
+def test_the_same_gear_in_another_coordinate_system_gives_the_same_cycles():
+    """The Appendix B gear as a [state_space] file (states and rows reordered, y in mm, lbf*in,
+    in/s) has the built-in gear's harmonic-balance cycles to 1e-9, with the terms' closed forms
+    recognised in its geometry (the friction on the output's rate, gated on the output)."""
+    from shimmylib.system import load_system
+
+    ss = load_system(Path(__file__).parent / "data" / "appendix_b_state_space.toml")
+    builtin = ShimmyModel(appendix_b(), nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    v0 = linear_shimmy_speed(builtin).speed
+    assert all(f is not None for f in hbm.term_closed_forms(ss, hbm.system_terms(ss)))
+    for ratio in (0.92, 1.32, 1.63):
+        ours = hbm.limit_cycles(ss, ratio * v0)
+        ref = hbm.limit_cycles(builtin, ratio * v0)
+        assert len(ours) == len(ref) > 0
+        for a, b in zip(ours, ref):
+            assert a.amplitude == pytest.approx(b.amplitude, rel=1e-9)
+            assert a.omega == pytest.approx(b.omega, rel=1e-9)
+            assert a.stable == b.stable
