@@ -81,6 +81,7 @@ def _check_title(title, paper_gear):
 METHOD_STYLE = {
     "perturbation": {"color": "tab:blue", "marker": None, "linewidth": 1.8},
     "exact": {"color": "tab:red", "marker": ".", "linewidth": 1.0},
+    "harmonic-balance": {"color": "tab:green", "marker": None, "linewidth": 1.2},
 }
 
 
@@ -255,6 +256,7 @@ def limit_cycle_figure(
     speed_range=None,
     marks=(),
     paper_gear=True,
+    harmonic_balance=None,
 ):
     """One of Figs. 1-3: amplitude theta against V/V0 by both methods, and a frequency panel.
 
@@ -281,6 +283,10 @@ def limit_cycle_figure(
         paper's gear).
     paper_gear : bool
         Whether the gear is the paper's; False leaves the paper's marks out.
+    harmonic_balance : Branch, list of LimitCycle, tuple of them, or None
+        Optional third line: the harmonic-balance cycles at the true speed
+        (:func:`shimmylib.harmonic_balance.harmonic_balance_branch`), drawn in
+        ``METHOD_STYLE["harmonic-balance"]``.
 
     Returns
     -------
@@ -290,6 +296,7 @@ def limit_cycle_figure(
     fig, ax_a, ax_f = _axes(frequency_panel)
     for cycles, method, label in (
         (perturbation, "perturbation", "perturbation (multiple scales)"),
+        (harmonic_balance, "harmonic-balance", "harmonic balance (first harmonic, true speed)"),
         (exact, "exact", "exact numerics (shooting)"),
     ):
         if cycles is None:

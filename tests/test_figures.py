@@ -116,3 +116,23 @@ def test_a_gear_without_v0_is_drawn_at_absolute_speeds(tmp_path, fold):
     rows = list(csv.DictReader(path.open()))
     assert rows[0]["speed_ratio"] == "" and float(rows[0]["speed_m_s"]) == pytest.approx(0.5 * V0)
     assert rows[0]["in_model_range"] == "True"
+
+
+def test_limit_cycle_figure_draws_an_optional_harmonic_balance_line(fold):
+    """A third method: the harmonic-balance branch in its own colour, stable solid and unstable dashed,
+    labelled; without it the figure has no line of that colour."""
+    hb = Branch([_c(r, 1.1e-4 * (1 + r), True, "harmonic-balance") for r in (0.5, 1.0, 1.5)]
+                + [_c(r, 1.1e-3 / r, False, "harmonic-balance") for r in (1.55, 1.2)],
+                [TurningPoint(1.55 * V0, 3e-4)], "range", V0)
+    color = figures.METHOD_STYLE["harmonic-balance"]["color"]
+    assert color not in {figures.METHOD_STYLE[m]["color"] for m in ("perturbation", "exact")}
+    fig = figures.limit_cycle_figure(fold, None, V0, harmonic_balance=hb)
+    ax_a, ax_f = fig.axes
+    ours = [line for line in ax_a.lines if line.get_color() == color]
+    assert {line.get_linestyle() for line in ours} == {"-", "--"}
+    xs = sorted(x for line in ours for x in line.get_xdata())
+    assert xs[0] == pytest.approx(0.5) and xs[-1] == pytest.approx(1.55)
+    assert any(line.get_color() == color for line in ax_f.lines)  # the frequency panel too
+    assert any("harmonic balance" in t.get_text() for t in ax_a.get_legend().get_texts())
+    plain = figures.limit_cycle_figure(fold, None, V0)
+    assert not any(line.get_color() == color for line in plain.axes[0].lines)
