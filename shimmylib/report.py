@@ -1,7 +1,7 @@
 """The replication report: papermill runs every notebook into ``reports/``, atomically.
 
 :func:`build_report` (called by ``shimmy report`` and ``make report``) executes each
-notebook of ``notebooks/`` (``01_linear_shimmy_speed`` through ``05_parameter_variation``)
+notebook of ``notebooks/`` (``01_linear_shimmy_speed`` through ``06_stability_maps``)
 with its parameters, and writes into the output directory:
 
 * ``<notebook>.ipynb``: the executed notebook, and ``<notebook>.html`` (nbconvert);
