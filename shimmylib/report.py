@@ -206,9 +206,21 @@ def _cell(x):
         return str(x)
 
 
+def _harmonic_balance_cell(row):
+    """The harmonic-balance value of a row and its relative gap to the exact value, e.g. '1.6925e-04 (-11.0 %)'."""
+    h, g = row.get("harmonic_balance_value", ""), row.get("harmonic_balance_gap", "")
+    if h in ("", None):
+        return ""
+    text = _cell(h)
+    if g not in ("", None):
+        text += f" ({100 * float(g):+.1f} %)"
+    return text
+
+
 def _claims_table(rows):
     esc = html.escape
-    out = ["<table><tr><th>claim</th><th>verdict</th><th>paper</th><th>ours</th><th>allowed</th><th>why</th></tr>"]
+    out = ["<table><tr><th>claim</th><th>verdict</th><th>paper</th><th>ours</th><th>allowed</th>"
+           "<th>harmonic balance (gap to exact)</th><th>why</th></tr>"]
     for r in rows:
         link = f"{r.get('notebook', '')}.html#claim-{r['claim_id']}"
         paper = r["paper_value"] if r["kind"] != "qualitative" else "in words"
@@ -219,6 +231,7 @@ def _claims_table(rows):
             f"<td class='v-{esc(r['verdict'])}'>{esc(r['verdict'])}</td>"
             f"<td>{esc(_cell(paper))} {esc(unit if r['kind'] != 'qualitative' else '')}</td>"
             f"<td>{esc(_cell(r.get('our_value', '')))}</td><td>{esc(r.get('allowed', ''))}</td>"
+            f"<td>{esc(_harmonic_balance_cell(r))}</td>"
             f"<td><details><summary>{esc(why[:70])}{'...' if len(why) > 70 else ''}</summary>{esc(why)}</details></td></tr>"
         )
     out.append("</table>")

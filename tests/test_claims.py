@@ -562,3 +562,45 @@ def test_epsilon_in_inches_is_the_same_as_epsilon_one(case_model, V0):
     m = case_model("both")
     c = limit_cycles(m, 0.92 * V0)[0]
     assert _epsilon_in_per_s_frequency(m, c.speed, c.amplitude) == pytest.approx(c.frequency_hz, rel=1e-12)
+
+
+# ---------------------------------------------------------------------------------------
+# the harmonic-balance column (issue 11 item 5): value and gap to the exact value; verdicts unchanged
+# ---------------------------------------------------------------------------------------
+def test_harmonic_balance_column_with_standins_is_its_gap_to_exact_and_leaves_the_verdict(C):
+    c = next(c for c in C if c.kind == "difference" and c.direction == "lower" and c.quantity == "amplitude"
+             and not c.procedure)
+    d = -c.paper_value
+    stable = c.cycle == "stable"
+    study = _standin_study(lambda r: [_cycle(r, _p_for(d, 1e-3), stable, "perturbation")],
+                           lambda r: [_cycle(r, 1e-3, stable, "shooting")])
+    without = claims.evaluate(c, {c.setting: study})
+    assert without["harmonic_balance_value"] == "" and without["harmonic_balance_gap"] == ""  # no gear, no solver
+    study.solvers["harmonic-balance"] = lambda model, speed: [LimitCycle(speed, 1.25e-3, 80.0, stable, "harmonic-balance"),
+                                                              LimitCycle(speed, 9e-2, 80.0, stable, "harmonic-balance")]
+    row = claims.evaluate(c, {c.setting: study})
+    assert row["harmonic_balance_value"] == pytest.approx(1.25e-3)  # the cycle nearest the exact one, not the largest
+    assert row["harmonic_balance_gap"] == pytest.approx((1.25e-3 - 1e-3) / 1e-3)  # against exact, not perturbation
+    assert {k: row[k] for k in ("verdict", "our_value", "allowed", "reason")} == \
+        {k: without[k] for k in ("verdict", "our_value", "allowed", "reason")}
+    assert claims.SCORECARD_COLUMNS.index("harmonic_balance_value") < claims.SCORECARD_COLUMNS.index("verdict")
+
+
+@pytest.mark.parametrize("claim_id, stability, quantity", [("fig3-amplitude-1.32", "stable", "amplitude"),
+                                                            ("fig3-frequency-integration-1.32", "stable", "frequency")])
+def test_harmonic_balance_column_of_a_fig3_claim_is_the_direct_harmonic_balance_value(C, claim_id, stability, quantity):
+    from shimmylib import harmonic_balance
+    from shimmylib.orbits import limit_cycles as exact_cycles
+
+    c = C.by_id(claim_id)
+    assert c.setting == "fig3" and c.cycle == stability and c.quantity == quantity
+    study = claims.Study.from_setting(C.settings["fig3"])
+    row = claims.evaluate(c, {"fig3": study}, compare=False)  # the values without the (slow) tolerance search
+    speed = c.speed_ratio * study.v0
+    direct = harmonic_balance.claim_value(study.model, speed, stability, quantity)
+    assert row["harmonic_balance_value"] == pytest.approx(direct, rel=1e-12)
+    (e,) = [x for x in exact_cycles(study.model, speed) if x.stable == (stability == "stable")]
+    exact = e.amplitude if quantity == "amplitude" else e.frequency_hz
+    assert row["exact_value"] == pytest.approx(exact, rel=1e-9)
+    assert row["harmonic_balance_gap"] == pytest.approx((direct - exact) / exact, rel=1e-9)
+    assert row["harmonic_balance_gap"] != pytest.approx((direct - row["perturbation_value"]) / row["perturbation_value"])

@@ -142,3 +142,12 @@ REPORTS = report.NOTEBOOKS_DIR.parent / "reports"
 @pytest.mark.skipif(not (REPORTS / "index.html").is_file(), reason="no report built (make report)")
 def test_the_built_report_resolves():
     assert not _unresolved(REPORTS), _unresolved(REPORTS)
+
+
+def test_index_table_shows_the_harmonic_balance_value_and_its_gap():
+    r = dict({k: "" for k in claims.SCORECARD_COLUMNS}, claim_id="fig3-amplitude-1.32", figure="Fig. 3", kind="value", verdict="reproduced",
+             harmonic_balance_value="0.00020489", harmonic_balance_gap="-0.0433")
+    html_table = report._claims_table([r])
+    assert "harmonic balance (gap to exact)" in html_table
+    assert "0.00020489 (-4.3 %)" in html_table
+    assert report._harmonic_balance_cell(dict(r, harmonic_balance_value="", harmonic_balance_gap="")) == ""

@@ -35,6 +35,8 @@ SCORECARD_COLUMNS = (
     "paper_value",
     "perturbation_value",
     "exact_value",
+    "harmonic_balance_value",
+    "harmonic_balance_gap",
     "verdict",
     "our_value",
     "allowed",

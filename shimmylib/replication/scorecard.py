@@ -18,7 +18,7 @@ from .table_b2 import half_units, is_paper_gear
 
 __all__ = ["verdict", "value_tolerance", "evaluate", "scorecard", "paper_setting", "studies_for_figure",
            "write_scorecard", "read_scorecard", "summary", "expected_verdict_mismatches",
-           "assert_expected_verdicts", "table_html"]
+           "assert_expected_verdicts", "table_html", "harmonic_balance_columns", "HARMONIC_BALANCE"]
 
 
 # ------------------------------------------------------------------------------------------
@@ -117,6 +117,34 @@ def _value_tolerance(claim, study, rules, procedure):
     return printed + speed + b2, parts
 
 
+#: The third method of the scorecard (issue 11): first-harmonic balance at the true speed.
+HARMONIC_BALANCE = "harmonic-balance"
+
+
+def harmonic_balance_columns(claim, study, exact_value):
+    """The scorecard's harmonic-balance columns of an amplitude, frequency or turning-point claim.
+
+    ``harmonic_balance_value``: the claim's quantity by harmonic balance (the cycle of the
+    claim's stability nearest the exact cycle, :meth:`Study.cycle`; the turning point of the
+    branch over the claim's speed range); ``harmonic_balance_gap``: its relative gap to the
+    exact value, (HB - exact) / exact. Empty where the claim has no such quantity, where
+    harmonic balance or the exact numerics have no value, and for stand-in studies without a
+    gear or a harmonic-balance solver. The verdict does not use these columns.
+    """
+    out = {"harmonic_balance_value": "", "harmonic_balance_gap": ""}
+    if claim.quantity not in ("amplitude", "frequency", "turning_point"):
+        return out
+    if study.model is None and HARMONIC_BALANCE not in study.solvers and HARMONIC_BALANCE not in study.branchers:
+        return out
+    h = _point(study, claim, HARMONIC_BALANCE)
+    if h is None:
+        return out
+    out["harmonic_balance_value"] = h
+    if exact_value not in (None, "") and exact_value != 0:
+        out["harmonic_balance_gap"] = (h - exact_value) / exact_value
+    return out
+
+
 def _quantitative(claim, study, rules):
     """(row values, Verdict) of a difference, bound or value claim."""
     p = _point(study, claim, "perturbation")
@@ -200,11 +228,13 @@ def evaluate(claim, studies, compare=True):
         st = studies[claim.setting]
         p, e = _point(st, claim, "perturbation"), _point(st, claim, "exact")
         row.update(perturbation_value="" if p is None else p, exact_value="" if e is None else e)
+        row.update(harmonic_balance_columns(claim, st, e))
         v = Verdict(NOT_COMPARED, "", "", "")
         reason = ""
     else:
         values, v = _quantitative(claim, studies[claim.setting], rules)
         row.update(values)
+        row.update(harmonic_balance_columns(claim, studies[claim.setting], values["exact_value"]))
         reason = v.reason
     row.update(verdict=v.verdict if compare else NOT_COMPARED, our_value="" if v.our_value is None else v.our_value,
                allowed=v.allowed)
@@ -358,7 +388,7 @@ def _fmt(x):
     return str(x)
 
 
-def table_html(rows, columns=SCORECARD_COLUMNS[:8] + ("reason",)):
+def table_html(rows, columns=SCORECARD_COLUMNS[:10] + ("reason",)):
     """An HTML table of scorecard rows (numbers to 5 significant digits), verdicts coloured."""
     colours = {"reproduced": "#d4f4d4", "explained": "#d8e8ff", "within_bound": "#fff2c2", "not_reproduced": "#f8d0d0"}
     out = ['<table class="scorecard">', "<tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in columns) + "</tr>"]

@@ -19,6 +19,8 @@ __all__ = ["Study", "prefetch", "paper_procedure_frequency", "distinct_cycles", 
 def _default_cycles(method):
     if method == "perturbation":
         from ..multiple_scales import limit_cycles
+    elif method == "harmonic-balance":
+        from ..harmonic_balance import limit_cycles
     else:
         from ..orbits import limit_cycles
     return limit_cycles
@@ -27,6 +29,8 @@ def _default_cycles(method):
 def _default_branch(method):
     if method == "perturbation":
         from ..multiple_scales import perturbation_branch as branch
+    elif method == "harmonic-balance":
+        from ..harmonic_balance import harmonic_balance_branch as branch
     else:
         from ..orbits import continue_branch as branch
     return branch
@@ -44,11 +48,14 @@ class Study:
     solvers : dict, optional
         ``{"perturbation": f, "exact": g}`` with ``f(model, speed) -> list[LimitCycle]``.
         Default: :func:`shimmylib.multiple_scales.limit_cycles` and
-        :func:`shimmylib.orbits.limit_cycles` (shooting: stable and unstable cycles).
+        :func:`shimmylib.orbits.limit_cycles` (shooting: stable and unstable cycles);
+        ``"harmonic-balance"`` (the scorecard's third column):
+        :func:`shimmylib.harmonic_balance.limit_cycles`.
     branchers : dict, optional
         ``{"perturbation": f, "exact": g}`` with ``f(model, speed_from, speed_to) -> Branch``.
         Default: :func:`shimmylib.multiple_scales.perturbation_branch` and
-        :func:`shimmylib.orbits.continue_branch`.
+        :func:`shimmylib.orbits.continue_branch`; ``"harmonic-balance"``:
+        :func:`shimmylib.harmonic_balance.harmonic_balance_branch`.
     """
 
     model: object
@@ -122,6 +129,8 @@ class Study:
         partner = None
         if method == "exact":
             partner = select_cycle(self.cycles(speed_ratio, "perturbation"), stability)
+        elif method == "harmonic-balance":  # the cycle compared with the exact one: nearest it
+            partner = self.cycle(speed_ratio, "exact", stability)
         return select_cycle(self.cycles(speed_ratio, method), stability, partner)
 
     def branch(self, method, ratio_from, ratio_to):
