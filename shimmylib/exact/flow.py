@@ -1,0 +1,960 @@
+"""The exact flow of a piecewise-affine system, built from the system object alone.
+
+Between switchings every term is affine, so ``M q' + K(V) q = sum of terms`` reads
+``q' = A_m q + b_m`` in the mode ``m`` = (each term's region or sign), and the motion is
+the closed form ``q(t) = q*_m + P exp(Lambda t) P^-1 (q(0) - q*_m)`` of the
+eigendecomposition ``A_m = P Lambda P^-1`` (a singular ``A_m`` through the augmented
+system ``[[A, b], [0, 0]]``; a defective one through ``expm``).
+
+Modes
+-----
+A :class:`~shimmylib.system.FreeplaySpring` is in region -1, 0 (inside its band) or +1; a
+:class:`~shimmylib.system.CoulombFriction` slides with sgn = +1 or -1, is off (gated by
+its freeplay entry, Eq. 99), or is *stuck* (:data:`~shimmylib.system.STUCK`).
+
+Sticking (Filippov's convention for ``sgn(0) = 0``, Eqs. 2, 56, A17)
+--------------------------------------------------------------------
+When a Coulomb term's state reaches 0, the friction force needed to hold it there is
+found from the equations with that state pinned at 0: the unknowns are the other
+derivatives and the friction force ``lambda``; the *static force* is ``T = -lambda`` (for the
+Appendix A gear, ``T = -k1 theta - k3 y + k_theta clip(theta, -theta_fp, theta_fp)``). If
+``|T| <= level`` the state sticks (its row gives ``T``, the other rows the reduced motion,
+e.g. the tyre relaxing, ``lambda y' = -V (k4 theta + y)``) until ``|T|`` reaches the level,
+when it slips in the direction of ``T``; otherwise it reverses. A stuck system whose
+static forces stay inside their levels for ever is *at rest* (:attr:`FlowResult.at_rest`).
+
+Events
+------
+Every surface ``c . q = d`` of the mode (each term's, the exit surfaces ``T = +-level`` of a
+stuck term, the extremum of the output angle and, if asked, its zero) is a root of a
+sum of exponentials: bracketed on a sampling grid a fraction of the fastest period apart
+(with the extrema of each switching function whose derivative is not itself watched, so
+that a double crossing or a grazing within a sample interval is not missed) and polished
+by a safeguarded Newton iteration that stops at the rounding noise of the function. The
+state transition matrix is ``P exp(Lambda t) P^-1`` on each piece, and the saltation matrix
+``S = I + (f+ - f-) n^T / (n^T f-)`` is applied at each switching, so the monodromy matrix
+of a periodic orbit comes out exact.
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+from dataclasses import dataclass
+from itertools import product
+
+import numpy as np
+import scipy.linalg
+
+from ..errors import ShimmyInputError
+from ..system.nonlinearities import STUCK, CoulombFriction, FreeplaySpring
+from ..system.system import as_system
+from .tolerances import (
+    CONSTANT_TOL,
+    DEFECTIVE_COND,
+    EPS,
+    PARALLEL_TOL,
+    REGION_TOL,
+    ROOT_NOISE,
+    SAMPLE_FRACTION,
+    SAMPLES_PER_CHUNK,
+    SIDE_TOL,
+    SINGULAR_COND,
+)
+
+__all__ = [
+    "PiecewiseAffineFlow",
+    "FlowResult",
+    "SwitchEvent",
+    "REVERSAL",
+    "STICK",
+    "UNSTICK",
+    "EXTREMUM",
+    "GRAZE",
+    "BAND_EXIT",
+    "BAND_ENTRY",
+    "ZERO_UP",
+    "ZERO_DOWN",
+    "PEAK_KINDS",
+    "STOP_REST",
+    "STOP_MAX_EVENTS",
+]
+
+#: Event kinds: a Coulomb term's state through 0 (reversal), stuck there (stick), leaving it
+#: (unstick), touching 0 and turning back (graze); an extremum of the output angle; a
+#: freeplay band edge crossed outwards (band_exit) or inwards (band_entry); the output
+#: angle through 0 upwards or downwards (observed only).
+REVERSAL, STICK, UNSTICK, EXTREMUM, GRAZE = "reversal", "stick", "unstick", "extremum", "graze"
+BAND_EXIT, BAND_ENTRY, ZERO_UP, ZERO_DOWN = "band_exit", "band_entry", "zero_up", "zero_down"
+#: Event kinds at which the output's rate vanishes in the Appendix A gear (extrema of theta).
+PEAK_KINDS = (REVERSAL, STICK, EXTREMUM, GRAZE)
+#: Stop reasons besides an event kind.
+STOP_REST, STOP_MAX_EVENTS = "rest", "max_events"
+
+# surface tags
+_COULOMB, _EDGE, _PEAK, _ZERO, _EXIT = "coulomb", "edge", "peak", "zero", "exit"
+
+
+@dataclass(frozen=True)
+class SwitchEvent:
+    """One located event of the exact integration.
+
+    Attributes
+    ----------
+    time : float
+        s.
+    state : numpy.ndarray
+        The state at the event (the system's states, SI).
+    kind : str
+        One of the event kinds of this module (:data:`REVERSAL`, ...).
+    term : str or None
+        The nonlinearity involved, if any.
+    peak : bool
+        The output angle has an extremum here (its rate vanishes).
+    """
+
+    time: float
+    state: np.ndarray
+    kind: str
+    term: str = None
+    peak: bool = False
+
+
+@dataclass
+class FlowResult:
+    """The result of :meth:`PiecewiseAffineFlow.propagate`.
+
+    Attributes
+    ----------
+    q : numpy.ndarray
+        Final state.
+    t : float
+        Final time, s.
+    Phi : numpy.ndarray or None
+        State transition matrix with saltations (if asked for).
+    f : numpy.ndarray
+        Vector field at the end.
+    events : list of SwitchEvent
+    segments : list of (t0, mode, q0)
+        The affine pieces (if recorded).
+    mode : tuple
+        Final mode.
+    stopped : str or None
+        The event kind the propagation stopped on, :data:`STOP_REST` or :data:`STOP_MAX_EVENTS`.
+    at_rest : bool
+        Stuck for ever.
+    """
+
+    q: np.ndarray
+    t: float
+    Phi: np.ndarray
+    f: np.ndarray
+    events: list
+    segments: list
+    mode: tuple
+    stopped: str
+    at_rest: bool
+
+    def __getitem__(self, key):  # the dict-style access of earlier versions
+        return getattr(self, key)
+
+
+class _Surface:
+    """A surface c . q = d of one mode, with what crossing it means (tags)."""
+
+    __slots__ = ("c", "d", "tags", "unit", "track", "key")
+
+    def __init__(self, c, d, tag):
+        self.c = np.asarray(c, dtype=float)
+        self.d = float(d)
+        self.tags = [tag]
+        nz = np.flatnonzero(self.c)
+        self.unit = int(nz[0]) if len(nz) == 1 and self.c[nz[0]] == 1.0 else None
+        self.track = True
+        self.key = None
+
+    def same(self, c, d):
+        return self.d == d and np.array_equal(self.c, c)
+
+
+class _Watch:
+    """The surfaces of a mode as arrays: rows C, offsets D, extremum tracking, fixed sides."""
+
+    __slots__ = ("surfaces", "C", "D", "track_list", "fixed_list", "keys", "CP", "S0list", "absS0D", "CPl")
+
+    def __init__(self, surfaces, n):
+        self.surfaces = surfaces
+        m = len(surfaces)
+        self.C = np.array([s.c for s in surfaces]).reshape(m, n)
+        self.D = np.array([s.d for s in surfaces])
+        self.track_list = [bool(s.track) for s in surfaces]
+        self.fixed_list = [-float(s.tags[0][2]) if s.tags[0][0] == _EXIT else 0.0 for s in surfaces]
+        self.keys = [s.key for s in surfaces]
+        self.CP = None
+
+    def prepare(self, md):
+        """The per-mode products of the closed form: C P and C q* - D."""
+        self.CP = self.C @ md.P
+        self.CPl = self.CP.tolist()
+        S0 = self.C @ md.qs - self.D
+        self.S0list = S0.tolist()
+        self.absS0D = (np.abs(S0) + np.abs(self.D)).tolist()
+
+
+    def clone(self):
+        """The same surfaces, without the per-mode products."""
+        w = object.__new__(_Watch)
+        for f in ("surfaces", "C", "D", "track_list", "fixed_list", "keys"):
+            setattr(w, f, getattr(self, f))
+        w.CP = None
+        return w
+
+
+#: The terms' affine parts (J, b) by (system, mode): they do not depend on the speed.
+_AFFINE_CACHE = {}
+
+#: Watch sets by (system, mode, observe_zero, the numbers they are made of): flows of one
+#: system at other speeds (continuation) reuse them when those numbers are the same.
+_WATCH_CACHE = {}
+
+
+class _LazyWatch(dict):
+    """Builds a mode's watch sets on first use (with and without the zero of the output)."""
+
+    def __init__(self, flow, md):
+        super().__init__()
+        self.flow = flow
+        self.md = md
+
+    def _fingerprint(self, observe_zero):
+        """Every number the surfaces and their extremum tracking are computed from."""
+        flow, md = self.flow, self.md
+        rows = sorted({flow.out} | {flow.terms[i].state for i in flow.coulomb + flow.freeplay})
+        parts = [md.A[rows].tobytes(), md.b[rows].tobytes(), float(np.abs(md.b).max())]
+        for i in sorted(md.static):
+            tau, tau0 = md.static[i]
+            parts += [tau.tobytes(), tau0, (tau @ md.A).tobytes(), float(tau @ md.b)]
+        return (flow.system, md.key, bool(observe_zero), tuple(parts))
+
+    def __missing__(self, observe_zero):
+        key = self._fingerprint(observe_zero)
+        template = _WATCH_CACHE.get(key)
+        if template is None:
+            template = _Watch(self.flow._surfaces(self.md, observe_zero), self.md.n)
+            if len(_WATCH_CACHE) > 4096:
+                _WATCH_CACHE.clear()
+            _WATCH_CACHE[key] = template
+        w = template.clone()
+        self[observe_zero] = w
+        return w
+
+
+class _Mode:
+    """The affine field q' = A q + b of one mode and its closed-form solution."""
+
+    def __init__(self, key, A, b, stuck=(), static=None):
+        self.key = key
+        self.A = A
+        self.b = b
+        self.stuck = stuck
+        self.static = static or {}
+        n = len(b)
+        self.n = n
+        self.defective = False
+        lam, P = np.linalg.eig(A)
+        la = np.abs(lam)
+        self.augmented = bool(la.min() <= la.max() / SINGULAR_COND)
+        if not self.augmented:
+            self.qs = -np.linalg.solve(A, b)
+            self.lam = lam.astype(complex)
+            self.P = P.astype(complex)
+            self.Pinv = np.linalg.inv(self.P)
+            self.Pin = self.Pinv
+        else:
+            Aa = np.zeros((n + 1, n + 1))
+            Aa[:n, :n] = A
+            Aa[:n, n] = b
+            self.Aaug = Aa
+            lam, P = np.linalg.eig(Aa)
+            self.qs = np.zeros(n)
+            if np.linalg.cond(P) > DEFECTIVE_COND:
+                self.defective = True
+                lam = np.linalg.eigvals(A)
+                self.lam = lam.astype(complex)
+            else:
+                self.lam = lam.astype(complex)
+                Pc = P.astype(complex)
+                Pinv = np.linalg.inv(Pc)
+                self.P = Pc[:n]
+                self.Pinv = Pinv
+                self.Pin = Pinv[:, :n]
+        self.laml = [complex(x) for x in self.lam]
+        self.abslam = np.abs(self.lam)
+        self.abslam_list = self.abslam.tolist()
+        self.lam_max = float(self.abslam.max()) + 1e-300 if len(self.lam) else 1e-300
+        #: states held fixed in this mode (zero row of A and b): copied exactly
+        self.fixed = np.flatnonzero(np.all(A == 0.0, axis=1) & (b == 0.0)) if self.augmented else ()
+        self._watch = {}
+        self.h = None
+
+    @property
+    def surfaces(self):
+        """The surfaces watched in this mode (without the zero of the output)."""
+        return self.watch(False).surfaces
+
+    def watch(self, observe_zero):
+        return self._watch[bool(observe_zero)]
+
+    def coeffs(self, q0):
+        if not self.augmented:
+            return self.Pinv @ (q0 - self.qs)
+        return self.Pinv @ np.append(q0, 1.0)
+
+    def state(self, q0, t):
+        if self.defective:
+            q = (scipy.linalg.expm(self.Aaug * t) @ np.append(q0, 1.0))[: self.n]
+        else:
+            c = self.coeffs(q0)
+            q = self.qs + (self.P @ (c * np.exp(self.lam * t))).real
+        if len(self.fixed):
+            q[self.fixed] = q0[self.fixed]
+        return q
+
+    def transition(self, t):
+        if self.defective:
+            Phi = scipy.linalg.expm(self.Aaug * t)[: self.n, : self.n]
+        else:
+            Phi = ((self.P * np.exp(self.lam * t)) @ self.Pin).real
+        if len(self.fixed):
+            Phi[self.fixed] = np.eye(self.n)[self.fixed]
+        return Phi
+
+    def field(self, q):
+        return self.A @ q + self.b
+
+
+def _root(F, a, b, sa, ga=None, gb=None, noise=0.0):
+    """Root of F on [a, b] where F has the sign ``sa`` at a and the other sign at b.
+
+    Safeguarded Newton iteration (F returns value and derivative), bisection when a step
+    leaves the bracket. Stops when |F| is at the rounding ``noise`` of the function (no point
+    bisecting further), when the bracket is a few ulps wide, or when the Newton step is.
+    ``ga``, ``gb`` (sampled values at the ends, if known) give a secant starting point.
+    """
+    x = 0.5 * (a + b)
+    if ga is not None and gb is not None and ga * sa > 0 and gb * sa < 0:
+        xs = a - ga * (b - a) / (gb - ga)
+        if a < xs < b:
+            x = xs
+    for _ in range(200):
+        g, dg = F(x)
+        if g == 0.0 or abs(g) <= noise:
+            return x
+        if (g > 0) == (sa > 0):
+            a = x
+        else:
+            b = x
+        if b - a <= 4 * EPS * max(abs(b), 1e-300):
+            return x
+        xn = x - g / dg if dg != 0.0 else a - 1.0
+        if not (a < xn < b):
+            xn = 0.5 * (a + b)
+        if abs(xn - x) <= 2 * EPS * abs(x):
+            return xn
+        x = xn
+    return x
+
+
+def _exp_sum(w, lam, s0):
+    """t -> (s0 + Re sum w_k exp(lam_k t), its derivative): a switching function in closed form."""
+    pairs = list(zip(w, lam))
+
+    def F(t):
+        v = 0j
+        dv = 0j
+        for wk, lk in pairs:
+            e = wk * cmath.exp(lk * t)
+            v += e
+            dv += e * lk
+        return s0 + v.real, dv.real
+
+    return F
+
+
+def stuck_field(M, K, b, stuck):
+    """The field of a mode with the states of the Coulomb terms ``stuck`` held at 0 (Filippov).
+
+    ``M q' + K q = b + sum_i lambda_i e_(row_i)`` with ``q_i = q_i' = 0``: the unknowns are the
+    other derivatives and the friction forces lambda_i. Returns (A, b, [(tau_i, tau0_i)]) with
+    ``q' = A q + b`` and the static force ``T_i = -lambda_i = tau_i . q + tau0_i``.
+    """
+    n = len(b)
+    pinned = [t.state for t in stuck]
+    free = [k for k in range(n) if k not in pinned]
+    Kp = np.array(K, dtype=float)
+    Kp[:, pinned] = 0.0
+    aug = np.zeros((n, n))
+    aug[:, : len(free)] = M[:, free]
+    for k, t in enumerate(stuck):
+        aug[t.row, len(free) + k] = -1.0
+    X = np.linalg.solve(aug, np.column_stack([Kp, b]))
+    X[np.abs(X) <= PARALLEL_TOL * np.abs(X).max(axis=0, keepdims=True)] = 0.0  # rounding of the solve
+    A = np.zeros((n, n))
+    bs = np.zeros(n)
+    A[free] = -X[: len(free), :n]
+    bs[free] = X[: len(free), n]
+    static = [(X[len(free) + k, :n].copy(), -float(X[len(free) + k, n])) for k in range(len(stuck))]
+    return A, bs, static
+
+
+def _sgn(x):
+    return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
+
+
+class PiecewiseAffineFlow:
+    """The exact flow of a piecewise-affine :class:`~shimmylib.system.ShimmySystem` at one speed.
+
+    Parameters
+    ----------
+    system : ShimmySystem (or an object with a ``system`` attribute)
+    speed : float
+        Ground speed V, m/s.
+    """
+
+    def __init__(self, system, speed, _smooth_ok=False):
+        system = as_system(system)
+        if not system.piecewise_affine and not _smooth_ok:
+            raise ShimmyInputError("method: the exact piecewise-affine flow needs piecewise-affine terms; "
+                                   "use the smooth flow (shimmylib.exact.smooth) for this system")
+        self.system = system
+        self.speed = float(speed)
+        self.n = n = system.n_states
+        self.out = system.output
+        self.M = system.mass_matrix()
+        self.K = system.stiffness_matrix(self.speed)
+        self.terms = system.nonlinearities
+        self.freeplay = [i for i, t in enumerate(self.terms) if isinstance(t, FreeplaySpring)]
+        self.coulomb = [i for i, t in enumerate(self.terms) if isinstance(t, CoulombFriction)]
+        names = {t.name: i for i, t in enumerate(self.terms)}
+        self.gate = {i: names[self.terms[i].gated_by] for i in self.coulomb if self.terms[i].gated_by is not None}
+        self._modes = {}
+        self._static = {}
+        lam_max = 0.0
+        #: -M^-1 (K + engaged freeplay springs) for each pattern of engaged springs
+        self._A_engaged = {}
+        for engaged in product((True, False), repeat=len(self.freeplay)):
+            Kt = self.K
+            for j, e in zip(self.freeplay, engaged):
+                if e:
+                    Kt = Kt + self.terms[j].engaged_stiffness()
+            A = -np.linalg.solve(self.M, Kt)
+            self._A_engaged[engaged] = A
+            lam_max = max(lam_max, np.abs(np.linalg.eigvals(A)).max())
+        #: sampling step for event bracketing (see module docstring)
+        self.h = SAMPLE_FRACTION / lam_max
+        self._eye = np.eye(n)
+        self._eye.setflags(write=False)
+
+    def linear_state_matrix(self):
+        """A(V) of the linear analysis (every freeplay spring engaged), as the system's state_matrix."""
+        return self._A_engaged[tuple(True for _ in self.freeplay)]
+
+    # ---- modes ------------------------------------------------------------------------
+    def active(self, mode, i):
+        """Coulomb term i acts in ``mode`` (Eq. 99: not inside its gate's band)."""
+        g = self.gate.get(i)
+        return g is None or mode[g] != 0
+
+    def _affine_sum(self, mode):
+        """K(V) + sum of the terms' J and the sum of their b in ``mode`` (force -J q + b)."""
+        key = (self.system, mode)
+        Jb = _AFFINE_CACHE.get(key)
+        if Jb is None:
+            J = np.zeros((self.n, self.n))
+            b = np.zeros(self.n)
+            for t, m in zip(self.terms, mode):
+                if m == STUCK:
+                    continue
+                Ji, bi = t.affine(m)
+                J = J + Ji
+                b = b + bi
+            if len(_AFFINE_CACHE) > 4096:
+                _AFFINE_CACHE.clear()
+            Jb = _AFFINE_CACHE[key] = (J, b)
+        return self.K + Jb[0], Jb[1].copy()
+
+    def mode_data(self, mode):
+        md = self._modes.get(mode)
+        if md is None:
+            md = self._build(mode)
+            self._modes[mode] = md
+        return md
+
+    def _build(self, mode):
+        n = self.n
+        stuck = tuple(i for i in self.coulomb if mode[i] == STUCK)
+        Kt, bt = self._affine_sum(mode)
+        if not stuck:
+            A = self._A_engaged[tuple(mode[j] != 0 for j in self.freeplay)]
+            md = _Mode(mode, A, np.linalg.solve(self.M, bt))
+        else:
+            A, b, static = stuck_field(self.M, Kt, bt, [self.terms[i] for i in stuck])
+            static = dict(zip(stuck, static))
+            md = _Mode(mode, A, b, stuck, static)
+        md.h = self.h
+        lam_abs = np.abs(md.lam).max() if len(md.lam) else 0.0
+        if lam_abs > 0:
+            md.h = min(self.h, SAMPLE_FRACTION / lam_abs)
+        md.grid = md.h * np.arange(SAMPLES_PER_CHUNK + 1)
+        if not md.defective:
+            md.grid_exp = np.exp(md.grid[:, None] * md.lam[None, :])
+        md._watch = _LazyWatch(self, md)
+        return md
+
+    def _surfaces(self, md, observe_zero):
+        """The surfaces watched in a mode, merged where they coincide, with extremum tracking."""
+        mode = md.key
+        out = {}
+
+        def add(c, d, tag):
+            key = (tuple(c.tolist()), float(d))
+            s = out.get(key)
+            if s is None:
+                s = out[key] = _Surface(c, d, tag)
+                s.key = key
+            else:
+                s.tags.append(tag)
+
+        eye = self._eye
+        for i in self.coulomb:
+            t = self.terms[i]
+            if mode[i] == STUCK:
+                tau, tau0 = md.static[i]
+                add(tau, t.level - tau0, (_EXIT, i, 1))
+                add(tau, -t.level - tau0, (_EXIT, i, -1))
+            else:
+                add(eye[t.state], 0.0, (_COULOMB, i))
+        for j in self.freeplay:
+            t = self.terms[j]
+            if mode[j] >= 0:
+                add(eye[t.state], t.half_width, (_EDGE, j, 1))
+            if mode[j] <= 0:
+                add(eye[t.state], -t.half_width, (_EDGE, j, -1))
+        # the extremum of the output angle: its rate (row `out` of the field) vanishes
+        row = md.A[self.out].tolist()
+        d = -float(md.b[self.out])
+        big = max(abs(x) for x in row)
+        if big > 0.0:
+            k = max(range(len(row)), key=lambda j: abs(row[j]))
+            bmax = float(np.abs(md.b).max())
+            if all(abs(x) <= PARALLEL_TOL * big for j, x in enumerate(row) if j != k) and abs(d) <= PARALLEL_TOL * bmax:
+                add(eye[k], 0.0, (_PEAK,))  # q_out' = a q_k: the extremum is q_k = 0
+            else:
+                add(np.array(row), d, (_PEAK,))
+        if observe_zero and not any(self.terms[j].state == self.out and mode[j] != 0 for j in self.freeplay):
+            add(eye[self.out], 0.0, (_ZERO,))
+        surfaces = list(out.values())
+        # extremum tracking unless the surface's derivative is watched: g' = a g_o with d_o = 0
+        bmax = float(np.abs(md.b).max())
+        R = np.array([s.c for s in surfaces]) @ md.A
+        R0 = (np.array([s.c for s in surfaces]) @ md.b).tolist()
+        for s, r, r0 in zip(surfaces, R.tolist(), R0):
+            rn = max(abs(x) for x in r)
+            if rn == 0.0:
+                s.track = False
+                continue
+            for o in surfaces:
+                if o is s or o.d != 0.0:
+                    continue
+                if abs(r0) > PARALLEL_TOL * float(np.abs(s.c).sum()) * bmax:
+                    break
+                if o.unit is not None:
+                    u = o.unit
+                    par = all(abs(x) <= PARALLEL_TOL * rn for j, x in enumerate(r) if j != u)
+                else:
+                    ra = np.array(r)
+                    a = (ra @ o.c) / (o.c @ o.c)
+                    par = np.abs(ra - a * o.c).max() <= PARALLEL_TOL * rn
+                if par:
+                    s.track = False
+                    break
+        return surfaces
+
+    def region_tol(self, j):
+        return REGION_TOL * self.terms[j].half_width
+
+    def static_force(self, mode, i, q):
+        """Static force on Coulomb term i at q (its state held at 0) with the others in ``mode``."""
+        m = list(mode)
+        m[i] = STUCK
+        m = tuple(m)
+        st = self._static.get(m)
+        if st is None:
+            md = self._modes.get(m)
+            if md is not None:
+                st = md.static
+            else:
+                Kt, bt = self._affine_sum(m)
+                stuck = tuple(k for k in self.coulomb if m[k] == STUCK)
+                st = dict(zip(stuck, stuck_field(self.M, Kt, bt, [self.terms[k] for k in stuck])[2]))
+            self._static[m] = st
+        tau, tau0 = st[i]
+        return float(tau @ q + tau0)
+
+    def initial_mode(self, q):
+        """The mode of a state q (Filippov convention where a Coulomb state is 0)."""
+        terms = self.terms
+        mode = [0] * len(terms)
+        for i in self.coulomb:
+            mode[i] = int(_sgn(q[terms[i].state]))
+        # directions of the freeplay states from a provisional field (regions by value)
+        for j in self.freeplay:
+            t = terms[j]
+            x = q[t.state]
+            mode[j] = 1 if x > t.half_width else (-1 if x < -t.half_width else 0)
+        for i in self.coulomb:  # the provisional mode is a real one (gated terms off): no extra mode built
+            if not self.active(mode, i):
+                mode[i] = 0
+        md = self.mode_data(tuple(mode))
+        f = md.field(q)
+        for j in self.freeplay:
+            t = terms[j]
+            mode[j] = t.region(float(q[t.state]), _sgn(f[t.state]), self.region_tol(j))
+        for i in self.coulomb:
+            t = terms[i]
+            if not self.active(mode, i):
+                mode[i] = 0
+            elif q[t.state] == 0.0:
+                mode[i] = 0
+                T = self.static_force(tuple(mode), i, q)
+                mode[i] = STUCK if t.sticks(T) else t.slip_mode(T)
+        return tuple(mode)
+
+    def field(self, mode, q):
+        """The vector field q' of the mode at q."""
+        return self.mode_data(mode).field(q)
+
+    def state_in_mode(self, mode, q0, t):
+        return self.mode_data(mode).state(q0, t)
+
+    def transition(self, mode, t):
+        """State transition matrix of the mode over a time t (exact)."""
+        return self.mode_data(mode).transition(t)
+
+    # ---- one affine segment: the first event ------------------------------------------
+    def _side(self, s, g, gp, gpp, scale):
+        """The side of surface s the motion is on or moves to."""
+        if abs(g) > SIDE_TOL * scale:
+            return 1.0 if g > 0 else -1.0
+        if gp != 0.0:
+            return 1.0 if gp > 0 else -1.0
+        if gpp != 0.0:
+            return 1.0 if gpp > 0 else -1.0
+        return 0.0
+
+    def next_event(self, md, q0, horizon, observe_zero, sides=None):
+        """First event of the mode from q0 within ``horizon`` s: (t, surface, side) or None.
+
+        ``sides`` maps surface keys to the side the motion moves to after the event just
+        passed (whatever the rounding of the state).
+        """
+        wt = md.watch(observe_zero)
+        if md.defective:
+            return self._next_event_expm(md, q0, horizon, wt.surfaces, sides)
+        if not wt.surfaces:
+            return None
+        if wt.CP is None:
+            wt.prepare(md)
+        lam = md.lam
+        laml = md.laml
+        absl = md.abslam_list
+        cl = md.coeffs(q0).tolist()
+        S0 = wt.S0list
+        fixed = wt.fixed_list
+        keys = wt.keys
+        lam_max = md.lam_max
+        live, sidel, tracked, rows, drows = [], [], [], [], []
+        size, rate = {}, {}
+        for k in range(len(S0)):
+            w = [a * b for a, b in zip(wt.CPl[k], cl)]  # g_k(t) = S0_k + Re sum_j w_j exp(lam_j t)
+            wl = [a * b for a, b in zip(w, laml)]
+            sz = sum(abs(a) for a in w) + wt.absS0D[k]
+            rt = sum(abs(a) * b for a, b in zip(w, absl))
+            if rt <= CONSTANT_TOL * sz * lam_max:
+                continue  # constant in this mode: never crossed
+            g0 = sum(w).real + S0[k]
+            if fixed[k] != 0.0:
+                sd = fixed[k]  # a stuck term starts inside its exit surfaces
+            elif sides and keys[k] in sides:
+                sd = sides[keys[k]]
+            elif abs(g0) > SIDE_TOL * sz:
+                sd = 1.0 if g0 > 0 else -1.0
+            else:
+                gp = sum(wl).real
+                gpp = sum(a * b for a, b in zip(wl, laml)).real
+                if gp != 0.0:
+                    sd = 1.0 if gp > 0 else -1.0
+                elif gpp != 0.0:
+                    sd = 1.0 if gpp > 0 else -1.0
+                else:
+                    continue
+            live.append(k)
+            sidel.append(sd)
+            rows.append(w)
+            size[k], rate[k] = sz, rt
+            if wt.track_list[k]:
+                tracked.append(len(live) - 1)
+                drows.append((wl, abs(g0) <= SIDE_TOL * sz))
+        if not live:
+            return None
+        m_live = len(live)
+        Wm = np.array(rows + [d[0] for d in drows]).T
+        sidea = np.array(sidel)
+        S0l = [S0[k] for k in live]
+        s0s = np.array(S0l) * sidea
+        on_first = [d[1] for d in drows]
+        h = md.h
+        n_s = SAMPLES_PER_CHUNK
+        E = md.grid_exp
+        grid = md.grid
+        t0 = 0.0
+        dprev = None
+        while t0 < horizon:
+            if t0 + n_s * h >= horizon:
+                m = int((horizon - t0) / h) + 1  # samples strictly below the horizon
+                while m > 1 and t0 + grid[m - 1] >= horizon:
+                    m -= 1
+                ts = np.empty(m + 1)
+                ts[:m] = t0 + grid[:m]
+                ts[m] = horizon
+                vals = (np.exp(ts[:, None] * lam) @ Wm).real
+            else:
+                ts = t0 + grid
+                vals = (E @ (Wm if t0 == 0.0 else np.exp(t0 * lam)[:, None] * Wm)).real
+            cross = vals[1:, :m_live] * sidea + s0s <= 0
+            flags = cross.any(axis=1)
+            dsg = None
+            if tracked:
+                dsg = np.sign(vals[:, m_live:])
+                if dprev is None:
+                    for jt, j in enumerate(tracked):
+                        if on_first[jt] or dsg[0, jt] == 0:
+                            dsg[0, jt] = sidel[j]
+                else:
+                    dsg[0] = dprev
+                dprev = dsg[-1].copy()
+                flags |= (dsg[1:] != dsg[:-1]).any(axis=1)
+            for i in np.flatnonzero(flags) + 1:
+                a, b = float(ts[i - 1]), float(ts[i])
+                best = None
+                # tracked surfaces first: an untracked one is monotone until the first of their roots
+                for jt, j in enumerate(tracked):
+                    k = live[j]
+                    sd = sidel[j]
+                    ext_here = dsg[i, jt] != dsg[i - 1, jt]
+                    if not (ext_here or cross[i - 1, j]):
+                        continue
+                    F = _exp_sum(rows[j], laml, S0l[j])
+                    noise = ROOT_NOISE * size[k]
+                    ga, gb = vals[i - 1, j] + S0l[j], vals[i, j] + S0l[j]
+                    tr = None
+                    if ext_here:
+                        Fd = _exp_sum(drows[jt][0], laml, 0.0)
+                        d0 = dsg[i - 1, jt]
+                        te = _root(Fd, a, b, d0 if d0 != 0 else -dsg[i, jt], vals[i - 1, m_live + jt],
+                                   vals[i, m_live + jt], noise=ROOT_NOISE * rate[k])
+                        ge = F(te)[0]
+                        if ge * sd <= 0:
+                            tr = _root(F, a, te, sd, ga, ge, noise=noise)
+                        elif gb * sd <= 0:
+                            tr = _root(F, te, b, sd, ge, gb, noise=noise)
+                    elif gb * sd <= 0:
+                        tr = _root(F, a, b, sd, ga, gb, noise=noise)
+                    if tr is not None and (best is None or tr < best[0]):
+                        best = (tr, wt.surfaces[k], sd)
+                tc = best[0] if best is not None else b
+                for j in range(m_live):
+                    k = live[j]
+                    if wt.track_list[k]:
+                        continue
+                    sd = sidel[j]
+                    F = _exp_sum(rows[j], laml, S0l[j])
+                    gc = vals[i, j] + S0l[j] if tc == b else F(tc)[0]
+                    if gc * sd <= 0:
+                        tr = _root(F, a, tc, sd, vals[i - 1, j] + S0l[j], gc, noise=ROOT_NOISE * size[k])
+                        if best is None or tr < best[0]:
+                            best = (tr, wt.surfaces[k], sd)
+                if best is not None:
+                    return best
+            t0 = float(ts[-1])
+        return None
+
+    def _next_event_expm(self, md, q0, horizon, surfaces, sides):
+        """next_event for a defective mode: states by expm on the grid, roots by bisection-Newton."""
+        def q_at(t):
+            return md.state(q0, t)
+
+        funcs = []
+        f0 = md.field(q0)
+        for s in surfaces:
+            g0 = float(s.c @ q0) - s.d
+            gp0 = float(s.c @ f0)
+            size = float(np.abs(s.c).max() * (np.abs(q0).max() + 1e-300) + abs(s.d))
+            side = self._side(s, g0, gp0, float(s.c @ (md.A @ f0)), size)
+            if s.tags[0][0] == _EXIT:
+                side = -float(s.tags[0][2])
+            elif sides is not None and s.key in sides:
+                side = sides[s.key]
+            if side != 0.0:
+                funcs.append((s, side, size))
+        h = md.h
+        t0 = 0.0
+        qa = q0
+        while t0 < horizon and funcs:
+            t1 = min(t0 + h, horizon)
+            qb = q_at(t1)
+            best = None
+            for s, side, size in funcs:
+                gb = float(s.c @ qb) - s.d
+                if gb * side <= 0:
+                    F = lambda t, s=s: (float(s.c @ q_at(t)) - s.d, float(s.c @ md.field(q_at(t))))  # noqa: E731
+                    tr = _root(F, t0, t1, side, float(s.c @ qa) - s.d, gb, noise=ROOT_NOISE * size)
+                    if best is None or tr < best[0]:
+                        best = (tr, s, side)
+            if best is not None:
+                return best
+            t0, qa = t1, qb
+        return None
+
+    # ---- the event-driven loop --------------------------------------------------------
+    def _at_rest(self, md, q):
+        """A stuck mode that never leaves: every exit surface stays uncrossed as t -> oo."""
+        re = md.lam.real
+        nz = np.abs(md.lam) > CONSTANT_TOL * (np.abs(md.lam).max() + 1e-300)
+        if np.any(re[nz] >= 0):
+            return False
+        horizon = 40.0 / np.abs(re[nz]).min() if np.any(nz) else 1.0
+        return self.next_event(md, q, horizon, False) is None
+
+    def propagate(self, q0, t_end, *, jacobian=False, observe_zero=False, stop_on=(), max_events=1_000_000,
+                  record=True):
+        """Propagate q0 over [0, t_end] (or to the first event whose kind is in ``stop_on``).
+
+        Returns
+        -------
+        FlowResult
+        """
+        q = np.array(q0, dtype=float)
+        mode = self.initial_mode(q)
+        t = 0.0
+        Phi = np.eye(self.n) if jacobian else None
+        events = []
+        segments = []
+        stopped = None
+        at_rest = False
+        sides = None
+        while t < t_end:
+            if record:
+                segments.append((t, mode, q.copy()))
+            md = self.mode_data(mode)
+            ev = self.next_event(md, q, t_end - t, observe_zero, sides)
+            if ev is None:
+                tau = t_end - t
+                if jacobian:
+                    Phi = md.transition(tau) @ Phi
+                if md.stuck and self._at_rest(md, q):
+                    at_rest = True
+                    if STOP_REST in stop_on:
+                        stopped = STOP_REST
+                q = md.state(q, tau)
+                t = t_end
+                break
+            dt, surf, side = ev
+            q_new = md.state(q, dt)
+            if jacobian:
+                Phi = md.transition(dt) @ Phi
+            t += dt
+            q, mode, Phi, sides, stopped = self._after_event(md, q_new, surf, side, t, Phi, events, stop_on, max_events)
+            if stopped:
+                break
+        f_end = self.field(mode, q)
+        return FlowResult(q, t, Phi, f_end, events, segments, mode, stopped, at_rest)
+
+    def _after_event(self, md, q, surf, side, t, Phi, events, stop_on, max_events):
+        """Switch at an event: the new mode, the exact surface value, the saltation matrix, the record.
+
+        Returns (q, mode, Phi, sides, stopped).
+        """
+        kind, new_mode, term, peak, sides = self._switch(md, q, surf, side)
+        if surf.unit is not None and surf.d == 0.0 and any(tg[0] in (_COULOMB, _PEAK) for tg in surf.tags):
+            if kind in (REVERSAL, STICK, GRAZE, EXTREMUM):
+                q[surf.unit] = 0.0
+        if Phi is not None and new_mode != md.key:
+            # saltation S = I + (f+ - f-) n^T / (n^T f-)
+            fm = self.field(md.key, q)
+            fpl = self.field(new_mode, q)
+            nvec = surf.c
+            Phi = (np.eye(self.n) + np.outer(fpl - fm, nvec) / (nvec @ fm)) @ Phi
+        events.append(SwitchEvent(t, q.copy(), kind, term, peak))
+        stopped = kind if kind in stop_on else (STOP_MAX_EVENTS if len(events) >= max_events else None)
+        return q, new_mode, Phi, sides, stopped
+
+    def _switch(self, md, q, surf, side):
+        """(kind, new mode, term name, peak?, {surface key: side after}) at an event on ``surf``."""
+        kind, mode, term, peak, after = self._switch_side(md, q, surf, side)
+        sides = {surf.key: after}
+        if kind == UNSTICK:
+            t = self.terms[surf.tags[0][1]]
+            sides[(tuple(self._eye[t.state]), 0.0)] = after
+        return kind, mode, term, peak, sides
+
+    def _switch_side(self, md, q, surf, side):
+        mode = list(md.key)
+        terms = self.terms
+        peak = any(tg[0] == _PEAK for tg in surf.tags)
+        direction = -side  # crossing from side `side` to the other
+        for tg in surf.tags:
+            if tg[0] == _COULOMB and mode[tg[1]] in (1, -1):
+                i = tg[1]
+                t = terms[i]
+                s = mode[i]
+                T = self.static_force(md.key, i, q)
+                s_new = -s
+                if s_new * T > t.level:
+                    mode[i] = s_new
+                    return REVERSAL, tuple(mode), t.name, peak, float(s_new)
+                if t.sticks(T):
+                    mode[i] = STUCK
+                    return STICK, tuple(mode), t.name, peak, 0.0
+                return GRAZE, md.key, t.name, peak, float(s)
+            if tg[0] == _EXIT:
+                i, sg = tg[1], tg[2]
+                mode[i] = sg
+                return UNSTICK, tuple(mode), terms[i].name, peak, float(sg)
+        for tg in surf.tags:
+            if tg[0] == _EDGE:
+                j, edge = tg[1], tg[2]
+                t = terms[j]
+                if edge > 0:
+                    r_new = 1 if direction > 0 else 0
+                else:
+                    r_new = -1 if direction < 0 else 0
+                mode[j] = r_new
+                for i in self.coulomb:
+                    if self.gate.get(i) == j:
+                        if self.active(mode, i):
+                            if mode[i] == 0:
+                                x = q[terms[i].state]
+                                mode[i] = int(_sgn(x)) if x != 0 else 0
+                        elif mode[i] != STUCK:
+                            mode[i] = 0
+                kind = BAND_EXIT if r_new != 0 else BAND_ENTRY
+                return kind, tuple(mode), t.name, peak, float(direction)
+        if peak:
+            f = md.field(q)
+            acc = float(surf.c @ (md.A @ f)) if surf.unit is None else float(f[surf.unit])
+            d = math.copysign(1.0, acc) if acc != 0 else -side
+            return EXTREMUM, md.key, None, True, d
+        if any(tg[0] == _ZERO for tg in surf.tags):
+            return (ZERO_UP if direction > 0 else ZERO_DOWN), md.key, None, False, float(direction)
+        return "crossing", md.key, None, False, float(direction)
