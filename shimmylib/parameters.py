@@ -14,6 +14,7 @@ N*m, rad).
 
 import tomllib
 from dataclasses import dataclass, fields
+from importlib.resources import files
 from pathlib import Path
 
 from .errors import ShimmyInputError
@@ -32,7 +33,8 @@ __all__ = [
     "paper_si_values",
 ]
 
-DATA_DIR = Path(__file__).resolve().parent.parent / "data"
+#: The package's data files: data/ of the checkout, shipped in the wheel as ``shimmylib.data``.
+DATA_DIR = Path(str(files("shimmylib.data")))
 APPENDIX_B_FILE = DATA_DIR / "appendix_b.toml"
 
 # name: (kind of quantity, strictly positive?, minimum, paper symbol)

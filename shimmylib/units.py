@@ -3,6 +3,10 @@
 Every number inside a numerical routine of shimmylib is an SI float; pint
 Quantities live only at the edges (input files, the command line, plots).
 Torque is ``lbf*in`` (pint's ``lb`` is a *mass*, so ``lb*in`` is not a torque).
+
+The registry :data:`ureg` is private to shimmylib: importing the package does not
+replace the host program's pint application registry. A Quantity of any other
+registry (the host's) is accepted and converted through its magnitude and unit name.
 """
 
 import math
@@ -13,8 +17,7 @@ from .errors import ShimmyInputError
 
 __all__ = ["ureg", "Q_", "to_si", "quantity", "DIMENSIONS"]
 
-ureg = pint.UnitRegistry()
-pint.set_application_registry(ureg)
+ureg = pint.UnitRegistry()  # private: the host's application registry is left alone
 Q_ = ureg.Quantity
 
 #: The physical kinds of quantity shimmylib reads, with an SI unit and an example.
@@ -47,7 +50,12 @@ def quantity(value, name):
         If the string is not a quantity pint can read.
     """
     if isinstance(value, pint.Quantity):
-        return Q_(str(value)) if value._REGISTRY is not ureg else value
+        if value._REGISTRY is ureg:
+            return value
+        try:  # a Quantity of another registry (the host's): through its magnitude and unit name
+            return Q_(value.magnitude, str(value.units))
+        except Exception as exc:  # a unit the other registry defines and ours does not
+            raise ShimmyInputError(f"{name}: got {value!r}, whose unit shimmylib's registry cannot read ({exc})") from None
     if isinstance(value, bool) or not isinstance(value, (str, int, float)):
         raise ShimmyInputError(
             f"{name}: got {value!r}; expected a quantity with units as a string, such as '100 lbf*in'"
