@@ -437,19 +437,21 @@ def verdict(claim, perturbation_value, exact_value):
 # Our numbers: a study of one setting
 # ------------------------------------------------------------------------------------------
 def _default_cycles(method):
-    if method == "perturbation":
-        from .multiple_scales import limit_cycles
-    else:
-        from .orbits import limit_cycles
-    return limit_cycles
+    """f(model, speed): multiple_scales.limit_cycles or orbits.limit_cycles, through :mod:`shimmylib.cache`."""
+    from functools import partial
+
+    from . import cache
+
+    return partial(cache.limit_cycles, method=method)
 
 
 def _default_branch(method):
-    if method == "perturbation":
-        from .multiple_scales import perturbation_branch as branch
-    else:
-        from .orbits import continue_branch as branch
-    return branch
+    """f(model, v1, v2): perturbation_branch or orbits.continue_branch, through :mod:`shimmylib.cache`."""
+    from functools import partial
+
+    from . import cache
+
+    return partial(cache.branch, method=method)
 
 
 @dataclass
@@ -478,9 +480,9 @@ class Study:
 
     def __post_init__(self):
         if self.critical is None:
-            from .linear import linear_shimmy_speed
+            from .cache import critical  # linear_shimmy_speed, computed once per gear
 
-            self.critical = linear_shimmy_speed(self.model)
+            self.critical = critical(self.model)
         self._cycles = {}
         self._branches = {}
 

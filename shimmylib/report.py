@@ -12,6 +12,15 @@ with its parameters, and writes into the output directory:
   with the columns :data:`shimmylib.claims.SCORECARD_COLUMNS`;
 * ``index.html``: the scorecard page, linking every executed notebook, with the errata.
 
+Parallel and cached
+-------------------
+The notebooks run in parallel processes (``jobs``, longest first by the previous run's
+times), each with its own kernel over IPC sockets (no TCP, so no kernel warning about
+unencrypted TCP). They share the content-addressed cache of :mod:`shimmylib.cache` (a
+directory that ``make clean`` removes): a notebook whose results are all in the cache
+only reads them. The index says, for each notebook, how long it took and how many of its
+results came from the cache.
+
 Atomic write
 ------------
 The report is built in a temporary sibling directory and swapped in only when every
@@ -23,12 +32,14 @@ and exits non-zero), and removes the partial build.
 import argparse
 import datetime as _dt
 import html
+import json
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from pathlib import Path
 
 from . import claims as _claims
@@ -54,6 +65,9 @@ class ReportError(RuntimeError):
         super().__init__(message)
         self.notebook = notebook
         self.cell = cell
+
+    def __reduce__(self):  # keeps notebook and cell across the worker processes
+        return (type(self), (str(self), self.notebook, self.cell))
 
 
 def default_notebooks(directory=NOTEBOOKS_DIR):
@@ -84,10 +98,24 @@ def _failed_cell(executed_path, exc):
     return index, first
 
 
+def _ipc_kernel_manager(directory):
+    """A kernel manager class whose kernels talk over IPC sockets in ``directory`` (not TCP)."""
+    from jupyter_client import AsyncKernelManager
+
+    class IPCKernelManager(AsyncKernelManager):
+        def __init__(self, **kwargs):
+            kwargs.setdefault("transport", "ipc")
+            kwargs.setdefault("ip", str(Path(directory) / "kernel"))
+            super().__init__(**kwargs)
+
+    return IPCKernelManager
+
+
 def _run_notebook(source, executed, params, kernel_name, timeout):
     import papermill
     from papermill.exceptions import PapermillExecutionError
 
+    sockets = tempfile.mkdtemp(prefix="shk-")  # short: a socket path has at most 107 characters
     try:
         papermill.execute_notebook(
             str(source),
@@ -98,6 +126,7 @@ def _run_notebook(source, executed, params, kernel_name, timeout):
             request_save_on_cell_execute=False,
             cwd=str(source.parent),
             execution_timeout=timeout,
+            kernel_manager_class=_ipc_kernel_manager(sockets),
         )
     except PapermillExecutionError as exc:
         index, first = _failed_cell(executed, exc)
@@ -114,6 +143,8 @@ def _run_notebook(source, executed, params, kernel_name, timeout):
             f"notebook {source.name} failed: {type(exc).__name__}: {' '.join(str(exc).split())[:600]}",
             notebook=source.name,
         ) from None
+    finally:
+        shutil.rmtree(sockets, ignore_errors=True)
 
 
 def _export_html(executed, target):
@@ -170,6 +201,26 @@ th { background: #eee; }
 """
 
 
+def _timing_text(t):
+    """'12.3 s, all 14 results from the cache' (t: seconds, or a dict of seconds, hits, misses)."""
+    if t is None:
+        return ""
+    if not isinstance(t, dict):
+        return f"{t:.1f} s"
+    hits, misses = t.get("hits", 0), t.get("misses", 0)
+    if t.get("notebook_cached"):
+        return f"{t.get('copy_seconds', 0.0):.1f} s, the whole notebook from the cache (its run took {t['seconds']:.1f} s)"
+    if hits + misses == 0:
+        cache = "nothing to cache"
+    elif misses == 0:
+        cache = f"from the cache (all {hits} results)"
+    elif hits == 0:
+        cache = f"computed ({misses} results; none in the cache)"
+    else:
+        cache = f"{hits} of {hits + misses} results from the cache, {misses} computed"
+    return f"{t['seconds']:.1f} s, {cache}"
+
+
 def _index_html(build, notebooks, rows, not_compared, missing, errata, timings):
     counts = _claims.summary(rows)
     esc = html.escape
@@ -203,7 +254,7 @@ def _index_html(build, notebooks, rows, not_compared, missing, errata, timings):
         links = ", ".join(f"<a href='{esc(f)}'>{esc(Path(f).name)}</a>" for f in files)
         parts.append(
             f"<tr><td>{esc(nb.stem)}</td><td><a href='{esc(nb.stem)}.html'>HTML</a> · "
-            f"<a href='{esc(nb.name)}'>ipynb</a></td><td>{timings.get(nb.name, 0):.1f} s</td><td>{links}</td></tr>"
+            f"<a href='{esc(nb.name)}'>ipynb</a></td><td>{esc(_timing_text(timings.get(nb.name)))}</td><td>{links}</td></tr>"
         )
     parts.append("</table><h2>Figures</h2><div class='figures'>")
     for nb in notebooks:
@@ -250,8 +301,110 @@ def _swap_in(build, output_dir):
     shutil.rmtree(old, ignore_errors=True)
 
 
+def _notebook_key(source, params, kernel_name, html_export):
+    """Content address of one executed notebook: its source, parameters, the package's code and
+    data (:func:`shimmylib.cache.code_version`) and the versions of the libraries it runs on."""
+    import hashlib
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    from .cache import code_version
+
+    libs = {}
+    for name in ("numpy", "scipy", "matplotlib", "pint", "papermill", "nbconvert", "ipykernel"):
+        try:
+            libs[name] = version(name)
+        except PackageNotFoundError:
+            libs[name] = ""
+    doc = {
+        "notebook": hashlib.sha256(Path(source).read_bytes()).hexdigest(),
+        "parameters": {k: v for k, v in params.items() if k != "output_dir"},
+        "kernel": kernel_name or "",
+        "html": bool(html_export),
+        "code": code_version(),
+        "python": platform.python_version(),
+        "libraries": libs,
+    }
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:24]
+
+
+def _outputs_of(source, build, html_export):
+    names = [source.name] + ([f"{source.stem}.html"] if html_export else [])
+    return [build / n for n in names] + [build / source.stem]
+
+
+def _execute(source, build, params, kernel_name, timeout, html_export, cache_dir):
+    """One notebook in this (worker) process: from the cache if it holds this very run, else run
+    and export (and store it there); returns its timing and cache counts."""
+    t0 = time.perf_counter()
+    stored = None
+    if cache_dir:
+        key = _notebook_key(source, params, kernel_name, html_export)
+        stored = Path(cache_dir) / "notebooks" / f"{source.stem}-{key}"
+        meta = stored / "timing.json"
+        if meta.is_file():
+            for path in _outputs_of(source, stored, html_export):
+                target = build / path.name
+                if path.is_dir():
+                    shutil.rmtree(target, ignore_errors=True)
+                    shutil.copytree(path, target)
+                else:
+                    shutil.copy2(path, target)
+            t = json.loads(meta.read_text(encoding="utf-8"))
+            return dict(t, notebook_cached=True, copy_seconds=time.perf_counter() - t0)
+    t = _run_and_export(source, build, params, kernel_name, timeout, html_export, cache_dir)
+    if stored is not None:
+        stored.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".store-", dir=stored.parent))
+        try:
+            for path in _outputs_of(source, build, html_export):
+                if path.is_dir():
+                    shutil.copytree(path, tmp / path.name)
+                else:
+                    shutil.copy2(path, tmp / path.name)
+            (tmp / "timing.json").write_text(json.dumps(t), encoding="utf-8")
+            os.replace(tmp, stored)
+        except OSError:  # another process stored it first, or no space: the run stands anyway
+            shutil.rmtree(tmp, ignore_errors=True)
+    return t
+
+
+def _run_and_export(source, build, params, kernel_name, timeout, html_export, cache_dir):
+    from . import cache
+
+    log = build / f".cache-log-{source.stem}"
+    if cache_dir:
+        os.environ[cache.CACHE_DIR_ENV] = str(cache_dir)
+        os.environ[cache.CACHE_LOG_ENV] = str(log)  # the kernel and its workers append one line per call
+    else:
+        os.environ.pop(cache.CACHE_DIR_ENV, None)
+        os.environ.pop(cache.CACHE_LOG_ENV, None)
+    t0 = time.perf_counter()
+    executed = build / source.name
+    _run_notebook(source, executed, params, kernel_name, timeout)
+    if html_export:
+        _export_html(executed, build / f"{source.stem}.html")
+    hits = misses = 0
+    if log.is_file():
+        kinds = [line.split()[0] for line in log.read_text(encoding="utf-8").splitlines() if line.strip()]
+        hits, misses = kinds.count("hit"), kinds.count("miss")
+        log.unlink()
+    return {"seconds": time.perf_counter() - t0, "hits": hits, "misses": misses}
+
+
+def _previous_seconds(output_dir):
+    try:
+        return {k: float(v["seconds"]) for k, v in json.loads((output_dir / "timings.json").read_text()).items()}
+    except Exception:  # no previous report, or an older one: file order
+        return {}
+
+
+def _default_jobs(n):
+    return max(1, min(n, max(2, os.cpu_count() or 1)))
+
+
 def build_report(output_dir="reports", notebooks=None, parameters=None, *, kernel_name=None, progress=True,
-                 timeout=900, html_export=True):
+                 timeout=900, html_export=True, jobs=None, cache_dir=None):
     """Run every notebook with papermill into ``output_dir``, atomically (module docstring).
 
     Parameters
@@ -267,23 +420,31 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
     kernel_name : str, optional
         Jupyter kernel (default: the notebook's own, ``python3``).
     progress : bool
-        Print one line per notebook to stderr (the progress indicator).
+        Show progress on stderr: a bar on a terminal, one line per notebook otherwise.
     timeout : float
         Seconds allowed for one cell.
     html_export : bool
         Write each executed notebook as HTML by nbconvert too.
+    jobs : int, optional
+        Notebooks run at once, in separate processes (default: the number of CPUs, at
+        least 2, at most the number of notebooks). 1: one after the other, in this process.
+    cache_dir : str, pathlib.Path or False, optional
+        The cache of :mod:`shimmylib.cache` shared by the notebooks. Default:
+        ``SHIMMY_CACHE_DIR`` if set, else ``.cache`` beside ``output_dir``. False: no cache.
 
     Returns
     -------
     dict
         ``{"output_dir": Path, "scorecard": rows, "counts": {verdict: n}, "not_evaluated":
-        [claim ids], "seconds": float}``.
+        [claim ids], "seconds": float, "timings": {notebook: {"seconds", "hits", "misses"}}}``.
 
     Raises
     ------
     ReportError
         A notebook failed (the message names it and the cell); ``output_dir`` is untouched.
     """
+    from .cache import CACHE_DIR_ENV
+
     t_start = time.perf_counter()
     output_dir = Path(output_dir).resolve()
     notebooks = [Path(n).resolve() for n in (notebooks if notebooks is not None else default_notebooks())]
@@ -297,33 +458,71 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
     unknown = sorted(set(parameters) - known)
     if unknown:
         raise ReportError(f"parameters given for unknown notebook '{unknown[0]}'")
+    if cache_dir is None:
+        cache_dir = os.environ.get(CACHE_DIR_ENV) or (output_dir.parent / ".cache")
+    cache_dir = Path(cache_dir).resolve() if cache_dir else None
     claims = _claims.load_claims()
     output_dir.parent.mkdir(parents=True, exist_ok=True)
     build = Path(tempfile.mkdtemp(prefix=f".{output_dir.name}-build-", dir=output_dir.parent))
     timings = {}
+    jobs = _default_jobs(len(notebooks)) if jobs is None else max(1, int(jobs))
+    previous = _previous_seconds(output_dir)
+    order = sorted(notebooks, key=lambda nb: -previous.get(nb.name, 0.0))  # longest first
+    bar = _progress_bar(len(notebooks), progress)
     try:
-        for i, nb in enumerate(notebooks, 1):
+        tasks = {}
+        for nb in notebooks:
             params = dict(parameters.get(nb.stem, {}))
             params.update(parameters.get(nb.name, {}))
             params["output_dir"] = str(build / nb.stem)
             (build / nb.stem).mkdir()
-            _progress(f"[{i}/{len(notebooks)}] {nb.name} ...", progress)
-            t0 = time.perf_counter()
-            executed = build / nb.name
-            _run_notebook(nb, executed, params, kernel_name, timeout)
-            if html_export:
-                _export_html(executed, build / f"{nb.stem}.html")
-            timings[nb.name] = time.perf_counter() - t0
-            _progress(f"[{i}/{len(notebooks)}] {nb.name} done in {timings[nb.name]:.1f} s", progress)
+            tasks[nb] = (nb, build, params, kernel_name, timeout, html_export, cache_dir)
+
+        def done(nb, t):
+            timings[nb.name] = t
+            _progress(f"{nb.name}: {_timing_text(t)}", progress and bar is None)
+            if bar is not None:
+                bar.set_postfix_str(nb.stem, refresh=False)
+                bar.update(1)
+
+        if jobs == 1:
+            env = {k: os.environ.get(k) for k in ("SHIMMY_CACHE_DIR", "SHIMMY_CACHE_LOG")}
+            try:
+                for nb in order:
+                    _progress(f"{nb.name} ...", progress and bar is None)
+                    done(nb, _execute(*tasks[nb]))
+            finally:
+                for k, v in env.items():
+                    if v is None:
+                        os.environ.pop(k, None)
+                    else:
+                        os.environ[k] = v
+        else:
+            _progress(f"running {len(notebooks)} notebooks, {jobs} at a time ...", progress and bar is None)
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                futures = {pool.submit(_execute, *tasks[nb]): nb for nb in order}
+                pending = set(futures)
+                while pending:
+                    finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                    for f in finished:
+                        if f.exception() is not None:
+                            for p_ in pending:
+                                p_.cancel()
+                            raise f.exception()
+                        done(futures[f], f.result())
         rows, not_compared, missing = _collect_scorecard(build, notebooks, claims)
         _claims.write_scorecard(rows, build / "scorecard.csv")
         (build / "index.html").write_text(
             _index_html(build, notebooks, rows, not_compared, missing, load_errata(), timings), encoding="utf-8"
         )
+        (build / "timings.json").write_text(json.dumps(timings, indent=1), encoding="utf-8")
         _swap_in(build, output_dir)
     except BaseException:
         shutil.rmtree(build, ignore_errors=True)
         raise
+    finally:
+        if bar is not None:
+            bar.close()
     seconds = time.perf_counter() - t_start
     counts = _claims.summary(rows)
     _progress(
@@ -332,7 +531,15 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
         + (f"; {len(missing)} claim(s) not evaluated" if missing else ""),
         progress,
     )
-    return {"output_dir": output_dir, "scorecard": rows, "counts": counts, "not_evaluated": missing, "seconds": seconds}
+    return {"output_dir": output_dir, "scorecard": rows, "counts": counts, "not_evaluated": missing,
+            "seconds": seconds, "timings": timings}
+
+
+def _progress_bar(total, enabled):
+    """A tqdm bar on stderr when it is a terminal (None otherwise: plain lines, or quiet)."""
+    from .progress import bar
+
+    return bar(total, "report", enabled=enabled, unit="notebook")
 
 
 def main(argv=None):
