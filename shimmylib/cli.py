@@ -7,6 +7,7 @@ standard error naming the parameter; never a traceback.
 """
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -32,6 +33,9 @@ class _Parser(argparse.ArgumentParser):
 def _common(p):
     p.add_argument("--params", metavar="FILE", default=None, help="TOML gear file (default: Appendix B of the paper)")
     p.add_argument("--json", action="store_true", help="print JSON (the stable contract) instead of a table")
+    p.add_argument("--time-limit", type=float, default=None, metavar="S",
+                   help="wall-clock budget of the command, s (default 600); the exact methods also refuse, "
+                        "with one line, a speed needing over 2.5e4 flow steps per period (shimmylib.budget)")
 
 
 def _nonlinear(p, required=False):
@@ -126,6 +130,7 @@ def _limit_cycles(args, out):
     else:
         ratio = _positive_ratio("speed-ratio", args.speed_ratio)
         speed = ratio * V0
+    _budget_and_notes(model, speed, "speed" if args.speed is not None else "speed-ratio", V0, args.method)
     if args.method == "perturbation":
         from .multiple_scales import limit_cycles
 
@@ -160,6 +165,7 @@ def _branch(args, out):
     if not r1 < r2:
         raise ShimmyInputError(f"to: got {r2!r}; expected a speed ratio above --from {r1!r}")
     V0 = linear_shimmy_speed(model).speed
+    _budget_and_notes(model, r2 * V0, "to", V0, args.method)
     if args.method == "perturbation":
         from .multiple_scales import perturbation_branch
 
@@ -181,6 +187,16 @@ def _branch(args, out):
         out.write(f"turning point: V/V0 = {t['speed_ratio']:.5f}, theta peak = {t['amplitude_rad']:.6g} rad\n")
 
 
+def _budget_and_notes(model, speed, name, V0, method):
+    """Refuse a speed the exact methods cannot do within budget; note a speed past the stabilizing one."""
+    from . import budget
+
+    if method != "perturbation":
+        budget.check_exact(model, speed, name, V0, method)
+    for note in budget.speed_notes(model, speed, V0):
+        print(f"shimmy: note: {note}", file=sys.stderr)
+
+
 def _report(args, out):
     from .report import build_report
 
@@ -188,6 +204,37 @@ def _report(args, out):
 
 
 _COMMANDS = {"critical": _critical, "limit-cycles": _limit_cycles, "branch": _branch, "report": _report}
+
+
+class _TimeBudget(Exception):
+    pass
+
+
+@contextlib.contextmanager
+def _time_budget(seconds):
+    """Stop the command after ``seconds`` of wall-clock time (default budget.DEFAULT_TIME_LIMIT) with one line."""
+    import signal
+    import threading
+
+    from .budget import DEFAULT_TIME_LIMIT
+
+    seconds = DEFAULT_TIME_LIMIT if seconds is None else seconds
+    if not (seconds == seconds and seconds > 0):
+        raise ShimmyInputError(f"time-limit: got {seconds!r}; expected a number of seconds above 0")
+    if not hasattr(signal, "setitimer") or threading.current_thread() is not threading.main_thread():
+        yield  # no alarm off the main thread: the structural budgets still hold
+        return
+
+    def on_alarm(signum, frame):
+        raise _TimeBudget(f"time-limit: stopped after {seconds:g} s without an answer (raise it with --time-limit S)")
+
+    old = signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, min(seconds, 1e9))
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
 
 
 def main(argv=None, out=None):
@@ -199,7 +246,8 @@ def main(argv=None, out=None):
         if args.command is None:
             parser.print_help(out)
             return 2
-        _COMMANDS[args.command](args, out)
+        with _time_budget(getattr(args, "time_limit", None)):
+            _COMMANDS[args.command](args, out)
     except ShimmyInputError as exc:
         print(f"shimmy: error: {exc}", file=sys.stderr)
         return 2
@@ -209,6 +257,9 @@ def main(argv=None, out=None):
     except KeyboardInterrupt:
         print("shimmy: interrupted", file=sys.stderr)
         return 130
+    except _TimeBudget as exc:
+        print(f"shimmy: error: {exc}", file=sys.stderr)
+        return 1
     except Exception as exc:  # a computation that failed: one line, not a traceback (SHIMMY_DEBUG=1 shows it)
         if os.environ.get("SHIMMY_DEBUG"):
             raise
