@@ -76,6 +76,13 @@ def build_parser():
     p.add_argument("--to", dest="ratio_to", type=float, required=True, metavar="R2", help="highest V/V0")
     p.add_argument("--method", choices=("perturbation", "shooting"), default="perturbation")
 
+    p = sub.add_parser("sweep", help="a Monte Carlo tolerance study over gear parameters, on Dask (resumable CSV)")
+    _common(p)
+    _nonlinear(p)
+    from .sweep import add_arguments
+
+    add_arguments(p)
+
     p = sub.add_parser("report", help="run every notebook into reports/ (what `make report` does)")
     p.add_argument("--output", default="reports", metavar="DIR", help="report directory (default reports/)")
     return parser
@@ -203,7 +210,16 @@ def _report(args, out):
     build_report(output_dir=args.output)
 
 
-_COMMANDS = {"critical": _critical, "limit-cycles": _limit_cycles, "branch": _branch, "report": _report}
+def _sweep(args, out):
+    from .sweep import command
+
+    command(args, out)
+
+
+_COMMANDS = {"critical": _critical, "limit-cycles": _limit_cycles, "branch": _branch, "sweep": _sweep,
+             "report": _report}
+#: Commands with no wall-clock budget unless --time-limit is given (long by design, resumable or atomic).
+_UNTIMED = ("sweep", "report")
 
 
 class _TimeBudget(Exception):
@@ -211,13 +227,16 @@ class _TimeBudget(Exception):
 
 
 @contextlib.contextmanager
-def _time_budget(seconds):
+def _time_budget(seconds, untimed=False):
     """Stop the command after ``seconds`` of wall-clock time (default budget.DEFAULT_TIME_LIMIT) with one line."""
     import signal
     import threading
 
     from .budget import DEFAULT_TIME_LIMIT
 
+    if seconds is None and untimed:
+        yield
+        return
     seconds = DEFAULT_TIME_LIMIT if seconds is None else seconds
     if not (seconds == seconds and seconds > 0):
         raise ShimmyInputError(f"time-limit: got {seconds!r}; expected a number of seconds above 0")
@@ -246,7 +265,7 @@ def main(argv=None, out=None):
         if args.command is None:
             parser.print_help(out)
             return 2
-        with _time_budget(getattr(args, "time_limit", None)):
+        with _time_budget(getattr(args, "time_limit", None), untimed=args.command in _UNTIMED):
             _COMMANDS[args.command](args, out)
     except ShimmyInputError as exc:
         print(f"shimmy: error: {exc}", file=sys.stderr)
