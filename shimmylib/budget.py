@@ -45,7 +45,6 @@ __all__ = [
     "INTEGRATION_PERIODS",
     "DEFAULT_TIME_LIMIT",
     "BudgetExceeded",
-    "TimeBudgetExceeded",
     "exact_steps_per_period",
     "check_exact",
     "speed_notes",
@@ -69,10 +68,6 @@ _SAMPLES_PER_RATE = 0.4
 
 class BudgetExceeded(ShimmyInputError):
     """The input asks for more work than the stated budget of the method (one line)."""
-
-
-class TimeBudgetExceeded(RuntimeError):
-    """The command ran past its wall-clock budget (``--time-limit``)."""
 
 
 def _rates(model, speed):

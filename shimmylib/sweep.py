@@ -164,8 +164,8 @@ class SweepSpec:
     speed_ratios: tuple
     method: str = "perturbation"
     params: str = ""
-    coulomb: str = "0 lbf*in"
-    freeplay: str = "0 rad"
+    coulomb: str = None  # None: the gear file's [nonlinear] value, or zero
+    freeplay: str = None
     turning_range: tuple = (0.5, 2.0)
     ungated_friction: bool = False
 
@@ -206,8 +206,6 @@ def analyse_sample(spec, sample, delay=0.0):
     wrong (one line), and the values computed before it are kept.
     """
     from . import budget
-    from .model import ShimmyModel
-    from .parameters import APPENDIX_B_FILE, load_gear, nonlinearities_from
 
     values = draw(spec.variations, spec.seed, sample)
     row = {c: "" for c in columns(spec)}
@@ -216,17 +214,16 @@ def analyse_sample(spec, sample, delay=0.0):
     if delay:
         time.sleep(delay)
     try:
-        gear = load_gear(spec.params or APPENDIX_B_FILE)
-        by_name = {v.name: v for v in spec.variations}
-        gear_values = {n: f"{values[n]!r} {by_name[n].unit}" for n in values if n not in _NONLINEAR}
-        if gear_values:
-            gear = gear.with_values(**gear_values)
-        coulomb = f"{values['coulomb_friction']!r} {by_name['coulomb_friction'].unit}" if "coulomb_friction" in values else spec.coulomb
-        freeplay = f"{values['freeplay']!r} {by_name['freeplay'].unit}" if "freeplay" in values else spec.freeplay
-        model = ShimmyModel(gear, nonlinearities_from(coulomb, freeplay, friction_gated_by_freeplay=not spec.ungated_friction))
-        from .linear import linear_shimmy_speed
+        from . import api
 
-        v0 = linear_shimmy_speed(model).speed
+        model, _ = api.system_from_file(spec.params or None, coulomb_friction=spec.coulomb, freeplay=spec.freeplay,
+                                        friction_gated_by_freeplay=not spec.ungated_friction)
+        for v in spec.variations:
+            model = api.with_parameter(model, v.name, f"{values[v.name]!r} {v.unit}")
+        critical = api.reference_speed(model)
+        if critical is None:
+            raise ShimmyInputError("this gear has no destabilizing critical speed V0: no speed ratio to analyse")
+        v0 = critical.speed
         for r in spec.speed_ratios:
             R = _ratio_label(r)
             if spec.method == "perturbation":
@@ -426,8 +423,10 @@ def command(args, out):
     lo, hi = args.turning_range
     if not (0 < lo < hi < math.inf):
         raise ShimmyInputError(f"turning-range: got {lo!r} {hi!r}; expected 0 < R1 < R2")
-    to_si(args.coulomb, "torque", "coulomb", minimum=0.0)
-    to_si(args.freeplay, "angle", "freeplay", minimum=0.0)
+    if args.coulomb is not None:
+        to_si(args.coulomb, "torque", "coulomb", minimum=0.0)
+    if args.freeplay is not None:
+        to_si(args.freeplay, "angle", "freeplay", minimum=0.0)
     if args.params and not Path(args.params).is_file():
         raise ShimmyInputError(f"params: no gear file at '{args.params}'")
     spec = SweepSpec(

@@ -46,8 +46,11 @@ def test_steps_per_period_follow_the_tyre_relaxation_rate():
 
 def test_beyond_the_stabilizing_speed_is_analysed_with_a_note():
     code, out, err, _ = _run(["limit-cycles", "--speed-ratio", "31", "--coulomb", "100 lbf*in", "--method", "perturbation", "--json"])
-    assert code == 0 and json.loads(out)["speed_ratio"] == 31.0
-    assert err.startswith("shimmy: note: ") and "stabilizing critical speed 151.086 m/s (V/V0 = 30.31)" in err
+    data = json.loads(out)
+    assert code == 0 and data["speed_ratio"] == 31.0 and err == ""
+    assert any("stabilizing critical speed 151.086 m/s (V/V0 = 30.31)" in n for n in data["notes"])
+    code, out, err, _ = _run(["branch", "--coulomb", "100 lbf*in", "--from", "1.1", "--to", "31", "--method", "perturbation"])
+    assert code == 0 and err.startswith("shimmy: note: V = 154.535 m/s is above the gear's stabilizing critical speed")
 
 
 def test_the_time_limit_stops_a_command_with_one_line():
