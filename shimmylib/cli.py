@@ -15,6 +15,7 @@ import sys
 
 from . import api
 from .errors import ShimmyInputError
+from .progress import working
 from .units import Q_, to_si
 
 __all__ = ["main", "build_parser"]
@@ -257,7 +258,8 @@ def _limit_cycles(args, out):
         if args.method != "integration":
             raise ShimmyInputError(f"initial-amplitude: only --method integration starts from an amplitude (method {args.method})")
         options["initial_amplitude"] = to_si(args.initial_amplitude, "angle", "initial-amplitude", strictly_positive=True)
-    cycles, notes = api.limit_cycles(ctx.model, speed, method=args.method, full_output=True, **options)
+    with working(f"limit cycles by {args.method}", enabled=not args.json):
+        cycles, notes = api.limit_cycles(ctx.model, speed, method=args.method, full_output=True, **options)
     notes = regime + list(notes)
     items = [_annotate(ctx, c, args.method) for c in cycles]
     if not cycles and args.method != "integration":
@@ -295,9 +297,11 @@ def _branch(args, out):
     for note in _budget_and_notes(ctx.model, v2, "to", ctx.v0, args.method):
         print(f"shimmy: note: {note}", file=sys.stderr)
     if args.to_end:
-        branch = api.full_branch(ctx.model, v1, v2, method=args.method, speed_limits=(v1 / 10, 10 * v2))
+        with working(f"branch by {args.method}", enabled=not args.json):
+            branch = api.full_branch(ctx.model, v1, v2, method=args.method, speed_limits=(v1 / 10, 10 * v2))
     else:
-        branch = api.branch(ctx.model, v1, v2, method=args.method)
+        with working(f"branch by {args.method}", enabled=not args.json):
+            branch = api.branch(ctx.model, v1, v2, method=args.method)
     points = [_annotate(ctx, p, args.method) for p in branch.points]
     turning = []
     for t in branch.turning_points:

@@ -8,7 +8,7 @@ redirected, in ``--json`` mode (the command line passes ``enabled=False``), or w
 import os
 import sys
 
-__all__ = ["PROGRESS_ENV", "enabled", "bar", "iterate"]
+__all__ = ["PROGRESS_ENV", "enabled", "bar", "iterate", "working"]
 
 PROGRESS_ENV = "SHIMMY_PROGRESS"
 
@@ -30,7 +30,7 @@ def bar(total, desc, *, enabled=True, **kwargs):
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, file=sys.stderr, leave=False, dynamic_ncols=True, **kwargs)
+    return tqdm(total=total, desc=desc, file=sys.stderr, leave=False, **_size(), **kwargs)
 
 
 def iterate(iterable, desc, *, total=None, enabled=True, **kwargs):
@@ -39,7 +39,58 @@ def iterate(iterable, desc, *, total=None, enabled=True, **kwargs):
         return iterable
     from tqdm import tqdm
 
-    return tqdm(iterable, desc=desc, total=total, file=sys.stderr, leave=False, dynamic_ncols=True, **kwargs)
+    return tqdm(iterable, desc=desc, total=total, file=sys.stderr, leave=False, **_size(), **kwargs)
 
 
 _enabled = enabled
+
+
+def _size():
+    """Size of the terminal on stderr (80 x 24 when it reports none, as a fresh pseudo-terminal does:
+    tqdm would otherwise draw nothing)."""
+    try:
+        size = os.get_terminal_size(sys.stderr.fileno())
+        return {"ncols": size.columns or 80, "nrows": size.lines or 24}
+    except (OSError, ValueError, AttributeError):
+        return {"ncols": 80, "nrows": 24}
+
+
+class _Spinner:
+    """A bar without a known total, redrawn every ``interval`` s by a thread (elapsed time)."""
+
+    def __init__(self, desc, interval):
+        import threading
+
+        from tqdm import tqdm
+
+        self._bar = tqdm(total=None, desc=desc, file=sys.stderr, leave=False, **_size(),
+                         bar_format="{desc}: {elapsed}")
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, args=(interval,), daemon=True)
+
+    def _run(self, interval):
+        while not self._stop.wait(interval):
+            self._bar.refresh()
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+        self._bar.close()
+        return False
+
+
+def working(desc, *, enabled=True, interval=0.25):
+    """A context manager that shows ``desc: <elapsed>`` on a terminal while the work runs.
+
+    For work whose steps the caller cannot count (a branch continued inside the exact
+    numerics); quiet when not a terminal or not ``enabled``.
+    """
+    import contextlib
+
+    if not _enabled(enabled):
+        return contextlib.nullcontext()
+    return _Spinner(desc, interval)
