@@ -314,6 +314,12 @@ def _cycles_integration(system, speed, **options):
     return ([] if found is None else [found]), [integration_note(info)]
 
 
+def _cycles_harmonic_balance(system, speed, **options):
+    from .harmonic_balance import limit_cycles as harmonic_balance_cycles
+
+    return harmonic_balance_cycles(system, speed, **options)
+
+
 def _branch_perturbation(system, speed_from, speed_to, **options):
     from .multiple_scales import perturbation_branch
 
@@ -327,17 +333,25 @@ def _branch_shooting(system, speed_from, speed_to, **options):
     return continue_branch(system, speed_from, speed_to, **options)
 
 
+def _branch_harmonic_balance(system, speed_from, speed_to, **options):
+    from .harmonic_balance import harmonic_balance_branch
+
+    return harmonic_balance_branch(system, speed_from, speed_to, **options)
+
+
 #: Limit cycles at one speed: method name -> ``f(system, speed_m_s, **options) -> list of LimitCycle``.
 CYCLE_METHODS = {
     "perturbation": _cycles_perturbation,
     "shooting": _cycles_shooting,
     "integration": _cycles_integration,
+    "harmonic-balance": _cycles_harmonic_balance,
 }
 
 #: Branches: method name -> ``f(system, speed_from_m_s, speed_to_m_s, **options) -> Branch``.
 BRANCH_METHODS = {
     "perturbation": _branch_perturbation,
     "shooting": _branch_shooting,
+    "harmonic-balance": _branch_harmonic_balance,
 }
 
 
@@ -395,7 +409,9 @@ def limit_cycles(system, speed, method=DEFAULT_METHOD, *, full_output=False, **o
         Eqs. 39-41; needs a destabilizing critical speed), ``"shooting"`` (exact periodic
         orbits, stable and unstable, with Floquet stability) or ``"integration"`` (the
         stable cycle reached by long integration from one start; it finds only stable
-        cycles). Shooting and integration need no V0.
+        cycles) or ``"harmonic-balance"`` (first-harmonic balance at the true speed, Loeb
+        stability; :mod:`shimmylib.harmonic_balance`). Shooting, integration and harmonic
+        balance need no V0.
     full_output : bool
         Also return a list of notes (what an integration tried and what happened).
     **options
@@ -423,8 +439,9 @@ def branch(system, speed_from, speed_to, method=DEFAULT_METHOD, **options):
     speed_from, speed_to : float or str or pint.Quantity
         Ground speeds (floats in m/s, or quantities).
     method : str
-        A key of :data:`BRANCH_METHODS`: ``"perturbation"`` (V(A) of Eq. 39) or
-        ``"shooting"`` (pseudo-arclength continuation of exact orbits).
+        A key of :data:`BRANCH_METHODS`: ``"perturbation"`` (V(A) of Eq. 39),
+        ``"shooting"`` (pseudo-arclength continuation of exact orbits) or
+        ``"harmonic-balance"`` (V(X) of the first-harmonic balance).
     **options
         Passed to the method's function.
 
