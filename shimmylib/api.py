@@ -112,7 +112,7 @@ def read_gear_file(path=None):
     """
     import tomllib
 
-    from .parameters import APPENDIX_B_FILE, _SI_UNITS, load_gear
+    from .parameters import _SI_UNITS, APPENDIX_B_FILE, load_gear
 
     path = Path(path) if path is not None else APPENDIX_B_FILE
     where = f"params '{path}'"

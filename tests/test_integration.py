@@ -14,7 +14,7 @@ from shimmylib.integration import (
     stable_limit_cycle,
     static_torque,
 )
-from shimmylib.model import ANGLE, RATE, TYRE
+from shimmylib.model import ANGLE, RATE
 from shimmylib.parameters import Nonlinearities
 
 

@@ -10,7 +10,6 @@ from shimmylib.multiple_scales import (
     MultipleScales,
     fourier_coefficient,
     limit_cycles,
-    model_terms,
     multiple_scales,
     perturbation_branch,
 )
