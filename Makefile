@@ -19,7 +19,7 @@ install: $(STAMP)
 $(STAMP): pyproject.toml
 	$(call STAMPED,install ...)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -e '.[test]'
 	touch $(STAMP)
 	$(call STAMPED,install done)
 
@@ -28,7 +28,7 @@ test: install
 	$(call STAMPED,lint (ruff) ...)
 	$(BIN)/ruff check .
 	$(call STAMPED,unit and property tests ...)
-	$(BIN)/python -m pytest -n $(JOBS) tests
+	$(BIN)/python -m pytest -n $(JOBS) --durations=15 tests
 	$(call STAMPED,notebooks under nbval ...)
 	SHIMMY_CACHE_DIR=$(CACHE) $(BIN)/python -m pytest -n $(JOBS) --dist loadfile --nbval-lax --nbval-current-env -p no:randomly notebooks
 	$(call STAMPED,make test done)
