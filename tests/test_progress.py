@@ -27,7 +27,7 @@ def test_a_bar_only_on_a_terminal(monkeypatch):
 
 
 ARGV = [sys.executable, "-m", "shimmylib", "limit-cycles", "--speed-ratio", "1.32", "--coulomb", "100 lbf*in",
-        "--freeplay", "1e-4 rad", "--method", "shooting"]
+        "--freeplay", "1e-4 rad", "--method", "perturbation"]
 
 
 def _on_a_terminal(argv):
@@ -52,8 +52,19 @@ def _on_a_terminal(argv):
 
 def test_the_command_line_shows_work_on_a_terminal_and_nothing_when_piped():
     out, shown = _on_a_terminal(ARGV)
-    assert "limit cycles by shooting" in shown and "theta peak" in out
-    piped = subprocess.run(ARGV, capture_output=True, text=True, timeout=120)
-    assert piped.returncode == 0 and piped.stderr == "" and "theta peak" in piped.stdout
-    out, shown = _on_a_terminal(ARGV + ["--json"])
-    assert "limit cycles by" not in shown and out.lstrip().startswith("{")
+    assert "limit cycles by perturbation" in shown and "theta peak" in out
+    piped = subprocess.run(ARGV + ["--json"], capture_output=True, text=True, timeout=120)
+    assert piped.returncode == 0 and piped.stderr == "" and piped.stdout.lstrip().startswith("{")
+
+
+def test_json_mode_draws_nothing_even_on_a_terminal(monkeypatch):
+    from shimmylib.cli import main
+
+    monkeypatch.delenv(progress.PROGRESS_ENV, raising=False)
+    err = _Tty()
+    monkeypatch.setattr(sys, "stderr", err)
+    out = io.StringIO()
+    assert main(ARGV[3:] + ["--json"], out=out) == 0
+    assert err.getvalue() == "" and out.getvalue().lstrip().startswith("{")
+    assert main(ARGV[3:], out=io.StringIO()) == 0
+    assert "limit cycles by perturbation" in err.getvalue()  # the same call, not --json, on a terminal

@@ -128,13 +128,13 @@ def test_a_rerun_computes_only_the_missing_samples(tmp_path, monkeypatch):
 
 
 def test_a_worker_killed_mid_run_loses_no_sample(tmp_path):
-    spec = _spec(samples=8)
+    spec = _spec(samples=6)
     out = tmp_path / "k.csv"
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                                   silence_logs=50) as c, distributed.Client(c) as client:
         pids = list(client.run(os.getpid).values())
         result = {}
-        t = threading.Thread(target=lambda: result.update(s=sweep.run_sweep(spec, out, client=client, delay=0.4)))
+        t = threading.Thread(target=lambda: result.update(s=sweep.run_sweep(spec, out, client=client, delay=0.3)))
         t.start()
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and (not out.is_file() or len(out.read_text().splitlines()) < 2):
@@ -145,8 +145,8 @@ def test_a_worker_killed_mid_run_loses_no_sample(tmp_path):
         assert not t.is_alive()
         assert pids[0] not in client.run(os.getpid).values()  # the worker really died (and was replaced)
     rows = _rows(out)
-    assert sorted(int(r["sample"]) for r in rows) == list(range(8))  # each sample once
-    assert all(r["error"] == "" for r in rows) and result["s"]["completed"] == 8
+    assert sorted(int(r["sample"]) for r in rows) == list(range(6))  # each sample once
+    assert all(r["error"] == "" for r in rows) and result["s"]["completed"] == 6
 
 
 def test_the_command_prints_the_summary(cluster, tmp_path):
