@@ -62,8 +62,8 @@ INTEGRATION_PERIODS = 4000
 #: Wall-clock budget of one command line call, s.
 DEFAULT_TIME_LIMIT = 600.0
 
-#: Sampling step of the exact flow's event bracketing, times |lambda|_max (integration._Flow.h).
-_SAMPLES_PER_RATE = 0.4
+#: Sampling step of the exact flow's event bracketing, times |lambda|_max (the flow's own constant).
+from .exact.tolerances import SAMPLE_FRACTION as _SAMPLES_PER_RATE  # noqa: E402
 
 
 class BudgetExceeded(ShimmyInputError):
