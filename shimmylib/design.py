@@ -128,7 +128,6 @@ def _v0_at(model, name, p, speed=None):
     """V0 at p; with no destabilizing critical speed, inf if the linear gear is stable at
     ``speed`` (stable at every speed scanned) and 0 if not (unstable at every speed)."""
     from .linear import eigenvalues
-
     from .maps.hopf import critical_near
 
     mp = with_parameter(model, name, p)

@@ -15,7 +15,6 @@ from shimmylib.maps import (
     hopf_curves,
     large_amplitude_coefficients,
     perturbation_fold_curves,
-    perturbation_folds,
     ratio_points,
     scale_nonlinearities,
     with_parameter,

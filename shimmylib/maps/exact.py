@@ -35,11 +35,11 @@ import math
 import numpy as np
 
 from ..errors import ShimmyInputError
+from ..exact.section import ShootingProblem
+from ..exact.shooting import finish
 from ..integration import ConvergenceError
 from ..linear import linear_shimmy_speed
 from ..model import RATE, TYRE
-from ..exact.section import ShootingProblem
-from ..exact.shooting import finish
 from ..orbits import continue_branch, grazing_margins
 from .curves import FoldEnd, MapCurve, MapPoint, parameter_value, with_parameter
 

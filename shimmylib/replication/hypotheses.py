@@ -312,8 +312,8 @@ def round_speed_table(claims, study, figure):
         printed ratio, ours at the round speed, and the rule's verdict at each.
     """
     from ..claims import relative_difference, value_tolerance
-    from .scorecard import _point
     from . import rules as R
+    from .scorecard import _point
 
     rows = []
     for c in claims.for_figure(figure):
