@@ -71,16 +71,23 @@ class BudgetExceeded(ShimmyInputError):
 
 
 def _rates(model, speed):
-    """|lambda|_max over the linear modes (out of and inside the freeplay band) and omega, 1/s."""
-    A = model.state_matrix(speed)
-    mats = [A]
-    if model.nonlinear.has_freeplay:  # inside the band the links carry nothing (k1 -> k2, Eq. A26)
-        K_in = model.stiffness_matrix(speed).copy()
-        K_in[0, 1] = model.k2
-        mats.append(-np.linalg.solve(model.mass_matrix(), K_in))
+    """|lambda|_max over the flow's linear modes (every pattern of engaged freeplay springs, as
+    the exact flow builds them) and the lowest oscillatory omega among them, 1/s."""
+    from itertools import product
+
+    from .system import FreeplaySpring, as_system
+
+    system = as_system(model)
+    M = system.mass_matrix()
+    K = system.stiffness_matrix(float(speed))
+    springs = [t for t in system.nonlinearities if isinstance(t, FreeplaySpring)]
     lam_max, omega = 0.0, math.inf
-    for M in mats:
-        lam = np.linalg.eigvals(M)
+    for engaged in product((True, False), repeat=len(springs)):
+        Kt = K
+        for t, e in zip(springs, engaged):
+            if e:
+                Kt = Kt + t.engaged_stiffness()
+        lam = np.linalg.eigvals(-np.linalg.solve(M, Kt))
         if not np.all(np.isfinite(lam)):
             return math.inf, math.nan
         lam_max = max(lam_max, float(np.abs(lam).max()))
