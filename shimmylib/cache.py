@@ -150,6 +150,32 @@ def _acquire(lock):
         return True
 
 
+_FUNCS = {}
+
+
+def _canonical(obj):
+    """A process-independent form of an argument for the key: dataclasses by their compared
+    fields (not derived attributes, whose pickle may depend on string hash order), containers
+    element by element; numbers, strings and arrays as they are (joblib hashes those exactly)."""
+    import dataclasses
+
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return (type(obj).__module__, type(obj).__qualname__,
+                tuple((f.name, _canonical(getattr(obj, f.name))) for f in dataclasses.fields(obj) if f.compare))
+    if isinstance(obj, (tuple, list)):
+        return (type(obj).__name__, tuple(_canonical(x) for x in obj))
+    if isinstance(obj, dict):
+        return ("dict", tuple(sorted((str(k), _canonical(v)) for k, v in obj.items())))
+    if isinstance(obj, (set, frozenset)):
+        return ("set", tuple(sorted(repr(_canonical(x)) for x in obj)))
+    return obj
+
+
+def _call_keyed(name, key, args, kwargs):
+    """The stored function: joblib keys it on (name, key) only (args and kwargs are ignored)."""
+    return _FUNCS[name](*args, **kwargs)
+
+
 def cached(func):
     """Decorator: ``func`` stored in the disk cache when it is on (a plain call otherwise).
 
@@ -157,6 +183,8 @@ def cached(func):
     it once: the second waits for the first (a lock file per result beside the cache).
     """
     stores = {}
+    name = f"{func.__module__}.{func.__qualname__}"
+    _FUNCS[name] = func
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
@@ -165,19 +193,23 @@ def cached(func):
             return func(*args, **kwargs)
         store = stores.get(id(mem))
         if store is None:
-            store = stores[id(mem)] = mem.cache(func)
+            store = stores[id(mem)] = mem.cache(_call_keyed, ignore=["args", "kwargs"])
+        import joblib
+
+        key = joblib.hash((_canonical(args), _canonical(kwargs)))
+        call = (name, key, args, kwargs)
         t0 = time.perf_counter()
-        if store.check_call_in_cache(*args, **kwargs):
-            result = store(*args, **kwargs)
+        if store.check_call_in_cache(*call):
+            result = store(*call)
             _log("hit", func.__name__, time.perf_counter() - t0)
             return result
         locks = Path(mem.location) / "locks"
         locks.mkdir(exist_ok=True)
-        lock = str(locks / f"{func.__name__}-{store._get_args_id(*args, **kwargs)}")
+        lock = str(locks / f"{func.__name__}-{key}")
         owner = _acquire(lock)
         try:
-            hit = not owner and store.check_call_in_cache(*args, **kwargs)
-            result = store(*args, **kwargs)
+            hit = not owner and store.check_call_in_cache(*call)
+            result = store(*call)
         finally:
             if owner:
                 Path(lock).unlink(missing_ok=True)
