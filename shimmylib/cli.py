@@ -7,6 +7,7 @@ standard error naming the parameter; never a traceback.
 """
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -14,6 +15,7 @@ import sys
 
 from . import api
 from .errors import ShimmyInputError
+from .progress import working
 from .units import Q_, to_si
 
 __all__ = ["main", "build_parser"]
@@ -48,6 +50,9 @@ def _common(p):
     p.add_argument("--params", metavar="FILE", default=None,
                    help="TOML gear file (default: data/appendix_b.toml, Appendix B of the paper)")
     p.add_argument("--json", action="store_true", help="print JSON (the stable contract) instead of a table")
+    p.add_argument("--time-limit", type=float, default=None, metavar="S",
+                   help="wall-clock budget of the command, s (default 600); the exact methods also refuse, "
+                        "with one line, a speed needing over 2.5e4 flow steps per period (shimmylib.budget)")
 
 
 def _nonlinear(p):
@@ -127,6 +132,13 @@ def build_parser():
     up.add_argument("--max-speed", metavar="Q", help="the same as a quantity")
     p.add_argument("--method", choices=("perturbation", "shooting"), default=api.DEFAULT_METHOD,
                    help="how the cycles and folds are found (default: %(default)s)")
+
+    p = sub.add_parser("sweep", help="a Monte Carlo tolerance study over gear parameters, on Dask (resumable CSV)")
+    _common(p)
+    _nonlinear(p)
+    from .sweep import add_arguments
+
+    add_arguments(p)
 
     p = sub.add_parser("report", help="run every notebook into reports/ (what `make report` does)")
     p.add_argument("--output", default="reports", metavar="DIR", help="report directory (default reports/)")
@@ -263,12 +275,16 @@ def _limit_cycles(args, out):
             raise ShimmyInputError(f"speed-ratio: {ctx.no_v0()}; give --speed with units, e.g. '20 m/s'")
         ratio = _positive_ratio("speed-ratio", args.speed_ratio)
         speed = ratio * ctx.v0
+    regime = _budget_and_notes(ctx.model, speed, "speed" if args.speed is not None else "speed-ratio", ctx.v0,
+                               args.method)
     options = {}
     if args.initial_amplitude is not None:
         if args.method != "integration":
             raise ShimmyInputError(f"initial-amplitude: only --method integration starts from an amplitude (method {args.method})")
         options["initial_amplitude"] = to_si(args.initial_amplitude, "angle", "initial-amplitude", strictly_positive=True)
-    cycles, notes = api.limit_cycles(ctx.model, speed, method=args.method, full_output=True, **options)
+    with working(f"limit cycles by {args.method}", enabled=not args.json):
+        cycles, notes = api.limit_cycles(ctx.model, speed, method=args.method, full_output=True, **options)
+    notes = regime + list(notes)
     items = [_annotate(ctx, c, args.method) for c in cycles]
     if not cycles and args.method != "integration":
         notes.append(f"no limit cycle found by {args.method} at this speed")
@@ -302,10 +318,14 @@ def _branch(args, out):
     v2, l2 = ctx.speed(args.speed_to, "to")
     if not v1 < v2:
         raise ShimmyInputError(f"to: got {l2} (V = {v2:.6g} m/s); expected a speed above --from {l1} (V = {v1:.6g} m/s)")
+    for note in _budget_and_notes(ctx.model, v2, "to", ctx.v0, args.method):
+        print(f"shimmy: note: {note}", file=sys.stderr)
     if args.to_end:
-        branch = api.full_branch(ctx.model, v1, v2, method=args.method, speed_limits=(v1 / 10, 10 * v2))
+        with working(f"branch by {args.method}", enabled=not args.json):
+            branch = api.full_branch(ctx.model, v1, v2, method=args.method, speed_limits=(v1 / 10, 10 * v2))
     else:
-        branch = api.branch(ctx.model, v1, v2, method=args.method)
+        with working(f"branch by {args.method}", enabled=not args.json):
+            branch = api.branch(ctx.model, v1, v2, method=args.method)
     points = [_annotate(ctx, p, args.method) for p in branch.points]
     turning = []
     for t in branch.turning_points:
@@ -336,6 +356,16 @@ def _branch(args, out):
         out.write(f"turning point: {r}V = {t['speed_m_s']:.6g} m/s, theta peak = {t['amplitude_rad']:.6g} rad"
                   f"{_flags(t)}\n")
     _legend(points + turning, args.method, out)
+
+
+def _budget_and_notes(model, speed, name, V0, method):
+    """Refuse a speed the exact methods cannot do within budget (shimmylib.budget, one line naming
+    ``name``); return the notes on the speed regime (past the stabilizing critical speed)."""
+    from . import budget
+
+    if method != "perturbation":
+        budget.check_exact(model, speed, name, V0, method)
+    return budget.speed_notes(model, speed, V0)
 
 
 def _unit_of(text, name):
@@ -422,8 +452,51 @@ def _report(args, out):
     build_report(output_dir=args.output)
 
 
+def _sweep(args, out):
+    from .sweep import command
+
+    command(args, out)
+
+
 _COMMANDS = {"critical": _critical, "limit-cycles": _limit_cycles, "branch": _branch, "map": _map,
-             "design": _design, "report": _report}
+             "design": _design, "sweep": _sweep, "report": _report}
+#: Commands with no wall-clock budget unless --time-limit is given (long by design, resumable or atomic).
+_UNTIMED = ("sweep", "report")
+
+
+class _TimeBudget(BaseException):
+    """The wall-clock budget ran out (a BaseException, like KeyboardInterrupt, so that no
+    ``except Exception`` of a solver loop swallows it)."""
+
+
+@contextlib.contextmanager
+def _time_budget(seconds, untimed=False):
+    """Stop the command after ``seconds`` of wall-clock time (default budget.DEFAULT_TIME_LIMIT) with one line."""
+    import signal
+    import threading
+
+    from .budget import DEFAULT_TIME_LIMIT
+
+    if seconds is None and untimed:
+        yield
+        return
+    seconds = DEFAULT_TIME_LIMIT if seconds is None else seconds
+    if not (seconds == seconds and seconds > 0):
+        raise ShimmyInputError(f"time-limit: got {seconds!r}; expected a number of seconds above 0")
+    if not hasattr(signal, "setitimer") or threading.current_thread() is not threading.main_thread():
+        yield  # no alarm off the main thread: the structural budgets still hold
+        return
+
+    def on_alarm(signum, frame):
+        raise _TimeBudget(f"time-limit: stopped after {seconds:g} s without an answer (raise it with --time-limit S)")
+
+    old = signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, min(seconds, 1e9))
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
 
 
 def main(argv=None, out=None):
@@ -435,7 +508,8 @@ def main(argv=None, out=None):
         if args.command is None:
             parser.print_help(out)
             return 2
-        _COMMANDS[args.command](args, out)
+        with _time_budget(getattr(args, "time_limit", None), untimed=args.command in _UNTIMED):
+            _COMMANDS[args.command](args, out)
     except ShimmyInputError as exc:
         print(f"shimmy: error: {exc}", file=sys.stderr)
         return 2
@@ -445,6 +519,9 @@ def main(argv=None, out=None):
     except KeyboardInterrupt:
         print("shimmy: interrupted", file=sys.stderr)
         return 130
+    except _TimeBudget as exc:
+        print(f"shimmy: error: {exc}", file=sys.stderr)
+        return 1
     except Exception as exc:  # a computation that failed: one line, not a traceback (SHIMMY_DEBUG=1 shows it)
         if os.environ.get("SHIMMY_DEBUG"):
             raise

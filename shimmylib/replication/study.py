@@ -17,23 +17,21 @@ __all__ = ["Study", "prefetch", "paper_procedure_frequency", "distinct_cycles", 
 # Our numbers: a study of one setting
 # ------------------------------------------------------------------------------------------
 def _default_cycles(method):
-    if method == "perturbation":
-        from ..multiple_scales import limit_cycles
-    elif method == "harmonic-balance":
-        from ..harmonic_balance import limit_cycles
-    else:
-        from ..orbits import limit_cycles
-    return limit_cycles
+    """f(model, speed): the perturbation, harmonic-balance or exact cycles, through :mod:`shimmylib.cache`."""
+    from functools import partial
+
+    from .. import cache
+
+    return partial(cache.limit_cycles, method=method)
 
 
 def _default_branch(method):
-    if method == "perturbation":
-        from ..multiple_scales import perturbation_branch as branch
-    elif method == "harmonic-balance":
-        from ..harmonic_balance import harmonic_balance_branch as branch
-    else:
-        from ..orbits import continue_branch as branch
-    return branch
+    """f(model, v1, v2): the perturbation, harmonic-balance or exact branch, through :mod:`shimmylib.cache`."""
+    from functools import partial
+
+    from .. import cache
+
+    return partial(cache.branch, method=method)
 
 
 @dataclass
@@ -65,9 +63,9 @@ class Study:
 
     def __post_init__(self):
         if self.critical is None:
-            from ..linear import linear_shimmy_speed
+            from ..cache import critical  # linear_shimmy_speed, computed once per gear
 
-            self.critical = linear_shimmy_speed(self.model)
+            self.critical = critical(self.model)
         self._cycles = {}
         self._branches = {}
         self.extra = {}  # other cached results (reconstructions, variants), by key
