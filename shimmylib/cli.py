@@ -118,7 +118,9 @@ def build_parser():
                    help="the parameter varied: coulomb_friction, freeplay, torsional_damping or any gear parameter")
     p.add_argument("--from", dest="value_from", required=True, metavar="Q", help="lowest value, e.g. '20 lbf*in'")
     p.add_argument("--to", dest="value_to", required=True, metavar="Q", help="highest value, e.g. '400 lbf*in'")
-    p.add_argument("--method", choices=("perturbation", "shooting"), default=api.DEFAULT_METHOD,
+    from .maps.assemble import MAP_METHODS
+
+    p.add_argument("--method", choices=MAP_METHODS, default=api.DEFAULT_METHOD,
                    help="how the fold curves are found (default: %(default)s)")
 
     p = sub.add_parser("design", help="largest safe disturbance at a speed; damping/friction/freeplay limits up to a speed")

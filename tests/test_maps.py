@@ -445,3 +445,37 @@ def test_plot_stability_map_draws_every_curve(fold_in_friction, V0):
     assert len(xs) == len(curves) + len(ends) + 2
     assert np.allclose(xs[0], [q.speed / V0 for q in curves[0].points])
     plt.close(fig)
+
+
+def test_harmonic_balance_fold_curve_by_the_cli_and_the_similarity_law(capsys):
+    """``shimmy map --method harmonic-balance``: the fold curve in Ccf at theta_fp = 1e-4 rad,
+    with the Fig. 4 levels as stations. Its point at 100 lbf*in is the harmonic-balance turning
+    point of the one-parameter branch, and by the similarity law (friction and freeplay scaled
+    together) the fold at (50 lbf*in, 1e-4 rad) equals the fold of the branch at
+    (100 lbf*in, 2e-4 rad) in V/V0, with twice the amplitude."""
+    import json
+
+    from shimmylib.harmonic_balance import harmonic_balance_branch
+    from shimmylib.maps.harmonic import harmonic_balance_fold_curves
+
+    status, out, err = _run_cli(capsys, "map", "--vary", "coulomb_friction", "--from", "50 lbf*in", "--to",
+                                "100 lbf*in", "--freeplay", "1e-4 rad", "--method", "harmonic-balance", "--json")
+    assert status == 0, err
+    data = json.loads(out)
+    folds = [c for c in data["curves"] if c["kind"] == "fold"]
+    assert folds and all(50 - 1e-9 <= p["value"] <= 100 + 1e-9 for c in folds for p in c["points"])
+    gear = ShimmyModel(appendix_b(), nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    v0 = linear_shimmy_speed(gear).speed
+    curves, ends = harmonic_balance_fold_curves(gear, "coulomb_friction", 50 * LBFIN, 100 * LBFIN,
+                                                stations=(50 * LBFIN, 100 * LBFIN), points=3)
+    assert ends == []
+    (at100,) = curves[0].at(100 * LBFIN)
+    (direct,) = harmonic_balance_branch(gear, 0.2 * v0, 8 * v0).turning_points
+    assert at100.speed == pytest.approx(direct.speed, rel=1e-12)
+    (at50,) = curves[0].at(50 * LBFIN)
+    scaled = ShimmyModel(appendix_b(), nonlinearities_from("100 lbf*in", "2e-4 rad"))
+    (law,) = harmonic_balance_branch(scaled, 0.2 * v0, 8 * v0).turning_points
+    assert at50.speed / v0 == pytest.approx(law.speed / v0, abs=1e-6)
+    assert law.amplitude == pytest.approx(2 * at50.amplitude, rel=1e-6)
+    # ours, as docs/harmonic_balance.md records it (HB 1.10952; exact 1.11483, perturbation 1.16567)
+    assert at50.speed / v0 == pytest.approx(1.10952, abs=1e-5)

@@ -6,13 +6,14 @@ from ..errors import ShimmyInputError
 from ..linear import DEFAULT_SPEED_RANGE, linear_shimmy_speed
 from .curves import StabilityMap, parameter_kind
 from .exact import exact_fold_curves
+from .harmonic import harmonic_balance_fold_curves
 from .hopf import hopf_curves
 from .perturbation import perturbation_fold_curves
 
 __all__ = ["stability_map", "MAP_METHODS"]
 
 #: How the fold curves of a map are found.
-MAP_METHODS = ("perturbation", "shooting")
+MAP_METHODS = ("perturbation", "shooting", "harmonic-balance")
 
 
 def stability_map(model, name, value_from, value_to, method="perturbation", *, stations=(),
@@ -27,8 +28,10 @@ def stability_map(model, name, value_from, value_to, method="perturbation", *, s
         Any named parameter (``coulomb_friction``, ``freeplay``, ``torsional_damping``, ...).
     value_from, value_to : float
         The range, SI (either order; equal values give the map at one value).
-    method : {"perturbation", "shooting"}
-        How the fold curves are found (the Hopf curves are linear, the same for both).
+    method : {"perturbation", "shooting", "harmonic-balance"}
+        How the fold curves are found (the Hopf curves are linear, the same for all):
+        continued in two parameters (perturbation, shooting), or the harmonic-balance turning
+        points on a grid of the parameter (:mod:`shimmylib.maps.harmonic`).
     stations : sequence of float
         Values of p the fold curves land on exactly.
     **options
@@ -49,6 +52,9 @@ def stability_map(model, name, value_from, value_to, method="perturbation", *, s
     if method == "perturbation":
         folds, ends = perturbation_fold_curves(model, name, lo, hi, stations=stations,
                                                speed_max_ratio=speed_max_ratio, **options)
+    elif method == "harmonic-balance":
+        folds, ends = harmonic_balance_fold_curves(model, name, lo, hi, stations=stations,
+                                                   speed_max_ratio=speed_max_ratio, **options)
     else:
         folds, ends = exact_fold_curves(model, name, lo, hi, stations=stations, speed_max_ratio=speed_max_ratio,
                                         **options)
