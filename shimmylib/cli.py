@@ -1,4 +1,4 @@
-"""The ``shimmy`` command line (the contract of ``design.md``).
+"""The ``shimmy`` command line (the contract of ``docs/cli.md``).
 
 ``shimmy`` and ``python -m shimmylib`` are the same program. Quantities are pint strings
 (``"100 lbf*in"``, ``"1e-4 rad"``). Every command takes ``--params FILE`` (a TOML gear
