@@ -333,8 +333,9 @@ def variation_figure(
     ----------
     settings : sequence of (label, perturbation, exact)
         For each setting a label (``"Ccf = 25 lbf*in"``) and its two solutions (Branch,
-        list of LimitCycle, or None). The perturbation solution is drawn as a line, the
-        exact numerics as a thin line with dots, in the setting's colour.
+        list of LimitCycle, or None; the exact one may also be a tuple of Branches, e.g. every
+        branch of :func:`shimmylib.api.exact_branches`). The perturbation solution is drawn as
+        a line, the exact numerics as thin lines with dots, in the setting's colour.
     v0 : float or None
         V0 (m/s); the settings share the gear, hence V0 (None: the axis is V in m/s).
     paper_gear : bool
@@ -351,8 +352,9 @@ def variation_figure(
         colour = colours[i % len(colours)]
         if pert is not None:
             plot_curve(Curve(pert, f"{label}, perturbation", colour, None, 1.8), v0, ax_a, ax_f)
-        if exact is not None:
-            plot_curve(Curve(exact, f"{label}, exact", colour, ".", 0.8), v0, ax_a, ax_f)
+        for k, part in enumerate(exact if isinstance(exact, tuple) else (exact,)):
+            if part is not None:
+                plot_curve(Curve(part, f"{label}, exact" if k == 0 else "", colour, ".", 0.8), v0, ax_a, ax_f)
     fig.set_size_inches(7, 8.5)
     _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range, legend_below=True, absolute=v0 is None)
     return fig

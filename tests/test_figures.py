@@ -136,3 +136,25 @@ def test_limit_cycle_figure_draws_an_optional_harmonic_balance_line(fold):
     assert any("harmonic balance" in t.get_text() for t in ax_a.get_legend().get_texts())
     plain = figures.limit_cycle_figure(fold, None, V0)
     assert not any(line.get_color() == color for line in plain.axes[0].lines)
+
+
+def test_variation_figure_draws_every_branch_of_a_tuple():
+    """An exact solution given as several branches (api.exact_branches) is drawn branch by branch,
+    in the setting's colour, labelled once."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from shimmylib.cycles import Branch, LimitCycle
+
+    def branch(speeds, amp):
+        return Branch(points=[LimitCycle(speed=v, amplitude=amp, omega=60.0, stable=True, method="shooting")
+                              for v in speeds], reference_speed=5.0)
+
+    two = (branch([4.0, 5.0], 1e-3), branch([6.0, 7.0], 2e-3))
+    fig = figures.variation_figure([("level", None, two)], 5.0, frequency_panel=False)
+    lines = [ln for ln in fig.axes[0].get_lines()  # the curves (not the vertical V = V0 mark)
+             if len(ln.get_xdata()) == 2 and ln.get_xdata()[0] != ln.get_xdata()[1]]
+    assert sorted(tuple(ln.get_xdata()) for ln in lines) == [(0.8, 1.0), (1.2, 1.4)]
+    assert len({ln.get_color() for ln in lines}) == 1
+    labels = [ln.get_label() for ln in lines if not ln.get_label().startswith("_")]
+    assert labels == ["level, exact"]
