@@ -269,15 +269,21 @@ def _claims_table(rows):
     return "\n".join(out)
 
 
+def _notebook_rows(build, notebooks, filename):
+    """The rows of the CSV table ``filename`` that each notebook wrote (in notebook order)."""
+    rows = []
+    for nb in notebooks:
+        path = build / nb.stem / filename
+        if path.is_file():
+            rows += _claims.read_scorecard(path)
+    return rows
+
+
 def _hypotheses_html(build, notebooks):
     from .replication.hypotheses import VARIANT_COUNT
 
     esc = html.escape
-    rows = []
-    for nb in notebooks:
-        path = build / nb.stem / "hypotheses.csv"
-        if path.is_file():
-            rows += _claims.read_scorecard(path)
+    rows = _notebook_rows(build, notebooks, "hypotheses.csv")
     if not rows:
         return "<p>No hypotheses table was written (the notebooks ran with parameters other than the paper's).</p>"
     yes = [r for r in rows if r["reproduces"] == "yes"]
@@ -301,11 +307,7 @@ def _hypotheses_html(build, notebooks):
 
 def _round_speeds_html(build, notebooks):
     esc = html.escape
-    rows = []
-    for nb in notebooks:
-        path = build / nb.stem / "round_speeds.csv"
-        if path.is_file():
-            rows += _claims.read_scorecard(path)
+    rows = _notebook_rows(build, notebooks, "round_speeds.csv")
     if not rows:
         return "<p>Not evaluated (parameters other than the paper's).</p>"
     changed = [r for r in rows if r["verdict at printed"] != r["verdict at round"]]
