@@ -196,14 +196,27 @@ class MultipleScales:
         """beta = v^T K^(1) u / alpha, Eq. (32), with K^(1) = (V - V0) dK/dV."""
         return (speed - self.V0) * self.beta_per_speed
 
+    @cached_property
+    def _memo(self):
+        """The coefficients computed so far, by (amplitude, which): they depend on A only (u, v
+        and alpha are taken at V0; the speed enters G through beta alone), so the root finder's
+        amplitude grid, the same at every speed, is integrated once per solution object."""
+        return {}
+
     def _coefficient(self, amplitude, coefficients):
+        key = (float(amplitude), coefficients) if np.ndim(amplitude) == 0 else None
+        if key is not None and key in self._memo:
+            return self._memo[key]
         u, v = self.eigenvectors
         total = sum(
             complex(v @ fourier_coefficient(t.force, u, amplitude, t.surfaces))
             for t in self.terms
             if t.coefficient in coefficients
         )
-        return -total / self.alpha
+        value = -total / self.alpha
+        if key is not None and len(self._memo) < 200_000:
+            self._memo[key] = value
+        return value
 
     def gamma(self, amplitude):
         """gamma = -v^T f_j^(+1) / alpha, Eqs. (24), (33) (sign corrected, erratum E2)."""
