@@ -23,24 +23,27 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 	$(call STAMPED,install done)
 
-## make test: lint, unit and property tests, then the notebooks under nbval (the acceptance tests)
+## make test: lint, then the unit and property tests and the notebooks under nbval (the
+## acceptance tests) in one pool of $(JOBS) workers, longest first (conftest.py: each
+## notebook's cells stay in one worker, in order; the notebooks share a cache made fresh for
+## the run); the summary gives the time of each part
+POOL = $(BIN)/python -m pytest -n $(JOBS) --dist loadgroup --no-loadscope-reorder -p no:randomly
+NBVAL = --nbval-lax --nbval-current-env
 test: install
 	$(call STAMPED,lint (ruff) ...)
 	$(BIN)/ruff check .
-	$(call STAMPED,unit and property tests ...)
-	$(BIN)/python -m pytest -n $(JOBS) --durations=15 tests
-	$(call STAMPED,notebooks under nbval ...)
-	SHIMMY_CACHE_DIR=$(CACHE) $(BIN)/python -m pytest -n $(JOBS) --dist loadfile --nbval-lax --nbval-current-env -p no:randomly notebooks
+	$(call STAMPED,unit and property tests and notebooks under nbval (one pool of $(JOBS) workers) ...)
+	$(POOL) --durations=15 $(NBVAL) notebooks tests
 	$(call STAMPED,make test done)
 
 lint: install
 	$(BIN)/ruff check .
 
 unit: install
-	$(BIN)/python -m pytest -n $(JOBS) tests
+	$(POOL) tests
 
 notebooks: install
-	SHIMMY_CACHE_DIR=$(CACHE) $(BIN)/python -m pytest -n $(JOBS) --dist loadfile --nbval-lax --nbval-current-env -p no:randomly notebooks
+	$(POOL) $(NBVAL) notebooks
 
 ## make report: papermill runs every notebook into reports/ (atomically, in parallel, cached)
 report: install

@@ -44,6 +44,7 @@ __all__ = [
     "paper_procedure_frequency",
     "cached",
     "parallel_map",
+    "warm_compiled",
 ]
 
 CACHE_DIR_ENV = "SHIMMY_CACHE_DIR"
@@ -338,3 +339,27 @@ def parallel_map(func, argument_tuples, processes=None):
 
     with ProcessPoolExecutor(max_workers=processes) as pool:
         return list(pool.map(_call, tasks))
+
+
+def warm_compiled():
+    """Compile (or load from numba's on-disk cache) the exact flow's compiled kernel now.
+
+    Called once before parallel work starts (the test pool, the report's notebook
+    processes) so that the workers load the compiled code instead of each compiling it.
+    A no-op where the package has no compiled kernel (or numba is missing). Returns the
+    seconds it took.
+    """
+    import importlib
+    import importlib.util
+
+    t0 = time.perf_counter()
+    try:
+        if importlib.util.find_spec("shimmylib.exact.kernel") is None:
+            return 0.0
+        kernel = importlib.import_module("shimmylib.exact.kernel")
+    except ImportError:
+        return 0.0
+    warm = getattr(kernel, "warm", None)
+    if warm is not None and getattr(kernel, "COMPILED", True):
+        warm()
+    return time.perf_counter() - t0

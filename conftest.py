@@ -1,0 +1,143 @@
+"""How ``make test`` schedules its work (the fixtures are in ``tests/conftest.py``).
+
+One pytest-xdist pool runs the unit and property tests and the notebooks under nbval
+together (``pytest -n 2 --dist loadgroup --no-loadscope-reorder notebooks tests``), so that
+no worker idles at the tail:
+
+* the cells of a notebook form one xdist group (they run in one worker, in order, on one
+  kernel); notebooks 04, 05 and 06 form one group, in that order, because 05 and 06 reuse
+  results of 04 and 05 (the Fig. 3 gear is also Fig. 4's 100 lbf*in level): run side by side
+  they would compute them twice, or one would wait for the other;
+* the longest work is queued first (the notebooks, then the slow test modules), the short
+  unit tests fill the tail;
+* the notebooks share one content-addressed cache (:mod:`shimmylib.cache`) made fresh for
+  this run (a temporary directory, removed at the end): every number they check is
+  computed in this run, each once. The unit tests run without the cache (a test that
+  mutates a function must see the effect);
+* the compiled exact-flow kernel, where there is one, is compiled (or loaded from numba's
+  cache) once before the workers start, so that they do not each compile it.
+
+At the end a summary gives the time of each part (unit tests, each notebook).
+"""
+
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+#: The environment variable through which the controller hands the run's cache to its workers.
+RUN_CACHE_ENV = "SHIMMY_TEST_RUN_CACHE"
+
+#: Notebook groups, in the order queued (longest first); a notebook not named runs alone, after these.
+NOTEBOOK_GROUPS = (
+    ("figures", ("04_friction_and_freeplay", "05_parameter_variation", "06_stability_maps")),
+    ("fig2", ("03_freeplay_only",)),
+    ("fig1", ("02_coulomb_friction_only",)),
+)
+
+#: Unit test modules queued first (the slowest; measured on the 2-core machine), in this order.
+SLOW_MODULES = (
+    "test_maps", "test_state_space", "test_sweep", "test_design", "test_harmonic_balance", "test_cli",
+    "test_orbits", "test_report", "test_multiple_scales", "test_api", "test_mutations", "test_packaging",
+)
+
+
+def _is_notebook(item):
+    return Path(str(item.fspath)).suffix == ".ipynb"
+
+
+def _group_of(stem):
+    for rank, (name, stems) in enumerate(NOTEBOOK_GROUPS):
+        if stem in stems:
+            return rank, name, stems.index(stem)
+    return len(NOTEBOOK_GROUPS), stem, 0
+
+
+def _rank(item):
+    path = Path(str(item.fspath))
+    if _is_notebook(item):
+        rank, _, within = _group_of(path.stem)
+        return (0, rank, within)
+    if path.stem in SLOW_MODULES:
+        return (1, SLOW_MODULES.index(path.stem), 0)
+    return (2, 0, 0)
+
+
+def _controller(config):
+    return not hasattr(config, "workerinput")
+
+
+def pytest_configure(config):
+    if not _controller(config):
+        return
+    config._shimmy_t0 = time.time()
+    if not os.environ.get(RUN_CACHE_ENV):
+        path = tempfile.mkdtemp(prefix="shimmy-test-cache-")
+        os.environ[RUN_CACHE_ENV] = path  # inherited by the xdist workers, started after this hook
+        config._shimmy_run_cache = path
+    from shimmylib.cache import warm_compiled
+
+    warm_compiled()
+
+
+def pytest_unconfigure(config):
+    path = getattr(config, "_shimmy_run_cache", None)
+    if path:
+        shutil.rmtree(path, ignore_errors=True)
+        os.environ.pop(RUN_CACHE_ENV, None)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Notebook cells grouped for xdist (one worker, in order); the longest work first."""
+    for item in items:
+        if _is_notebook(item):
+            _, name, _ = _group_of(Path(str(item.fspath)).stem)
+            item.add_marker(pytest.mark.xdist_group(name))
+    items.sort(key=_rank)  # stable: the order within a notebook and within a module is kept
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_setup(item):
+    """A notebook's kernel (started in the setup of its first cell) gets the run's cache."""
+    path = os.environ.get(RUN_CACHE_ENV)
+    if not (_is_notebook(item) and path):
+        yield
+        return
+    from shimmylib.cache import CACHE_DIR_ENV
+
+    old = os.environ.get(CACHE_DIR_ENV)
+    os.environ[CACHE_DIR_ENV] = path
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(CACHE_DIR_ENV, None)
+        else:
+            os.environ[CACHE_DIR_ENV] = old
+
+
+def pytest_terminal_summary(terminalreporter, config):
+    """The time of each part: the unit tests, and each notebook (first start to last end)."""
+    spans = {}
+    for kind in ("passed", "failed", "error", "skipped", "xfailed", "xpassed"):
+        for rep in terminalreporter.stats.get(kind, []):
+            start, stop = getattr(rep, "start", None), getattr(rep, "stop", None)
+            if start is None or stop is None or not hasattr(rep, "nodeid"):
+                continue
+            path = rep.nodeid.split("::")[0]
+            part = f"notebook {Path(path).stem}" if path.endswith(".ipynb") else "unit and property tests"
+            s = spans.setdefault(part, [start, stop, 0.0, set()])
+            s[0], s[1] = min(s[0], start), max(s[1], stop)
+            s[2] += rep.duration
+            s[3].add(rep.nodeid)
+    if not spans:
+        return
+    t0 = getattr(config, "_shimmy_t0", min(s[0] for s in spans.values()))
+    terminalreporter.section("time of each part")
+    for part, (start, stop, busy, ids) in sorted(spans.items(), key=lambda kv: kv[1][0]):
+        terminalreporter.write_line(
+            f"{part}: {len(ids)} items, {busy:.1f} s of test time, from +{start - t0:.0f} s to +{stop - t0:.0f} s")
