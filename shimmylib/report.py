@@ -539,6 +539,16 @@ def _previous_seconds(output_dir):
         return {}
 
 
+#: The order of a run without previous times: the longest first, and 04 and 05 apart (05
+#: reuses results of 04; started together, one would wait for the other to compute them).
+COLD_ORDER = ("04_friction_and_freeplay", "03_freeplay_only", "05_parameter_variation", "02_coulomb_friction_only",
+              "06_stability_maps", "01_linear_shimmy_speed")
+
+
+def _cold_rank(nb):
+    return COLD_ORDER.index(nb.stem) if nb.stem in COLD_ORDER else len(COLD_ORDER)
+
+
 def _default_jobs(n):
     return max(1, min(n, max(2, os.cpu_count() or 1)))
 
@@ -607,7 +617,8 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
     timings = {}
     jobs = _default_jobs(len(notebooks)) if jobs is None else max(1, int(jobs))
     previous = _previous_seconds(output_dir)
-    order = sorted(notebooks, key=lambda nb: -previous.get(nb.name, 0.0))  # longest first
+    # longest first by the previous run's times; without them (a cold run), COLD_ORDER
+    order = sorted(notebooks, key=lambda nb: (-previous.get(nb.name, 0.0), _cold_rank(nb)))
     bar = _progress_bar(len(notebooks), progress)
     try:
         tasks = {}
@@ -625,6 +636,9 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
                 bar.set_postfix_str(nb.stem, refresh=False)
                 bar.update(1)
 
+        from .cache import warm_compiled
+
+        warm_compiled()  # the compiled kernel once, before the notebook processes start
         if jobs == 1:
             env = {k: os.environ.get(k) for k in ("SHIMMY_CACHE_DIR", "SHIMMY_CACHE_LOG")}
             try:
