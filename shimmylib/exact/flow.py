@@ -38,7 +38,6 @@ of a periodic orbit comes out exact.
 
 from __future__ import annotations
 
-import cmath
 import math
 from dataclasses import dataclass
 from itertools import product
@@ -49,6 +48,7 @@ import scipy.linalg
 from ..errors import ShimmyInputError
 from ..system.nonlinearities import STUCK, CoulombFriction, FreeplaySpring
 from ..system.system import as_system
+from .kernel import saltate, segment
 from .tolerances import (
     CONSTANT_TOL,
     DEFECTIVE_COND,
@@ -90,6 +90,10 @@ BAND_EXIT, BAND_ENTRY, ZERO_UP, ZERO_DOWN = "band_exit", "band_entry", "zero_up"
 PEAK_KINDS = (REVERSAL, STICK, EXTREMUM, GRAZE)
 #: Stop reasons besides an event kind.
 STOP_REST, STOP_MAX_EVENTS = "rest", "max_events"
+
+#: placeholders for the kernel's Phi and q_out when not asked for
+_NO_PHI = np.zeros((0, 0))
+_NO_Q = np.zeros(0)
 
 # surface tags
 _COULOMB, _EDGE, _PEAK, _ZERO, _EXIT = "coulomb", "edge", "peak", "zero", "exit"
@@ -180,7 +184,8 @@ class _Surface:
 class _Watch:
     """The surfaces of a mode as arrays: rows C, offsets D, extremum tracking, fixed sides."""
 
-    __slots__ = ("surfaces", "C", "D", "track_list", "fixed_list", "keys", "CP", "S0list", "absS0D", "CPl")
+    __slots__ = ("surfaces", "C", "D", "track_list", "fixed_list", "keys", "CP", "S0", "absS0D", "fixedside",
+                 "track", "_index")
 
     def __init__(self, surfaces, n):
         self.surfaces = surfaces
@@ -193,13 +198,25 @@ class _Watch:
         self.CP = None
 
     def prepare(self, md):
-        """The per-mode products of the closed form: C P and C q* - D."""
-        self.CP = self.C @ md.P
-        self.CPl = self.CP.tolist()
+        """The per-mode arrays of the kernel: C P, C q* - D, |C q* - D| + |D|, fixed sides, tracking."""
+        self.CP = np.ascontiguousarray(self.C @ md.P, dtype=complex)
         S0 = self.C @ md.qs - self.D
-        self.S0list = S0.tolist()
-        self.absS0D = (np.abs(S0) + np.abs(self.D)).tolist()
+        self.S0 = np.ascontiguousarray(S0, dtype=float)
+        self.absS0D = np.abs(S0) + np.abs(self.D)
+        self.fixedside = np.array(self.fixed_list, dtype=float)
+        self.track = np.array(self.track_list, dtype=bool)
+        self._index = {key: k for k, key in enumerate(self.keys)}
 
+    def side_in(self, sides):
+        """The kernel's side_in: the side after the last event of each surface in ``sides`` (NaN: unknown)."""
+        out = np.full(len(self.keys), np.nan)
+        if sides:
+            index = self._index
+            for key, sd in sides.items():
+                k = index.get(key)
+                if k is not None:
+                    out[k] = sd
+        return out
 
     def clone(self):
         """The same surfaces, without the per-mode products."""
@@ -288,12 +305,16 @@ class _Mode:
                 self.P = Pc[:n]
                 self.Pinv = Pinv
                 self.Pin = Pinv[:, :n]
-        self.laml = [complex(x) for x in self.lam]
+        self.lam = np.ascontiguousarray(self.lam)
         self.abslam = np.abs(self.lam)
-        self.abslam_list = self.abslam.tolist()
         self.lam_max = float(self.abslam.max()) + 1e-300 if len(self.lam) else 1e-300
         #: states held fixed in this mode (zero row of A and b): copied exactly
         self.fixed = np.flatnonzero(np.all(A == 0.0, axis=1) & (b == 0.0)) if self.augmented else ()
+        self.fixed_mask = np.zeros(n, dtype=bool)
+        self.fixed_mask[list(self.fixed)] = True
+        if not self.defective:
+            self.P = np.ascontiguousarray(self.P)
+            self.Pinv = np.ascontiguousarray(self.Pinv)
         self._watch = {}
         self.h = None
 
@@ -363,22 +384,6 @@ def _root(F, a, b, sa, ga=None, gb=None, noise=0.0):
             return xn
         x = xn
     return x
-
-
-def _exp_sum(w, lam, s0):
-    """t -> (s0 + Re sum w_k exp(lam_k t), its derivative): a switching function in closed form."""
-    pairs = list(zip(w, lam))
-
-    def F(t):
-        v = 0j
-        dv = 0j
-        for wk, lk in pairs:
-            e = wk * cmath.exp(lk * t)
-            v += e
-            dv += e * lk
-        return s0 + v.real, dv.real
-
-    return F
 
 
 def stuck_field(M, K, b, stuck):
@@ -656,138 +661,26 @@ class PiecewiseAffineFlow:
         """First event of the mode from q0 within ``horizon`` s: (t, surface, side) or None.
 
         ``sides`` maps surface keys to the side the motion moves to after the event just
-        passed (whatever the rounding of the state).
+        passed (whatever the rounding of the state). The search is the compiled kernel's
+        (:func:`shimmylib.exact.kernel.segment`).
         """
         wt = md.watch(observe_zero)
         if md.defective:
             return self._next_event_expm(md, q0, horizon, wt.surfaces, sides)
         if not wt.surfaces:
             return None
+        k, t, side = self._kernel_segment(md, wt, q0, horizon, sides, None, False)
+        return None if k < 0 else (t, wt.surfaces[k], side)
+
+    def _kernel_segment(self, md, wt, q0, horizon, sides, Phi, advance, q_out=None):
+        """The kernel on one segment: (k, dt, side); the state (and Phi) advanced if ``advance``."""
         if wt.CP is None:
             wt.prepare(md)
-        lam = md.lam
-        laml = md.laml
-        absl = md.abslam_list
-        cl = md.coeffs(q0).tolist()
-        S0 = wt.S0list
-        fixed = wt.fixed_list
-        keys = wt.keys
-        lam_max = md.lam_max
-        live, sidel, tracked, rows, drows = [], [], [], [], []
-        size, rate = {}, {}
-        for k in range(len(S0)):
-            w = [a * b for a, b in zip(wt.CPl[k], cl)]  # g_k(t) = S0_k + Re sum_j w_j exp(lam_j t)
-            wl = [a * b for a, b in zip(w, laml)]
-            sz = sum(abs(a) for a in w) + wt.absS0D[k]
-            rt = sum(abs(a) * b for a, b in zip(w, absl))
-            if rt <= CONSTANT_TOL * sz * lam_max:
-                continue  # constant in this mode: never crossed
-            g0 = sum(w).real + S0[k]
-            if fixed[k] != 0.0:
-                sd = fixed[k]  # a stuck term starts inside its exit surfaces
-            elif sides and keys[k] in sides:
-                sd = sides[keys[k]]
-            elif abs(g0) > SIDE_TOL * sz:
-                sd = 1.0 if g0 > 0 else -1.0
-            else:
-                gp = sum(wl).real
-                gpp = sum(a * b for a, b in zip(wl, laml)).real
-                if gp != 0.0:
-                    sd = 1.0 if gp > 0 else -1.0
-                elif gpp != 0.0:
-                    sd = 1.0 if gpp > 0 else -1.0
-                else:
-                    continue
-            live.append(k)
-            sidel.append(sd)
-            rows.append(w)
-            size[k], rate[k] = sz, rt
-            if wt.track_list[k]:
-                tracked.append(len(live) - 1)
-                drows.append((wl, abs(g0) <= SIDE_TOL * sz))
-        if not live:
-            return None
-        m_live = len(live)
-        Wm = np.array(rows + [d[0] for d in drows]).T
-        sidea = np.array(sidel)
-        S0l = [S0[k] for k in live]
-        s0s = np.array(S0l) * sidea
-        on_first = [d[1] for d in drows]
-        h = md.h
-        n_s = SAMPLES_PER_CHUNK
-        E = md.grid_exp
-        grid = md.grid
-        t0 = 0.0
-        dprev = None
-        while t0 < horizon:
-            if t0 + n_s * h >= horizon:
-                m = int((horizon - t0) / h) + 1  # samples strictly below the horizon
-                while m > 1 and t0 + grid[m - 1] >= horizon:
-                    m -= 1
-                ts = np.empty(m + 1)
-                ts[:m] = t0 + grid[:m]
-                ts[m] = horizon
-                vals = (np.exp(ts[:, None] * lam) @ Wm).real
-            else:
-                ts = t0 + grid
-                vals = (E @ (Wm if t0 == 0.0 else np.exp(t0 * lam)[:, None] * Wm)).real
-            cross = vals[1:, :m_live] * sidea + s0s <= 0
-            flags = cross.any(axis=1)
-            dsg = None
-            if tracked:
-                dsg = np.sign(vals[:, m_live:])
-                if dprev is None:
-                    for jt, j in enumerate(tracked):
-                        if on_first[jt] or dsg[0, jt] == 0:
-                            dsg[0, jt] = sidel[j]
-                else:
-                    dsg[0] = dprev
-                dprev = dsg[-1].copy()
-                flags |= (dsg[1:] != dsg[:-1]).any(axis=1)
-            for i in np.flatnonzero(flags) + 1:
-                a, b = float(ts[i - 1]), float(ts[i])
-                best = None
-                # tracked surfaces first: an untracked one is monotone until the first of their roots
-                for jt, j in enumerate(tracked):
-                    k = live[j]
-                    sd = sidel[j]
-                    ext_here = dsg[i, jt] != dsg[i - 1, jt]
-                    if not (ext_here or cross[i - 1, j]):
-                        continue
-                    F = _exp_sum(rows[j], laml, S0l[j])
-                    noise = ROOT_NOISE * size[k]
-                    ga, gb = vals[i - 1, j] + S0l[j], vals[i, j] + S0l[j]
-                    tr = None
-                    if ext_here:
-                        Fd = _exp_sum(drows[jt][0], laml, 0.0)
-                        d0 = dsg[i - 1, jt]
-                        te = _root(Fd, a, b, d0 if d0 != 0 else -dsg[i, jt], vals[i - 1, m_live + jt],
-                                   vals[i, m_live + jt], noise=ROOT_NOISE * rate[k])
-                        ge = F(te)[0]
-                        if ge * sd <= 0:
-                            tr = _root(F, a, te, sd, ga, ge, noise=noise)
-                        elif gb * sd <= 0:
-                            tr = _root(F, te, b, sd, ge, gb, noise=noise)
-                    elif gb * sd <= 0:
-                        tr = _root(F, a, b, sd, ga, gb, noise=noise)
-                    if tr is not None and (best is None or tr < best[0]):
-                        best = (tr, wt.surfaces[k], sd)
-                tc = best[0] if best is not None else b
-                for j in range(m_live):
-                    k = live[j]
-                    if wt.track_list[k]:
-                        continue
-                    sd = sidel[j]
-                    F = _exp_sum(rows[j], laml, S0l[j])
-                    gc = vals[i, j] + S0l[j] if tc == b else F(tc)[0]
-                    if gc * sd <= 0:
-                        tr = _root(F, a, tc, sd, vals[i - 1, j] + S0l[j], gc, noise=ROOT_NOISE * size[k])
-                        if best is None or tr < best[0]:
-                            best = (tr, wt.surfaces[k], sd)
-                if best is not None:
-                    return best
-            t0 = float(ts[-1])
-        return None
+        side_in = wt.side_in(sides)
+        return segment(md.lam, md.abslam, md.lam_max, md.P, md.Pinv, md.qs, md.augmented, md.fixed_mask,
+                       wt.CP, wt.S0, wt.absS0D, wt.fixedside, wt.track, side_in, md.grid, md.grid_exp, md.h,
+                       q0, horizon, _NO_PHI if Phi is None else Phi, Phi is not None, advance,
+                       _NO_Q if q_out is None else q_out)
 
     def _next_event_expm(self, md, q0, horizon, surfaces, sides):
         """next_event for a defective mode: states by expm on the grid, roots by bisection-Newton."""
@@ -853,28 +746,39 @@ class PiecewiseAffineFlow:
         stopped = None
         at_rest = False
         sides = None
+        q_new = np.empty(self.n)
         while t < t_end:
             if record:
                 segments.append((t, mode, q.copy()))
             md = self.mode_data(mode)
-            ev = self.next_event(md, q, t_end - t, observe_zero, sides)
-            if ev is None:
-                tau = t_end - t
+            if md.defective:
+                ev = self.next_event(md, q, t_end - t, observe_zero, sides)
+                dt = t_end - t if ev is None else ev[0]
+                q_new = md.state(q, dt)
                 if jacobian:
-                    Phi = md.transition(tau) @ Phi
+                    Phi = md.transition(dt) @ Phi
+            else:
+                wt = md.watch(observe_zero)
+                if wt.surfaces:
+                    k, dt, side = self._kernel_segment(md, wt, q, t_end - t, sides, Phi, True, q_new)
+                    ev = None if k < 0 else (dt, wt.surfaces[k], side)
+                else:
+                    ev = None
+                    q_new = md.state(q, t_end - t)
+                    if jacobian:
+                        Phi = md.transition(t_end - t) @ Phi
+            if ev is None:
                 if md.stuck and self._at_rest(md, q):
                     at_rest = True
                     if STOP_REST in stop_on:
                         stopped = STOP_REST
-                q = md.state(q, tau)
+                q = q_new
                 t = t_end
                 break
             dt, surf, side = ev
-            q_new = md.state(q, dt)
-            if jacobian:
-                Phi = md.transition(dt) @ Phi
             t += dt
             q, mode, Phi, sides, stopped = self._after_event(md, q_new, surf, side, t, Phi, events, stop_on, max_events)
+            q_new = np.empty(self.n)
             if stopped:
                 break
         f_end = self.field(mode, q)
@@ -891,10 +795,7 @@ class PiecewiseAffineFlow:
                 q[surf.unit] = 0.0
         if Phi is not None and new_mode != md.key:
             # saltation S = I + (f+ - f-) n^T / (n^T f-)
-            fm = self.field(md.key, q)
-            fpl = self.field(new_mode, q)
-            nvec = surf.c
-            Phi = (np.eye(self.n) + np.outer(fpl - fm, nvec) / (nvec @ fm)) @ Phi
+            saltate(Phi, self.field(md.key, q), self.field(new_mode, q), surf.c)
         events.append(SwitchEvent(t, q.copy(), kind, term, peak))
         stopped = kind if kind in stop_on else (STOP_MAX_EVENTS if len(events) >= max_events else None)
         return q, new_mode, Phi, sides, stopped

@@ -1,0 +1,367 @@
+"""The compiled segment kernel of the exact flow: one affine piece, from its start to its first event.
+
+This is *the* implementation of the event search of :mod:`shimmylib.exact.flow` (there is
+no second copy in Python): in a mode with the eigendecomposition ``A = P Lambda P^-1`` every
+watched switching function is a sum of exponentials
+
+    g_k(t) = S0_k + Re sum_j w_kj exp(lambda_j t),   w_kj = (C P)_kj c_j,   c = P^-1 (q0 - q*),
+
+sampled on a grid a fraction of the fastest period apart (with the extrema of the
+functions whose derivative is not itself watched, so that a double crossing within one
+sample interval is not missed), the first bracketed root polished by a safeguarded Newton
+iteration that stops at the rounding noise of the function. The kernel then advances the
+state, ``q(t) = q* + Re P exp(Lambda t) c``, and the state transition matrix,
+``Phi <- Re(P exp(Lambda t) P^-1) Phi`` (the saltation at the event is the caller's).
+
+The functions are compiled by numba (``cache=True``: compiled once per machine, then
+loaded from the cache) with a single signature each (float64 / complex128 / bool arrays,
+C-contiguous). Without numba (not importable, or ``NUMBA_DISABLE_JIT=1``) the very same
+functions run as plain Python on numpy arrays: every result is the same, only slower
+(:data:`COMPILED` says which).
+"""
+
+from __future__ import annotations
+
+import cmath
+import os
+
+import numpy as np
+
+from .tolerances import CONSTANT_TOL, EPS, ROOT_NOISE, SIDE_TOL
+
+__all__ = ["COMPILED", "segment", "first_event", "saltate"]
+
+try:  # numba is a dependency; the fallback keeps the package importable without it
+    import numba
+
+    COMPILED = os.environ.get("NUMBA_DISABLE_JIT", "0") in ("", "0")
+    _jit = numba.njit(cache=True, nogil=True)
+except ImportError:  # pragma: no cover - exercised by the bench's pure-Python line
+    numba = None
+    COMPILED = False
+
+    def _jit(f):
+        return f
+
+
+@_jit
+def _expsum(w, lam, s0, t):
+    """(g(t), g'(t)) of g(t) = s0 + Re sum_j w_j exp(lam_j t)."""
+    v = 0j
+    dv = 0j
+    for j in range(w.shape[0]):
+        e = w[j] * cmath.exp(lam[j] * t)
+        v += e
+        dv += e * lam[j]
+    return s0 + v.real, dv.real
+
+
+@_jit
+def _root(w, lam, s0, a, b, sa, ga, gb, noise):
+    """Root of g = s0 + Re sum w exp(lam t) on [a, b], g of sign ``sa`` at a and the other at b.
+
+    Safeguarded Newton iteration from the secant point of the sampled end values ``ga``,
+    ``gb``, bisection when a step leaves the bracket. Stops when |g| is at the rounding
+    ``noise`` of the function (no point bisecting further), when the bracket is a few
+    ulps wide, or when the Newton step is.
+    """
+    x = 0.5 * (a + b)
+    if ga * sa > 0 and gb * sa < 0:
+        xs = a - ga * (b - a) / (gb - ga)
+        if a < xs < b:
+            x = xs
+    for _ in range(200):
+        g, dg = _expsum(w, lam, s0, x)
+        if g == 0.0 or abs(g) <= noise:
+            return x
+        if (g > 0) == (sa > 0):
+            a = x
+        else:
+            b = x
+        if b - a <= 4 * EPS * max(abs(b), 1e-300):
+            return x
+        xn = x - g / dg if dg != 0.0 else a - 1.0
+        if not (a < xn < b):
+            xn = 0.5 * (a + b)
+        if abs(xn - x) <= 2 * EPS * abs(x):
+            return xn
+        x = xn
+    return x
+
+
+@_jit
+def _sign(x):
+    return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
+
+
+@_jit
+def first_event(lam, abslam, lam_max, c, CP, S0, absS0D, fixedside, track, side_in, grid, grid_exp, h, horizon):
+    """The first event of a mode within ``horizon``: (surface index k or -1, time, side).
+
+    Parameters
+    ----------
+    lam, abslam : eigenvalues of the mode and their moduli; lam_max: the largest modulus.
+    c : coefficients of the start state on the eigenvectors.
+    CP, S0, absS0D : the surfaces' rows times P, their values at q* (C q* - D), and
+        |S0| + |D| (scales).
+    fixedside : the side a stuck term's exit surface starts on (0: none).
+    track : the surface's extrema are tracked (its derivative is not watched).
+    side_in : the side each surface moves to after the event just passed (NaN: unknown).
+    grid, grid_exp : sampling offsets h * (0..N) and exp(grid lam).
+    """
+    m = CP.shape[0]
+    ne = lam.shape[0]
+    n_s = grid.shape[0] - 1
+    W = np.empty((m, ne), dtype=np.complex128)
+    WL = np.empty((m, ne), dtype=np.complex128)
+    live = np.empty(m, dtype=np.int64)
+    sidel = np.empty(m)
+    S0l = np.empty(m)
+    size = np.empty(m)
+    rate = np.empty(m)
+    tracked = np.empty(m, dtype=np.int64)
+    on_first = np.zeros(m, dtype=np.bool_)
+    n_live = 0
+    n_tr = 0
+    for k in range(m):
+        sz = 0.0
+        rt = 0.0
+        sw = 0j
+        swl = 0j
+        swll = 0j
+        for j in range(ne):  # g_k(t) = S0_k + Re sum_j w_j exp(lam_j t)
+            wkj = CP[k, j] * c[j]
+            W[n_live, j] = wkj
+            WL[n_live, j] = wkj * lam[j]
+            sz += abs(wkj)
+            rt += abs(wkj) * abslam[j]
+        sz += absS0D[k]
+        if rt <= CONSTANT_TOL * sz * lam_max:
+            continue  # constant in this mode: never crossed
+        for j in range(ne):
+            sw += W[n_live, j]
+        g0 = sw.real + S0[k]
+        if fixedside[k] != 0.0:
+            sd = fixedside[k]  # a stuck term starts inside its exit surfaces
+        elif not np.isnan(side_in[k]):
+            sd = side_in[k]
+        elif abs(g0) > SIDE_TOL * sz:
+            sd = 1.0 if g0 > 0 else -1.0
+        else:
+            for j in range(ne):
+                swl += WL[n_live, j]
+                swll += WL[n_live, j] * lam[j]
+            gp = swl.real
+            gpp = swll.real
+            if gp != 0.0:
+                sd = 1.0 if gp > 0 else -1.0
+            elif gpp != 0.0:
+                sd = 1.0 if gpp > 0 else -1.0
+            else:
+                continue
+        live[n_live] = k
+        sidel[n_live] = sd
+        S0l[n_live] = S0[k]
+        size[n_live] = sz
+        rate[n_live] = rt
+        if track[k]:
+            tracked[n_tr] = n_live
+            on_first[n_tr] = abs(g0) <= SIDE_TOL * sz
+            n_tr += 1
+        n_live += 1
+    if n_live == 0:
+        return -1, horizon, 0.0
+    ncol = n_live + n_tr
+    Wm = np.empty((ne, ncol), dtype=np.complex128)  # the live rows, then the tracked ones' derivatives
+    for j in range(ne):
+        for col in range(n_live):
+            Wm[j, col] = W[col, j]
+        for jt in range(n_tr):
+            Wm[j, n_live + jt] = WL[tracked[jt], j]
+    e0 = np.empty(ne, dtype=np.complex128)
+    vals = np.empty((n_s + 2, ncol))
+    ts = np.empty(n_s + 2)
+    dsg = np.empty((n_s + 2, max(n_tr, 1)))
+    dprev = np.empty(max(n_tr, 1))
+    first_chunk = True
+    t0 = 0.0
+    while t0 < horizon:
+        if t0 + n_s * h >= horizon:
+            npt = int((horizon - t0) / h) + 1  # samples strictly below the horizon
+            while npt > 1 and t0 + grid[npt - 1] >= horizon:
+                npt -= 1
+            for i in range(npt):
+                ts[i] = t0 + grid[i]
+            ts[npt] = horizon
+            npt += 1
+            for i in range(npt):
+                for j in range(ne):
+                    e0[j] = cmath.exp(ts[i] * lam[j])
+                for col in range(ncol):
+                    v = 0j
+                    for j in range(ne):
+                        v += e0[j] * Wm[j, col]
+                    vals[i, col] = v.real
+        else:
+            npt = n_s + 1
+            for i in range(npt):
+                ts[i] = t0 + grid[i]
+            for j in range(ne):
+                e0[j] = cmath.exp(t0 * lam[j]) if t0 != 0.0 else 1.0
+            for i in range(npt):
+                for col in range(ncol):
+                    v = 0j
+                    for j in range(ne):
+                        v += grid_exp[i, j] * (e0[j] * Wm[j, col])
+                    vals[i, col] = v.real
+        for i in range(npt):
+            for jt in range(n_tr):
+                dsg[i, jt] = _sign(vals[i, n_live + jt])
+        if first_chunk:
+            for jt in range(n_tr):
+                if on_first[jt] or dsg[0, jt] == 0:
+                    dsg[0, jt] = sidel[tracked[jt]]
+            first_chunk = False
+        else:
+            for jt in range(n_tr):
+                dsg[0, jt] = dprev[jt]
+        for jt in range(n_tr):
+            dprev[jt] = dsg[npt - 1, jt]
+        for i in range(1, npt):
+            flag = False
+            for j in range(n_live):
+                if vals[i, j] * sidel[j] + S0l[j] * sidel[j] <= 0:
+                    flag = True
+                    break
+            if not flag:
+                for jt in range(n_tr):
+                    if dsg[i, jt] != dsg[i - 1, jt]:
+                        flag = True
+                        break
+            if not flag:
+                continue
+            a = ts[i - 1]
+            b = ts[i]
+            best_t = 0.0
+            best_k = -1
+            best_sd = 0.0
+            # tracked surfaces first: an untracked one is monotone until the first of their roots
+            for jt in range(n_tr):
+                j = tracked[jt]
+                sd = sidel[j]
+                ext_here = dsg[i, jt] != dsg[i - 1, jt]
+                crossed = vals[i, j] * sd + S0l[j] * sd <= 0
+                if not (ext_here or crossed):
+                    continue
+                noise = ROOT_NOISE * size[j]
+                ga = vals[i - 1, j] + S0l[j]
+                gb = vals[i, j] + S0l[j]
+                found = False
+                tr = 0.0
+                if ext_here:
+                    d0 = dsg[i - 1, jt]
+                    te = _root(WL[j], lam, 0.0, a, b, d0 if d0 != 0 else -dsg[i, jt], vals[i - 1, n_live + jt],
+                               vals[i, n_live + jt], ROOT_NOISE * rate[j])
+                    ge = _expsum(W[j], lam, S0l[j], te)[0]
+                    if ge * sd <= 0:
+                        tr = _root(W[j], lam, S0l[j], a, te, sd, ga, ge, noise)
+                        found = True
+                    elif gb * sd <= 0:
+                        tr = _root(W[j], lam, S0l[j], te, b, sd, ge, gb, noise)
+                        found = True
+                elif gb * sd <= 0:
+                    tr = _root(W[j], lam, S0l[j], a, b, sd, ga, gb, noise)
+                    found = True
+                if found and (best_k < 0 or tr < best_t):
+                    best_t, best_k, best_sd = tr, live[j], sd
+            tc = best_t if best_k >= 0 else b
+            for j in range(n_live):
+                if track[live[j]]:
+                    continue
+                sd = sidel[j]
+                gc = vals[i, j] + S0l[j] if tc == b else _expsum(W[j], lam, S0l[j], tc)[0]
+                if gc * sd <= 0:
+                    tr = _root(W[j], lam, S0l[j], a, tc, sd, vals[i - 1, j] + S0l[j], gc, ROOT_NOISE * size[j])
+                    if best_k < 0 or tr < best_t:
+                        best_t, best_k, best_sd = tr, live[j], sd
+            if best_k >= 0:
+                return best_k, best_t, best_sd
+        t0 = ts[npt - 1]
+    return -1, horizon, 0.0
+
+
+@_jit
+def _coeffs(Pinv, qs, aug, q0):
+    ne = Pinv.shape[0]
+    n = q0.shape[0]
+    c = np.empty(ne, dtype=np.complex128)
+    for i in range(ne):
+        v = 0j
+        for j in range(n):
+            v += Pinv[i, j] * (q0[j] - qs[j])
+        if aug:
+            v += Pinv[i, n]
+        c[i] = v
+    return c
+
+
+@_jit
+def segment(lam, abslam, lam_max, P, Pinv, qs, aug, fixed, CP, S0, absS0D, fixedside, track, side_in, grid,
+            grid_exp, h, q0, horizon, Phi, jacobian, advance, q_out):
+    """One affine segment: its first event (k, dt, side) as :func:`first_event` and, if ``advance``,
+    the state at the event (or at the horizon) in ``q_out`` and ``Phi`` (in place) times the
+    segment's transition matrix when ``jacobian``.
+
+    ``P`` (n, ne), ``Pinv`` (ne, n or n + 1 for an augmented mode), ``qs`` the fixed point
+    (0 for an augmented mode), ``fixed`` the states held fixed in the mode.
+    """
+    n = q0.shape[0]
+    ne = lam.shape[0]
+    c = _coeffs(Pinv, qs, aug, q0)
+    k, t, side = first_event(lam, abslam, lam_max, c, CP, S0, absS0D, fixedside, track, side_in, grid,
+                             grid_exp, h, horizon)
+    if advance:
+        e = np.empty(ne, dtype=np.complex128)
+        for j in range(ne):
+            e[j] = cmath.exp(lam[j] * t)
+        for i in range(n):
+            if fixed[i]:
+                q_out[i] = q0[i]
+                continue
+            v = 0j
+            for j in range(ne):
+                v += P[i, j] * (c[j] * e[j])
+            q_out[i] = qs[i] + v.real
+        if jacobian:
+            T = np.empty((n, n))
+            for i in range(n):
+                for j2 in range(n):
+                    if fixed[i]:
+                        T[i, j2] = 1.0 if i == j2 else 0.0
+                        continue
+                    v = 0j
+                    for j in range(ne):
+                        v += (P[i, j] * e[j]) * Pinv[j, j2]
+                    T[i, j2] = v.real
+            Pn = T @ Phi if n > 0 else T
+            for i in range(n):
+                for j2 in range(n):
+                    Phi[i, j2] = Pn[i, j2]
+    return k, t, side
+
+
+@_jit
+def saltate(Phi, fm, fp, c):
+    """Phi <- S Phi (in place) with the saltation matrix S = I + (f+ - f-) c^T / (c^T f-)."""
+    n = Phi.shape[0]
+    s = 0.0
+    for j in range(n):
+        s += c[j] * fm[j]
+    cPhi = np.zeros(n)
+    for i in range(n):
+        for j in range(n):
+            cPhi[j] += c[i] * Phi[i, j]
+    for i in range(n):
+        d = (fp[i] - fm[i]) / s
+        for j in range(n):
+            Phi[i, j] += d * cPhi[j]
