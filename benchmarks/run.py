@@ -25,11 +25,34 @@ baseline; the exact method integrates sticking in closed form).
 
 Errors are the larger of the relative amplitude and frequency errors against the
 reference. The last line is ``speedup: <N>x, error: <M>x smaller`` for the worse of the
-two cases. A branch of 100 points through the Fig. 3 turning point is timed too.
+two cases (target N >= 1000, M >= 10).
+
+Also, each against a baseline timed in this process:
+
+* cycles per second of shooting and of brute force (the speedup above also measures the
+  baseline's transient: 360 simulated cycles for freeplay only, 17 for 'both');
+* the Fig. 3 set: the stable cycles at several speeds of the Fig. 3 branch by shooting and
+  by brute force from the same guesses, and the 100-point branch through the fold
+  (target < 0.5 s), with dR/dV by the variational equations and by the central difference;
+* the pre-refactor exact code (the commit before ``shimmylib/exact`` existed, extracted with
+  ``git archive`` into a temporary package ``shimmylib_pre``; skipped without git history):
+  the same shooting solve and branch, so "not slower than before" is measured, not recalled;
+* the compiled kernel against the very same kernel run as plain Python
+  (:func:`shimmylib.exact.kernel.interpreted`);
+* issue 9: a perturbation fold curve in (V, C_cf) (target < 2 s) and a 50-point exact fold
+  curve (target < 60 s), by the public functions of :mod:`shimmylib.maps`.
+
 Timings are wall-clock on this machine; nothing here is a test.
 """
 
+import contextlib
+import importlib
 import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -37,6 +60,8 @@ from scipy.integrate import solve_ivp
 
 from shimmylib import ShimmyModel, appendix_b, nonlinearities_from
 from shimmylib.exact import PiecewiseAffineFlow, continue_branch, converged, oscillatory_eigenvector, periodic_orbit
+from shimmylib.exact import continuation as _continuation
+from shimmylib.exact.kernel import COMPILED, interpreted
 from shimmylib.exact.section import ShootingProblem
 from shimmylib.linear import linear_shimmy_speed
 from shimmylib.model import ANGLE, RATE
@@ -44,6 +69,9 @@ from shimmylib.system import STUCK
 
 CASES = [("freeplay only", "0 lbf*in", "1e-4 rad"), ("both", "100 lbf*in", "1e-4 rad")]
 RATIO = 0.92
+#: the last commit before shimmylib/exact (the pre-refactor exact flow, shimmylib.integration._Flow)
+PRE_REFACTOR = "8c830b2"
+LBFIN = 0.112984829027617  # N*m
 
 
 # --------------------------------------------------------------------------------------
@@ -164,6 +192,47 @@ def reference_cycle(model, speed, lc):
     return max(peaks), np.pi / x[-1]
 
 
+@contextlib.contextmanager
+def pre_refactor():
+    """The package as of :data:`PRE_REFACTOR`, importable as ``shimmylib_pre`` (None without git)."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    tmp = tempfile.mkdtemp(prefix="shimmy_pre_")
+    try:
+        try:
+            tar = subprocess.run(["git", "-C", root, "archive", PRE_REFACTOR, "shimmylib", "data"],
+                                 capture_output=True, check=True).stdout
+            subprocess.run(["tar", "-x", "-C", tmp], input=tar, check=True)
+        except (OSError, subprocess.CalledProcessError):
+            yield None
+            return
+        os.rename(os.path.join(tmp, "shimmylib"), os.path.join(tmp, "shimmylib_pre"))
+        sys.path.insert(0, tmp)
+        try:
+            yield importlib.import_module("shimmylib_pre")
+        finally:
+            sys.path.remove(tmp)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def best_of(f, n=3):
+    """(smallest wall time of n calls, the last result)."""
+    times = []
+    for _ in range(n):
+        t = time.perf_counter()
+        r = f()
+        times.append(time.perf_counter() - t)
+    return min(times), r
+
+
+def fig3_branch(model, v0, variational=True):
+    _continuation._Continuation.variational = variational
+    try:
+        return continue_branch(model, 0.9 * v0, 2.0 * v0, max_points=100, ds_max=0.08)
+    finally:
+        _continuation._Continuation.variational = True
+
+
 def main():
     gear = appendix_b()
     v0 = linear_shimmy_speed(ShimmyModel(gear)).speed
@@ -211,14 +280,77 @@ def main():
         assert info.residual <= 1e-10
         worst_speedup = min(worst_speedup, speedup)
         worst_ratio = min(worst_ratio, ratio)
-    # a whole branch through the Fig. 3 turning point
+        print(f"  cycles per second  : shooting {1 / t_shoot:.0f} (one exact cycle per solve), brute force "
+              f"{t_sim * guess[1] / (2 * np.pi) / t_bf:.0f} simulated cycles/s ({t_sim * guess[1] / (2 * np.pi):.0f} "
+              f"cycles to reach the steady state)")
+        if label == "both":
+            both = (model, V, guess, t_shoot)
     model = ShimmyModel(gear, nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    # ---- the Fig. 3 set ----------------------------------------------------------------------
+    t_var, br = best_of(lambda: fig3_branch(model, v0, True), 2)
+    t_cd, br_cd = best_of(lambda: fig3_branch(model, v0, False), 1)
+    tp = ", ".join(f"V/V0 = {p.speed / v0:.9f} (amplitude {p.amplitude:.6e} rad)" for p in br.turning_points)
+    print(f"\nFig. 3 branch: {len(br.points)} points in {t_var:.2f} s (target < 0.5 s; dR/dV by central differences: "
+          f"{t_cd:.2f} s, turning point moves {abs(br.turning_points[0].speed / br_cd.turning_points[0].speed - 1):.1e}"
+          f"); turning point {tp}; ended: {br.end_reason}")
+    stable = [p for p in br.points if p.stable and p.speed <= 1.6 * v0]
+    picks = [stable[int(round(k * (len(stable) - 1) / 3))] for k in range(4)]
+    t_sh = t_brute = 0.0
+    worst = 0.0
+    for p in picks:
+        # both from 1.05 times the cycle's amplitude on the linear mode: the unstable cycle above
+        # it is close (from twice it the brute-force transient diverges), and below it sticks
+        g = (1.05 * p.amplitude, p.omega)
+        t = time.perf_counter()
+        lc = periodic_orbit(model, p.speed, g)
+        t_sh += time.perf_counter() - t
+        lam, u = oscillatory_eigenvector(model, p.speed)
+        t = time.perf_counter()
+        amp_bf, _, _ = brute_force(model, p.speed, (g[0] * u).real, 2 * np.pi / g[1])
+        t_brute += time.perf_counter() - t
+        worst = max(worst, abs(amp_bf / lc.amplitude - 1))
+    print(f"Fig. 3 set at {len(picks)} stable speeds (V/V0 {picks[0].speed / v0:.3f} ... {picks[-1].speed / v0:.3f}): "
+          f"shooting {t_sh:.3f} s, brute force {t_brute:.1f} s ({t_brute / t_sh:.0f}x; largest amplitude difference "
+          f"{worst:.1e}); the whole figure (branch of {len(br.points)} cycles, both stabilities, and these) "
+          f"{t_var + t_sh:.2f} s against {t_brute:.1f} s of brute force for {len(picks)} stable cycles")
+    # ---- old against new, in this process ---------------------------------------------------
+    m_both, V_both, g_both, t_new = both
+    with pre_refactor() as old:
+        if old is None:
+            print("pre-refactor code: not available (no git history here); line skipped")
+        else:
+            o_orbits = importlib.import_module("shimmylib_pre.orbits")
+            mo = old.ShimmyModel(old.appendix_b(), old.nonlinearities_from("100 lbf*in", "1e-4 rad"))
+            t_old, lco = best_of(lambda: o_orbits.periodic_orbit(mo, V_both, g_both))
+            t_new2, lcn = best_of(lambda: periodic_orbit(m_both, V_both, g_both))
+            t_obr, bro = best_of(lambda: o_orbits.continue_branch(mo, 0.9 * v0, 2.0 * v0, max_points=100, ds_max=0.08), 1)
+            print(f"pre-refactor ({PRE_REFACTOR}) in this process: 'both' shooting {t_old * 1e3:.2f} ms vs "
+                  f"{t_new2 * 1e3:.2f} ms now ({t_old / t_new2:.1f}x faster now; amplitudes differ by "
+                  f"{abs(lcn.amplitude / lco.amplitude - 1):.1e}); Fig. 3 branch {t_obr:.2f} s vs {t_var:.2f} s now "
+                  f"({t_obr / t_var:.1f}x; turning points differ by "
+                  f"{abs(br.turning_points[0].speed / bro.turning_points[0].speed - 1):.1e})")
+    if COMPILED:
+        t_c, lc_c = best_of(lambda: periodic_orbit(m_both, V_both, g_both))
+        with interpreted():
+            t_i, lc_i = best_of(lambda: periodic_orbit(m_both, V_both, g_both), 1)
+        print(f"kernel compiled vs the same kernel interpreted (plain Python), 'both' shooting: {t_c * 1e3:.2f} ms vs "
+              f"{t_i * 1e3:.2f} ms ({t_i / t_c:.0f}x; amplitudes differ by {abs(lc_c.amplitude / lc_i.amplitude - 1):.1e})")
+    else:
+        print("kernel: numba not available or disabled, the kernel runs as plain Python")
+    # ---- issue 9: fold curves ------------------------------------------------------------------
+    from shimmylib.maps import exact_fold_curves, perturbation_fold_curves
+
     t = time.perf_counter()
-    br = continue_branch(model, 0.9 * v0, 2.0 * v0, max_points=100, ds_max=0.08)
-    t_br = time.perf_counter() - t
-    tp = ", ".join(f"V/V0 = {p.speed / v0:.6f} (amplitude {p.amplitude:.4e} rad)" for p in br.turning_points)
-    print(f"\nFig. 3 branch: {len(br.points)} points in {t_br:.2f} s (target < 10 s); turning point {tp}; "
-          f"ended: {br.end_reason}")
+    pcurves, _ = perturbation_fold_curves(model, "coulomb_friction", 20 * LBFIN, 400 * LBFIN)
+    t_pf = time.perf_counter() - t
+    print(f"perturbation fold curve in (V, C_cf), 20-400 lbf*in: {sum(len(c.points) for c in pcurves)} points in "
+          f"{t_pf:.2f} s (target < 2 s)")
+    t = time.perf_counter()
+    ecurves, _ = exact_fold_curves(model, "coulomb_friction", 20 * LBFIN, 400 * LBFIN, seeds=[100 * LBFIN],
+                                   max_points=50)
+    t_ef = time.perf_counter() - t
+    print(f"exact fold curve in (V, C_cf), from 100 lbf*in, at most 50 points: "
+          f"{sum(len(c.points) for c in ecurves)} points in {t_ef:.1f} s (target < 60 s)")
     print(f"speedup: {worst_speedup:.0f}x, error: {worst_ratio:.0f}x smaller")
 
 

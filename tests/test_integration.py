@@ -187,6 +187,35 @@ def test_transition_matrix_with_saltation_equals_finite_differences(case_model, 
     assert np.all(err < 1e-6), err
 
 
+@pytest.mark.parametrize(
+    "case, ratio, q0, T, kinds",
+    [
+        ("friction", 1.5, [-0.003, 2e-4, 0.0], 0.09, {"reversal", "stick", "unstick"}),
+        ("friction", 0.9, "stuck", 0.5, {"unstick"}),
+        ("both", 0.92, [0.01, 5e-4, 0.0], 0.2, {"reversal", "band_entry", "band_exit"}),
+        ("freeplay", 0.5, [0.01, 5e-4, 0.0], 0.2, {"extremum", "band_entry", "band_exit"}),
+    ],
+)
+def test_speed_derivative_equals_central_difference(case_model, V0, case, ratio, q0, T, kinds):
+    """d phi_T(q0)/dV by the variational equations (block exponential per segment, the event-time
+    jump at each switching) against a central difference on flows at V +- 1e-6 V: they agree to
+    1e-6 of the largest component (the central difference's own error is about 1e-8 here)."""
+    m = case_model(case)
+    V = ratio * V0
+    if q0 == "stuck":  # stuck at first, slips when the relaxing tyre's torque reaches the level
+        C = m.nonlinear.coulomb_friction
+        th = 2.0 * C / (m.k1 - m.k3 * m.k4)
+        q0 = [0.0, th, (-m.k1 * th + 0.5 * C) / m.k3]
+    q0 = np.array(q0)
+    res = PiecewiseAffineFlow(m, V).propagate(q0, T, speed_derivative=True)
+    assert kinds <= {e.kind for e in res.events}
+    h = 1e-6 * V
+    fd = (PiecewiseAffineFlow(m, V + h).propagate(q0, T).q - PiecewiseAffineFlow(m, V - h).propagate(q0, T).q) / (2 * h)
+    err = np.abs(res.dq_dspeed - fd).max() / np.abs(fd).max()
+    assert err < 1e-6, err
+    assert PiecewiseAffineFlow(m, V).propagate(q0, T).dq_dspeed is None  # only when asked for
+
+
 # ---------------------------------------------------------------------------------------
 # paper-style RK4
 # ---------------------------------------------------------------------------------------

@@ -45,6 +45,9 @@ class _Continuation:
     ``p`` is the ground speed (``parameter=None``) or the named parameter, at the fixed speed.
     """
 
+    #: dR/dV by the variational equations (False: the central difference, as for another parameter)
+    variational = True
+
     def __init__(self, system, v0, omega0, shape0, p0, fd_rel=1e-7, half=True, parameter=None, speed=None):
         self.system = system
         self.half = half
@@ -103,7 +106,8 @@ class _Continuation:
         x = self.x_of(z)
         w = x[self.ip]
         p = self.problem(z[self.n])
-        R, J, res = p.residual(x, jacobian=jacobian)
+        variational = jacobian and self.variational and self.parameter is None and p.system.piecewise_affine
+        R, J, res = p.residual(x, jacobian=jacobian, speed_derivative=variational)
         c = self.rscale(w)
         Rs = R / c
         if not jacobian:
@@ -116,11 +120,18 @@ class _Continuation:
         dx_dz[-1, -1] = self._tau_unit
         Jz = (J @ dx_dz) / c[:, None]
         Jz[:, self.ip] -= Rs  # d(1/w)/d ln w
+        if variational:  # dR/dV by the variational equations; z[n] = V / p0
+            Jv = res.dq_dspeed * self.p0 / c
+        else:  # another parameter, or a smooth term: central difference on two more flows
+            Jv = self.dR_dp_central(z, x, c)
+        return Rs, np.column_stack([Jz, Jv]), res
+
+    def dR_dp_central(self, z, x, c):
+        """dR/dz[n] by a central difference of two flows at z[n] +- h (the scaled residual)."""
         h = self.fd * max(abs(z[self.n]), 1.0)
         Rp = self.problem(z[self.n] + h).residual(x, jacobian=False)[0] / c
         Rm = self.problem(z[self.n] - h).residual(x, jacobian=False)[0] / c
-        Jv = (Rp - Rm) / (2 * h)
-        return Rs, np.column_stack([Jz, Jv]), res
+        return (Rp - Rm) / (2 * h)
 
     def tangent(self, Jfull, t_prev=None):
         _, _, vt = np.linalg.svd(Jfull)
@@ -175,8 +186,8 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
 
     The branch is continued in the scaled unknowns ``z = (ln w, y0/(w ys), tau omega0/pi,
     V/V0)`` of the half-period shooting problem (:mod:`shimmylib.exact.section`): a tangent
-    predictor (the null vector of ``[dR/dz]``, ``dR/dV`` by central differences of the exact
-    flow), a Newton corrector on the hyperplane normal to the tangent, and step-size
+    predictor (the null vector of ``[dR/dz]``, ``dR/dV`` by the variational equations of the
+    exact flow, a central difference for another parameter or a smooth term), a Newton corrector on the hyperplane normal to the tangent, and step-size
     control. Stability along the branch comes from the Floquet multipliers of each point.
     A turning point (fold) is a sign change of the speed component of the tangent; it is
     located by a secant iteration on the arclength for the zero of that component, to

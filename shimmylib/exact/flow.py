@@ -48,7 +48,7 @@ import scipy.linalg
 from ..errors import ShimmyInputError
 from ..system.nonlinearities import STUCK, CoulombFriction, FreeplaySpring
 from ..system.system import as_system
-from .kernel import saltate, segment
+from .kernel import saltate, segment, speed_step
 from .tolerances import (
     CONSTANT_TOL,
     DEFECTIVE_COND,
@@ -158,6 +158,8 @@ class FlowResult:
     mode: tuple
     stopped: str
     at_rest: bool
+    #: d q / d V at fixed q0 and t (``propagate(..., speed_derivative=True)``), else None
+    dq_dspeed: np.ndarray = None
 
     def __getitem__(self, key):  # the dict-style access of earlier versions
         return getattr(self, key)
@@ -730,8 +732,12 @@ class PiecewiseAffineFlow:
         return self.next_event(md, q, horizon, False) is None
 
     def propagate(self, q0, t_end, *, jacobian=False, observe_zero=False, stop_on=(), max_events=1_000_000,
-                  record=True):
+                  record=True, speed_derivative=False):
         """Propagate q0 over [0, t_end] (or to the first event whose kind is in ``stop_on``).
+
+        ``speed_derivative=True`` also gives ``FlowResult.dq_dspeed``, the derivative of the
+        final state with respect to the ground speed V at fixed q0 and t_end (the
+        variational equations, see :meth:`_speed_step`).
 
         Returns
         -------
@@ -741,6 +747,7 @@ class PiecewiseAffineFlow:
         mode = self.initial_mode(q)
         t = 0.0
         Phi = np.eye(self.n) if jacobian else None
+        sv = np.zeros(self.n) if speed_derivative else None
         events = []
         segments = []
         stopped = None
@@ -767,6 +774,8 @@ class PiecewiseAffineFlow:
                     q_new = md.state(q, t_end - t)
                     if jacobian:
                         Phi = md.transition(t_end - t) @ Phi
+            if sv is not None:
+                sv = self._speed_step(md, q, sv, t_end - t if ev is None else ev[0])
             if ev is None:
                 if md.stuck and self._at_rest(md, q):
                     at_rest = True
@@ -778,11 +787,64 @@ class PiecewiseAffineFlow:
             dt, surf, side = ev
             t += dt
             q, mode, Phi, sides, stopped = self._after_event(md, q_new, surf, side, t, Phi, events, stop_on, max_events)
+            if sv is not None and mode != md.key:
+                sv = self._speed_jump(md, mode, surf, q, sv)
             q_new = np.empty(self.n)
             if stopped:
                 break
         f_end = self.field(mode, q)
-        return FlowResult(q, t, Phi, f_end, events, segments, mode, stopped, at_rest)
+        res = FlowResult(q, t, Phi, f_end, events, segments, mode, stopped, at_rest)
+        res.dq_dspeed = sv
+        return res
+
+    # ---- the derivative with respect to the ground speed (variational equations) ----------
+    def speed_derivative_data(self, md):
+        """(dA/dV, db/dV, {i: dtau_i/dV}) of a mode: K(V) = K0 + V K1 enters A linearly.
+
+        Unstuck: ``A = -M^-1 (K + J)``, so ``dA/dV = -M^-1 K1`` and ``db/dV = 0``. Stuck:
+        the pinned equations of :func:`stuck_field` are linear in K, so the same solve with
+        K1 (and no forcing) gives dA/dV and the static force's ``dtau/dV``.
+        """
+        d = getattr(md, "dspeed", None)
+        if d is None:
+            K1 = self.system.stiffness_derivative(self.speed)
+            if not md.stuck:
+                d = (np.ascontiguousarray(-np.linalg.solve(self.M, K1)), np.zeros(self.n), {})
+            else:
+                A1, b1, st1 = stuck_field(self.M, K1, np.zeros(self.n), [self.terms[i] for i in md.stuck])
+                d = (np.ascontiguousarray(A1), b1, {i: tau for i, (tau, _) in zip(md.stuck, st1)})
+            md.dspeed = d
+        return d
+
+    def _speed_step(self, md, q0, sv, dt):
+        """s(dt) of s' = A s + dA/dV q + db/dV over one segment from q0, s(0) = sv, exact for an
+        affine mode: in its eigenbasis (:func:`shimmylib.exact.kernel.speed_step`), or for a
+        defective mode the exponential of the block matrix [[A, 0, b], [dA/dV, A, db/dV], [0, 0, 0]]."""
+        n = self.n
+        Ap, bp, _ = self.speed_derivative_data(md)
+        if not md.defective:
+            return speed_step(md.lam, md.P, md.Pinv, md.qs, md.augmented, md.fixed_mask, q0, sv, Ap, bp, dt)
+        B = np.zeros((2 * n + 1, 2 * n + 1))
+        B[:n, :n] = md.A
+        B[:n, 2 * n] = md.b
+        B[n:2 * n, :n] = Ap
+        B[n:2 * n, n:2 * n] = md.A
+        B[n:2 * n, 2 * n] = bp
+        E = scipy.linalg.expm(B * dt)
+        return E[n:2 * n, :n] @ q0 + E[n:2 * n, n:2 * n] @ sv + E[n:2 * n, 2 * n]
+
+    def _speed_jump(self, md, new_mode, surf, q, sv):
+        """s+ = s- + (f+ - f-) (c . s- + dc/dV . q - dd/dV) / (c . f-) at a switching on ``surf``
+        (the saltation of the speed derivative: the event time moves with V). Of the surfaces
+        only a stuck term's exit ``tau . q = +-level - tau0`` moves with V (tau0 does not)."""
+        fm = self.field(md.key, q)
+        fp = self.field(new_mode, q)
+        c = surf.c
+        num = float(c @ sv)
+        tag = surf.tags[0]
+        if tag[0] == _EXIT:
+            num += float(self.speed_derivative_data(md)[2][tag[1]] @ q)
+        return sv + (fp - fm) * (num / float(c @ fm))
 
     def _after_event(self, md, q, surf, side, t, Phi, events, stop_on, max_events):
         """Switch at an event: the new mode, the exact surface value, the saltation matrix, the record.

@@ -23,13 +23,15 @@ functions run as plain Python on numpy arrays: every result is the same, only sl
 from __future__ import annotations
 
 import cmath
+import contextlib
 import os
+import sys
 
 import numpy as np
 
 from .tolerances import CONSTANT_TOL, EPS, ROOT_NOISE, SIDE_TOL
 
-__all__ = ["COMPILED", "segment", "first_event", "saltate"]
+__all__ = ["COMPILED", "segment", "first_event", "saltate", "speed_step", "interpreted"]
 
 try:  # numba is a dependency; the fallback keeps the package importable without it
     import numba
@@ -365,3 +367,90 @@ def saltate(Phi, fm, fp, c):
         d = (fp[i] - fm[i]) / s
         for j in range(n):
             Phi[i, j] += d * cPhi[j]
+
+
+@_jit
+def _e1(z):
+    """(exp(z) - 1) / z, by its series near 0."""
+    if abs(z) < 1e-3:
+        return 1.0 + z * (0.5 + z * (1.0 / 6.0 + z * (1.0 / 24.0)))
+    return (cmath.exp(z) - 1.0) / z
+
+
+@_jit
+def speed_step(lam, P, Pinv, qs, aug, fixed, q0, s0, Ap, bp, t):
+    """s(t) of the variational equation s' = A s + Ap x(t) + bp, s(0) = s0, over one affine segment.
+
+    In the eigenbasis (``y = P^-1 s``; an augmented mode's ``[s; 0]``) it reads
+    ``y' = Lambda y + g0 + G exp(Lambda t) c`` with ``G = P^-1 Ap P``, ``g0 = P^-1 (Ap q* + bp)``
+    and ``c`` the coefficients of q0, so
+    ``y_i(t) = e^(l_i t) y_i(0) + g0_i t E1(l_i t) + sum_j G_ij c_j t e^(l_i t) E1((l_j - l_i) t)``
+    with ``E1(z) = (e^z - 1)/z`` (exact, and without cancellation for close eigenvalues).
+    """
+    n = q0.shape[0]
+    ne = lam.shape[0]
+    c = _coeffs(Pinv, qs, aug, q0)
+    v = np.empty(n)  # Ap q* + bp
+    for i in range(n):
+        acc = bp[i]
+        for k in range(n):
+            acc += Ap[i, k] * qs[k]
+        v[i] = acc
+    ApP = np.zeros((n, ne), dtype=np.complex128)
+    for i in range(n):
+        for j in range(ne):
+            acc = 0j
+            for k in range(n):
+                acc += Ap[i, k] * P[k, j]
+            ApP[i, j] = acc
+    y = np.empty(ne, dtype=np.complex128)
+    for i in range(ne):
+        y0 = 0j
+        g0 = 0j
+        for k in range(n):
+            y0 += Pinv[i, k] * s0[k]
+            g0 += Pinv[i, k] * v[k]
+        ei = cmath.exp(lam[i] * t)
+        acc = ei * y0 + g0 * t * _e1(lam[i] * t)
+        for j in range(ne):
+            Gij = 0j
+            for k in range(n):
+                Gij += Pinv[i, k] * ApP[k, j]
+            if Gij != 0:
+                acc += Gij * c[j] * t * ei * _e1((lam[j] - lam[i]) * t)
+        y[i] = acc
+    s = np.empty(n)
+    for i in range(n):
+        if fixed[i]:
+            s[i] = s0[i]
+            continue
+        acc = 0j
+        for j in range(ne):
+            acc += P[i, j] * y[j]
+        s[i] = acc.real
+    return s
+
+
+_KERNELS = ("_expsum", "_root", "_sign", "first_event", "_coeffs", "segment", "saltate", "_e1", "speed_step")
+
+
+@contextlib.contextmanager
+def interpreted():
+    """Run the kernel as plain Python (the source of the compiled functions) inside the block.
+
+    For the bench's same-process comparison of the compiled and the interpreted kernel, and
+    to check that both give the same numbers; a no-op without numba.
+    """
+    if not COMPILED:
+        yield
+        return
+    mod = sys.modules[__name__]
+    users = [mod] + [m for m in (sys.modules.get("shimmylib.exact.flow"),) if m is not None]
+    saved = [(m, name, getattr(m, name)) for m in users for name in _KERNELS if hasattr(m, name)]
+    try:
+        for m, name, f in saved:
+            setattr(m, name, getattr(f, "py_func", f))
+        yield
+    finally:
+        for m, name, f in saved:
+            setattr(m, name, f)

@@ -87,10 +87,17 @@ class ShootingProblem:
         return q
 
     # ---- residual ----------------------------------------------------------------------
-    def residual(self, x, jacobian=True):
-        """R(x) and dR/dx for x = (other states, tau), tau = T or T/2."""
+    def residual(self, x, jacobian=True, speed_derivative=False):
+        """R(x) and dR/dx for x = (other states, tau), tau = T or T/2.
+
+        ``speed_derivative=True`` (piecewise-affine flows): also dR/dV, the variational
+        derivative in ``res.dq_dspeed`` (R's other term, +-q0, does not depend on V).
+        """
         q0 = self.state_of(x)
-        res = self.flow.propagate(q0, x[-1], jacobian=jacobian, record=False)
+        if speed_derivative:
+            res = self.flow.propagate(q0, x[-1], jacobian=jacobian, record=False, speed_derivative=True)
+        else:
+            res = self.flow.propagate(q0, x[-1], jacobian=jacobian, record=False)
         if jacobian:
             self.last = (np.array(x, dtype=float), res)
         sign = 1.0 if self.half else -1.0
