@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from shimmylib import ShimmyInputError, ShimmyModel
+from shimmylib.exact.section import ShootingProblem
 from shimmylib.integration import PiecewiseAffineFlow, oscillatory_eigenvector, simulate, stable_limit_cycle
 from shimmylib.orbits import (
     END_AMPLITUDE_UNBOUNDED,
@@ -236,6 +237,36 @@ def test_branch_range_end_friction_only(case_model, V0):
     assert not any(p.stable for p in br.points)
     amps = [p.amplitude for p in br.points]
     assert np.all(np.diff(amps) > 0)  # grows toward V0 (amplitude ~ C_cf / (V - V0))
+
+
+def test_branch_progress_callback_sees_every_point_and_changes_nothing(case_model, V0):
+    """The progress callback is called once per point, in order, with the point's speed; the
+    branch is the same with and without it; a bar off a terminal draws nothing."""
+    seen = []
+    br = continue_branch(case_model("friction"), 1.5 * V0, 1.1 * V0,
+                         progress=lambda n, total, value: seen.append((n, total, value)))
+    assert [s[0] for s in seen] == list(range(1, len(br.points) + 1))
+    assert all(s[1] == 400 for s in seen)
+    assert [s[2] for s in seen] == pytest.approx([p.speed for p in br.points], rel=1e-12)
+    quiet = continue_branch(case_model("friction"), 1.5 * V0, 1.1 * V0, progress=True)  # stderr is not a tty
+    assert [p.amplitude for p in quiet.points] == [p.amplitude for p in br.points]
+
+
+def test_branch_dR_dV_variational_equals_central_difference(case_model, V0):
+    """The continuation's Jacobian column dR/dV by the variational equations against the central
+    difference (two flows at V/V0 +- 1e-7): they agree to 1e-6 relative (the difference's error)."""
+    from shimmylib.exact.continuation import _Continuation
+
+    m = case_model("both")
+    br = continue_branch(m, 0.92 * V0, 1.2 * V0, max_points=3)
+    ref = ShootingProblem(m, V0)
+    cont = _Continuation(m, V0, ref.omega_lin, ref.shape, V0)
+    for p in br.points:
+        z = cont.z_of(ref.x_of(np.array(p.state), p.period / 2), p.speed)
+        _, J, _ = cont.residual(z)
+        x = cont.x_of(z)
+        fd = cont.dR_dp_central(z, x, cont.rscale(x[cont.ip]))
+        assert np.abs(J[:, -1] - fd).max() <= 1e-6 * np.abs(fd).max()
 
 
 def test_branch_freeplay_only_grows_without_bound_at_v0(case_model, V0):

@@ -10,6 +10,7 @@ import numpy as np
 from ..cycles import Branch, TurningPoint
 from ..errors import ShimmyInputError
 from ..linear import linear_shimmy_speed
+from ..progress import bar
 from ..system.nonlinearities import FreeplaySpring
 from ..system.system import as_system
 from .common import amplitude_scale, check_speed, oscillatory_eigenvector
@@ -181,7 +182,7 @@ class _Continuation:
 
 def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, ds=0.05, ds_min=1e-6,
                     ds_max=0.25, amplitude_max=None, amplitude_min=None, tol=BRANCH_TOL, half_period=None,
-                    graze_tol=1e-4, parameter=None, speed=None, speed_range=None):
+                    graze_tol=1e-4, parameter=None, speed=None, speed_range=None, progress=None):
     """Pseudo-arclength continuation of a branch of limit cycles in ground speed.
 
     The branch is continued in the scaled unknowns ``z = (ln w, y0/(w ys), tau omega0/pi,
@@ -225,6 +226,11 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
         Ground speeds (m/s; with ``parameter``, its values) the branch stays within;
         default ``(speed_from, speed_to)``. A wider range lets the branch run on through a
         fold (issue 12: continue until the branch folds or leaves the range).
+    progress : bool or callable, optional
+        ``True``: a tqdm bar of the points (:func:`shimmylib.progress.bar`: on a terminal
+        only, quiet when piped); a callable: called as ``progress(points, max_points, value)``
+        after each point (``value`` the speed, or the parameter's value); None or False:
+        nothing.
 
     Without a destabilizing critical speed (a gear stable at every speed) the unknowns are
     scaled by ``speed_from`` and its linear frequency instead of V0, omega0, messages give
@@ -312,6 +318,8 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
     margins = grazing_margins(system, info.events)
     points = [lc]
     values = [z[kv] * p0]
+    tick, close = _progress(progress, max_points)
+    tick(points, values)
     turning = []
     end_reason = ""
     h = ds
@@ -341,6 +349,7 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
                 lc, _ = cont.cycle(zt)
                 points.append(lc)
                 values.append(zt[kv] * p0)
+                tick(points, values)
             where = "reached" if edge == v_target else "left the range at"
             end_reason = f"{END_RANGE} ({where} {at(edge)})"
             break
@@ -364,6 +373,7 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
         z, t = zn, tn
         points.append(lc)
         values.append(z[kv] * p0)
+        tick(points, values)
         if margins["band"] < graze_tol or (fp_out and lc.amplitude <= max(fp_out) * (1 + graze_tol)):
             end_reason = (f"{END_GRAZING} (amplitude {lc.amplitude:.6g} rad at {at(z[kv])}; "
                           f"band margin {margins['band']:.2g})")
@@ -381,12 +391,27 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
             h = min(ds_max, h * 1.5)
         elif its >= 6:
             h = max(ds_min, h * 0.5)
+    close()
     br = Branch(points=points, turning_points=turning, end_reason=end_reason,
                 reference_speed=v0 if has_v0 else float("nan"))
     if parameter is not None:
         br.parameter = parameter
         br.values = values
     return br
+
+
+def _progress(progress, max_points):
+    """(tick(points, values), close()) for the ``progress`` option of :func:`continue_branch`."""
+    if callable(progress):
+        return (lambda points, values: progress(len(points), max_points, values[-1])), (lambda: None)
+    pbar = bar(max_points, "branch", enabled=bool(progress)) if progress else None
+    if pbar is None:
+        return (lambda points, values: None), (lambda: None)
+
+    def tick(points, values):
+        pbar.update(len(points) - pbar.n)
+
+    return tick, pbar.close
 
 
 def _locate_fold(cont, z, t, h, tol, max_iter=30):
