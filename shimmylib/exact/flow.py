@@ -418,6 +418,43 @@ def _sgn(x):
     return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
 
 
+#: What a flow needs of a system that does not depend on the speed, by system.
+_STRUCTURE_CACHE = {}
+
+
+def _structure(system):
+    """The speed-independent parts of the flows of ``system`` (computed once per system).
+
+    M, M^-1, the freeplay and Coulomb terms and the gating (Eq. 99), and for each pattern
+    of engaged freeplay springs ``A0 = -M^-1 (K0 + springs)``, with ``dA/dV = -M^-1 K1``,
+    so that a flow at speed V has ``A = A0 + V dA/dV`` without another solve.
+    """
+    st = _STRUCTURE_CACHE.get(system)
+    if st is None:
+        terms = system.nonlinearities
+        freeplay = [i for i, t in enumerate(terms) if isinstance(t, FreeplaySpring)]
+        coulomb = [i for i, t in enumerate(terms) if isinstance(t, CoulombFriction)]
+        names = {t.name: i for i, t in enumerate(terms)}
+        M = system.mass_matrix()
+        Minv = np.linalg.inv(M)
+        A0 = {}
+        for engaged in product((True, False), repeat=len(freeplay)):
+            Kt = system.stiffness_matrix(0.0)
+            for j, e in zip(freeplay, engaged):
+                if e:
+                    Kt = Kt + terms[j].engaged_stiffness()
+            A0[engaged] = -(Minv @ Kt)
+        eye = np.eye(system.n_states)
+        eye.setflags(write=False)
+        st = {"M": M, "Minv": Minv, "freeplay": freeplay, "coulomb": coulomb, "A0": A0, "eye": eye,
+              "gate": {i: names[terms[i].gated_by] for i in coulomb if terms[i].gated_by is not None},
+              "dA_dV": np.ascontiguousarray(-(Minv @ system.stiffness_derivative()))}
+        if len(_STRUCTURE_CACHE) > 256:
+            _STRUCTURE_CACHE.clear()
+        _STRUCTURE_CACHE[system] = st
+    return st
+
+
 class PiecewiseAffineFlow:
     """The exact flow of a piecewise-affine :class:`~shimmylib.system.ShimmySystem` at one speed.
 
@@ -437,30 +474,26 @@ class PiecewiseAffineFlow:
         self.speed = float(speed)
         self.n = n = system.n_states
         self.out = system.output
-        self.M = system.mass_matrix()
+        st = _structure(system)
+        self.M = st["M"]
         self.K = system.stiffness_matrix(self.speed)
         self.terms = system.nonlinearities
-        self.freeplay = [i for i, t in enumerate(self.terms) if isinstance(t, FreeplaySpring)]
-        self.coulomb = [i for i, t in enumerate(self.terms) if isinstance(t, CoulombFriction)]
-        names = {t.name: i for i, t in enumerate(self.terms)}
-        self.gate = {i: names[self.terms[i].gated_by] for i in self.coulomb if self.terms[i].gated_by is not None}
+        self.freeplay, self.coulomb, self.gate = st["freeplay"], st["coulomb"], st["gate"]
+        self._Minv = st["Minv"]
+        #: dA/dV of every mode without a stuck term: -M^-1 K1
+        self._dA_dV = st["dA_dV"]
         self._modes = {}
         self._static = {}
         lam_max = 0.0
-        #: -M^-1 (K + engaged freeplay springs) for each pattern of engaged springs
+        #: -M^-1 (K(V) + engaged freeplay springs) = A0 + V dA/dV for each pattern of engaged springs
         self._A_engaged = {}
-        for engaged in product((True, False), repeat=len(self.freeplay)):
-            Kt = self.K
-            for j, e in zip(self.freeplay, engaged):
-                if e:
-                    Kt = Kt + self.terms[j].engaged_stiffness()
-            A = -np.linalg.solve(self.M, Kt)
+        for engaged, A0 in st["A0"].items():
+            A = A0 + self.speed * self._dA_dV
             self._A_engaged[engaged] = A
             lam_max = max(lam_max, np.abs(np.linalg.eigvals(A)).max())
         #: sampling step for event bracketing (see module docstring)
         self.h = SAMPLE_FRACTION / lam_max
-        self._eye = np.eye(n)
-        self._eye.setflags(write=False)
+        self._eye = st["eye"]
 
     def linear_state_matrix(self):
         """A(V) of the linear analysis (every freeplay spring engaged), as the system's state_matrix."""
@@ -503,7 +536,7 @@ class PiecewiseAffineFlow:
         Kt, bt = self._affine_sum(mode)
         if not stuck:
             A = self._A_engaged[tuple(mode[j] != 0 for j in self.freeplay)]
-            md = _Mode(mode, A, np.linalg.solve(self.M, bt))
+            md = _Mode(mode, A, self._Minv @ bt)
         else:
             A, b, static = stuck_field(self.M, Kt, bt, [self.terms[i] for i in stuck])
             static = dict(zip(stuck, static))
@@ -809,7 +842,7 @@ class PiecewiseAffineFlow:
         if d is None:
             K1 = self.system.stiffness_derivative(self.speed)
             if not md.stuck:
-                d = (np.ascontiguousarray(-np.linalg.solve(self.M, K1)), np.zeros(self.n), {})
+                d = (self._dA_dV, np.zeros(self.n), {})
             else:
                 A1, b1, st1 = stuck_field(self.M, K1, np.zeros(self.n), [self.terms[i] for i in md.stuck])
                 d = (np.ascontiguousarray(A1), b1, {i: tau for i, (tau, _) in zip(md.stuck, st1)})

@@ -37,22 +37,39 @@ class ShootingProblem:
         self.speed = float(speed)
         self.flow = make_flow(system, speed)
         self.half = half
-        A = self.flow.linear_state_matrix()
-        lam, u = oscillatory_eigenvector(system, speed, A)
-        self.omega_lin = float(abs(lam.imag))
-        self.u = u
-        #: |component| per unit output amplitude on the linear mode
-        self.shape = np.abs(u)
         n = system.n_states
         self.n = n
         self.out = out = system.output
         self.others = [k for k in range(n) if k != out]
-        self.pivot = max(self.others, key=lambda j: abs(A[out, j] * u[j]))
-        #: q_out' ~ gain * q_pivot on the section
-        self.gain = float(A[out, self.pivot])
-        self.ip = self.others.index(self.pivot)
-        self.rest = [p for p in range(n - 1) if p != self.ip]  # positions of the non-pivot unknowns
         self._eye = np.eye(n)
+        self._linear = None
+
+    def _linear_mode(self):
+        """The linear oscillatory mode (computed on first use: a residual alone does not need it)."""
+        if self._linear is None:
+            A = self.flow.linear_state_matrix()
+            lam, u = oscillatory_eigenvector(self.system, self.speed, A)
+            out = self.out
+            pivot = max(self.others, key=lambda j: abs(A[out, j] * u[j]))
+            ip = self.others.index(pivot)
+            self._linear = {
+                "omega_lin": float(abs(lam.imag)),
+                "u": u,
+                "shape": np.abs(u),  # |component| per unit output amplitude on the linear mode
+                "pivot": pivot,
+                "gain": float(A[out, pivot]),  # q_out' ~ gain * q_pivot on the section
+                "ip": ip,
+                "rest": [p for p in range(self.n - 1) if p != ip],  # positions of the non-pivot unknowns
+            }
+        return self._linear
+
+    omega_lin = property(lambda self: self._linear_mode()["omega_lin"])
+    u = property(lambda self: self._linear_mode()["u"])
+    shape = property(lambda self: self._linear_mode()["shape"])
+    pivot = property(lambda self: self._linear_mode()["pivot"])
+    gain = property(lambda self: self._linear_mode()["gain"])
+    ip = property(lambda self: self._linear_mode()["ip"])
+    rest = property(lambda self: self._linear_mode()["rest"])
 
     # ---- unknowns ----------------------------------------------------------------------
     def state_of(self, x):
