@@ -764,6 +764,27 @@ class PiecewiseAffineFlow:
         horizon = 40.0 / np.abs(re[nz]).min() if np.any(nz) else 1.0
         return self.next_event(md, q, horizon, False) is None
 
+    def _step(self, md, q, horizon, observe_zero, sides, Phi):
+        """One segment of the driver :meth:`propagate`: (event (dt, surface, side) or None, the
+        state at the event or the horizon, Phi times the segment's transition matrix).
+
+        Here the closed form (the compiled kernel; expm for a defective mode); the smooth flow
+        overrides it with DOP853."""
+        if md.defective:
+            ev = self.next_event(md, q, horizon, observe_zero, sides)
+            dt = horizon if ev is None else ev[0]
+            return ev, md.state(q, dt), (None if Phi is None else md.transition(dt) @ Phi)
+        wt = md.watch(observe_zero)
+        if not wt.surfaces:
+            return None, md.state(q, horizon), (None if Phi is None else md.transition(horizon) @ Phi)
+        q_new = np.empty(self.n)
+        k, dt, side = self._kernel_segment(md, wt, q, horizon, sides, Phi, True, q_new)
+        return (None if k < 0 else (dt, wt.surfaces[k], side)), q_new, Phi
+
+    def _rests(self, md, q_start, q_end):
+        """A stuck segment that met no event: is the gear at rest for ever (from its start state)?"""
+        return self._at_rest(md, q_start)
+
     def propagate(self, q0, t_end, *, jacobian=False, observe_zero=False, stop_on=(), max_events=1_000_000,
                   record=True, speed_derivative=False):
         """Propagate q0 over [0, t_end] (or to the first event whose kind is in ``stop_on``).
@@ -776,6 +797,8 @@ class PiecewiseAffineFlow:
         -------
         FlowResult
         """
+        if speed_derivative and not self.system.piecewise_affine:
+            raise NotImplementedError("speed_derivative: only for piecewise-affine flows (use a central difference)")
         q = np.array(q0, dtype=float)
         mode = self.initial_mode(q)
         t = 0.0
@@ -786,31 +809,15 @@ class PiecewiseAffineFlow:
         stopped = None
         at_rest = False
         sides = None
-        q_new = np.empty(self.n)
         while t < t_end:
             if record:
                 segments.append((t, mode, q.copy()))
             md = self.mode_data(mode)
-            if md.defective:
-                ev = self.next_event(md, q, t_end - t, observe_zero, sides)
-                dt = t_end - t if ev is None else ev[0]
-                q_new = md.state(q, dt)
-                if jacobian:
-                    Phi = md.transition(dt) @ Phi
-            else:
-                wt = md.watch(observe_zero)
-                if wt.surfaces:
-                    k, dt, side = self._kernel_segment(md, wt, q, t_end - t, sides, Phi, True, q_new)
-                    ev = None if k < 0 else (dt, wt.surfaces[k], side)
-                else:
-                    ev = None
-                    q_new = md.state(q, t_end - t)
-                    if jacobian:
-                        Phi = md.transition(t_end - t) @ Phi
+            ev, q_new, Phi = self._step(md, q, t_end - t, observe_zero, sides, Phi)
             if sv is not None:
                 sv = self._speed_step(md, q, sv, t_end - t if ev is None else ev[0])
             if ev is None:
-                if md.stuck and self._at_rest(md, q):
+                if md.stuck and self._rests(md, q, q_new):
                     at_rest = True
                     if STOP_REST in stop_on:
                         stopped = STOP_REST
@@ -822,7 +829,6 @@ class PiecewiseAffineFlow:
             q, mode, Phi, sides, stopped = self._after_event(md, q_new, surf, side, t, Phi, events, stop_on, max_events)
             if sv is not None and mode != md.key:
                 sv = self._speed_jump(md, mode, surf, q, sv)
-            q_new = np.empty(self.n)
             if stopped:
                 break
         f_end = self.field(mode, q)

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..system.nonlinearities import STUCK
-from .flow import _EXIT, _PEAK, STOP_REST, FlowResult, PiecewiseAffineFlow
+from .flow import _EXIT, _PEAK, PiecewiseAffineFlow
 from .tolerances import SMOOTH_ATOL, SMOOTH_RTOL
 
 __all__ = ["SmoothFlow"]
@@ -173,38 +173,14 @@ class SmoothFlow(PiecewiseAffineFlow):
         t, s, side, x = hit
         return (t, s, side), x[:n].copy(), (x[n:].reshape(n, n) if jacobian else None)
 
-    def propagate(self, q0, t_end, *, jacobian=False, observe_zero=False, stop_on=(), max_events=1_000_000,
-                  record=True):
-        """Propagate q0 over [0, t_end] (or to the first event whose kind is in ``stop_on``); a FlowResult."""
-        q = np.array(q0, dtype=float)
-        mode = self.initial_mode(q)
-        t = 0.0
-        Phi = np.eye(self.n) if jacobian else None
-        events, segments = [], []
-        stopped = None
-        at_rest = False
-        sides = None
-        while t < t_end:
-            if record:
-                segments.append((t, mode, q.copy()))
-            md = self.mode_data(mode)
-            ev, q_new, Phi_seg = self._segment(md, q, t_end - t, observe_zero, sides, jacobian)
-            if jacobian:
-                Phi = Phi_seg @ Phi
-            if ev is None:
-                q = q_new
-                if md.stuck and self.next_event_static_never(md, q):
-                    at_rest = True
-                    if STOP_REST in stop_on:
-                        stopped = STOP_REST
-                t = t_end
-                break
-            dt, surf, side = ev
-            t += dt
-            q, mode, Phi, sides, stopped = self._after_event(md, q_new, surf, side, t, Phi, events, stop_on, max_events)
-            if stopped:
-                break
-        return FlowResult(q, t, Phi, self.field(mode, q), events, segments, mode, stopped, at_rest)
+    def _step(self, md, q, horizon, observe_zero, sides, Phi):
+        """One segment of the driver :meth:`PiecewiseAffineFlow.propagate`, by DOP853."""
+        ev, q_new, Phi_seg = self._segment(md, q, horizon, observe_zero, sides, Phi is not None)
+        return ev, q_new, (None if Phi is None else Phi_seg @ Phi)
+
+    def _rests(self, md, q_start, q_end):
+        """At rest for ever from the end of a stuck segment (no exit within many decay times)."""
+        return self.next_event_static_never(md, q_end)
 
     def next_event_static_never(self, md, q):
         """A stuck mode stays stuck for ever: no exit within many decay times (as the exact flow)."""
