@@ -321,8 +321,12 @@ def main():
         else:
             o_orbits = importlib.import_module("shimmylib_pre.orbits")
             mo = old.ShimmyModel(old.appendix_b(), old.nonlinearities_from("100 lbf*in", "1e-4 rad"))
-            t_old, lco = best_of(lambda: o_orbits.periodic_orbit(mo, V_both, g_both))
-            t_new2, lcn = best_of(lambda: periodic_orbit(m_both, V_both, g_both))
+            t_old = t_new2 = math.inf
+            for _ in range(5):  # old and new in turn, the best of each
+                t, lco = best_of(lambda: o_orbits.periodic_orbit(mo, V_both, g_both), 1)
+                t_old = min(t_old, t)
+                t, lcn = best_of(lambda: periodic_orbit(m_both, V_both, g_both), 1)
+                t_new2 = min(t_new2, t)
             t_obr, bro = best_of(lambda: o_orbits.continue_branch(mo, 0.9 * v0, 2.0 * v0, max_points=100, ds_max=0.08), 1)
             print(f"pre-refactor ({PRE_REFACTOR}) in this process: 'both' shooting {t_old * 1e3:.2f} ms vs "
                   f"{t_new2 * 1e3:.2f} ms now ({t_old / t_new2:.1f}x faster now; amplitudes differ by "

@@ -171,7 +171,7 @@ class _Surface:
     __slots__ = ("c", "d", "tags", "unit", "track", "key")
 
     def __init__(self, c, d, tag):
-        self.c = np.asarray(c, dtype=float)
+        self.c = np.array(c, dtype=float)  # a writable copy: one kernel signature
         self.d = float(d)
         self.tags = [tag]
         nz = np.flatnonzero(self.c)
@@ -421,6 +421,16 @@ def _sgn(x):
 #: What a flow needs of a system that does not depend on the speed, by system.
 _STRUCTURE_CACHE = {}
 
+#: The mode tables of a flow, by (flow class, system, speed): every flow at one speed (the
+#: half- and full-period problems, a scan, each Newton step and guess) builds each mode once.
+_SPEED_CACHE = {}
+
+
+def clear_caches():
+    """Forget the mode tables of every system and speed (the next flow builds them anew)."""
+    for c in (_STRUCTURE_CACHE, _SPEED_CACHE, _AFFINE_CACHE, _WATCH_CACHE):
+        c.clear()
+
 
 def _structure(system):
     """The speed-independent parts of the flows of ``system`` (computed once per system).
@@ -482,18 +492,24 @@ class PiecewiseAffineFlow:
         self._Minv = st["Minv"]
         #: dA/dV of every mode without a stuck term: -M^-1 K1
         self._dA_dV = st["dA_dV"]
-        self._modes = {}
-        self._static = {}
-        lam_max = 0.0
-        #: -M^-1 (K(V) + engaged freeplay springs) = A0 + V dA/dV for each pattern of engaged springs
-        self._A_engaged = {}
-        for engaged, A0 in st["A0"].items():
-            A = A0 + self.speed * self._dA_dV
-            self._A_engaged[engaged] = A
-            lam_max = max(lam_max, np.abs(np.linalg.eigvals(A)).max())
-        #: sampling step for event bracketing (see module docstring)
-        self.h = SAMPLE_FRACTION / lam_max
         self._eye = st["eye"]
+        key = (type(self), system, self.speed)
+        tables = _SPEED_CACHE.get(key)
+        if tables is None:
+            lam_max = 0.0
+            A_engaged = {}
+            for engaged, A0 in st["A0"].items():
+                A = A0 + self.speed * self._dA_dV
+                A_engaged[engaged] = A
+                lam_max = max(lam_max, np.abs(np.linalg.eigvals(A)).max())
+            tables = (A_engaged, SAMPLE_FRACTION / lam_max, {}, {})
+            if len(_SPEED_CACHE) > 64:
+                _SPEED_CACHE.clear()
+            _SPEED_CACHE[key] = tables
+        #: -M^-1 (K(V) + engaged freeplay springs) = A0 + V dA/dV for each pattern of engaged springs;
+        #: the sampling step for event bracketing (see module docstring); the modes built so far
+        #: and the static-force data: shared by every flow of this system at this speed
+        self._A_engaged, self.h, self._modes, self._static = tables
 
     def linear_state_matrix(self):
         """A(V) of the linear analysis (every freeplay spring engaged), as the system's state_matrix."""

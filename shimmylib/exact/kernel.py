@@ -31,7 +31,7 @@ import numpy as np
 
 from .tolerances import CONSTANT_TOL, EPS, ROOT_NOISE, SIDE_TOL
 
-__all__ = ["COMPILED", "segment", "first_event", "saltate", "speed_step", "interpreted"]
+__all__ = ["COMPILED", "segment", "first_event", "saltate", "speed_step", "interpreted", "warm"]
 
 try:  # numba is a dependency; the fallback keeps the package importable without it
     import numba
@@ -454,3 +454,25 @@ def interpreted():
     finally:
         for m, name, f in saved:
             setattr(m, name, f)
+
+
+def warm():
+    """Compile (or load from numba's cache) every kernel function now, with its one signature.
+
+    A cold compile takes about 10 s (2-core machine); run this once before starting parallel
+    workers (``python -c "import shimmylib.exact.kernel as k; k.warm()"``) so that they load
+    the cache (about 0.4 s each) instead of each compiling the same code.
+    """
+    n = 2
+    lam = np.array([-1.0 + 1.0j, -1.0 - 1.0j])
+    P = np.eye(n, dtype=np.complex128)
+    q = np.array([1.0, 0.0])
+    grid = 0.1 * np.arange(3.0)
+    grid_exp = np.exp(grid[:, None] * lam[None, :])
+    CP = np.ascontiguousarray(P[:1])
+    Phi = np.eye(n)
+    segment(lam, np.abs(lam), 1.5, P, P.copy(), np.zeros(n), False, np.zeros(n, dtype=np.bool_), CP,
+            np.zeros(1), np.ones(1), np.zeros(1), np.ones(1, dtype=np.bool_), np.full(1, np.nan), grid, grid_exp,
+            0.1, q, 1.0, Phi, True, True, np.empty(n))
+    saltate(Phi, q, q + 1.0, q)
+    speed_step(lam, P, P.copy(), np.zeros(n), False, np.zeros(n, dtype=np.bool_), q, q, np.eye(n), np.zeros(n), 0.1)
