@@ -5,6 +5,8 @@ For V/V0 = 0.92 with freeplay only (1e-4 rad) and with both nonlinearities (100 
 
 * **shooting** -- :func:`shimmylib.exact.periodic_orbit` from the perturbation method's
   cycle (the guess the tool itself uses), exact piecewise flow, relative residual <= 1e-10;
+  timed from scratch (mode tables forgotten: the speedup line), and again at a speed whose
+  mode tables are built;
 * **brute force** -- ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-8, atol 1e-12) on the
   plain right-hand side of Eq. (95) (sgn(0) = 0), from the same guess on the linear mode,
   run in chunks of 20 periods until the per-cycle peak and period pass the convergence
@@ -61,6 +63,7 @@ from scipy.integrate import solve_ivp
 from shimmylib import ShimmyModel, appendix_b, nonlinearities_from
 from shimmylib.exact import PiecewiseAffineFlow, continue_branch, converged, oscillatory_eigenvector, periodic_orbit
 from shimmylib.exact import continuation as _continuation
+from shimmylib.exact.flow import clear_caches
 from shimmylib.exact.kernel import COMPILED, interpreted
 from shimmylib.exact.section import ShootingProblem
 from shimmylib.linear import linear_shimmy_speed
@@ -245,13 +248,20 @@ def main():
 
         pert = [c for c in multiple_scales.limit_cycles(model, V) if c.stable][0]
         guess = (2 * pert.amplitude, pert.omega)
-        # shooting (best of 3 timings)
-        times = []
-        for _ in range(3):
+        # shooting (best of 5 timings), each from scratch: the flows' mode tables (shared by
+        # every flow of one system at one speed) forgotten before each, so each solve builds
+        # its modes as a first solve at a new speed does; then at a speed already set up
+        times, warm = [], []
+        for _ in range(5):
+            clear_caches()
             t = time.perf_counter()
             lc, info = periodic_orbit(model, V, guess, full_output=True)
             times.append(time.perf_counter() - t)
-        t_shoot = min(times)
+        for _ in range(5):
+            t = time.perf_counter()
+            periodic_orbit(model, V, guess)
+            warm.append(time.perf_counter() - t)
+        t_shoot, t_warm = min(times), min(warm)
         # brute force from the same guess, on the linear mode
         lam, u = oscillatory_eigenvector(model, V)
         q0 = (guess[0] * u).real
@@ -273,6 +283,8 @@ def main():
               f"amplitude {amp_ref:.12e} rad, {om_ref / (2 * np.pi):.12f} Hz")
         print(f"  shooting           : {t_shoot * 1e3:9.2f} ms  amplitude {lc.amplitude:.12e} rad, "
               f"{lc.frequency_hz:.12f} Hz, residual {info.residual:.1e}, error {err_shoot:.1e}")
+        print(f"  shooting again     : {t_warm * 1e3:9.2f} ms  at the same speed (its mode tables built): "
+              f"{t_bf / t_warm:.0f}x")
         print(f"  solve_ivp RK45     : {t_bf * 1e3:9.2f} ms  amplitude {amp_bf:.12e} rad, "
               f"{om_bf / (2 * np.pi):.12f} Hz ({t_sim:.1f} s simulated), error {err_bf:.1e}")
         print(f"  speedup {speedup:.0f}x, error {ratio:.0f}x smaller"
