@@ -377,3 +377,26 @@ def test_peaks_of_both_methods_agree(case_model, V0):
     assert len(pe) == len(pp) >= 5
     assert np.allclose(te, tp, atol=1e-5)
     assert np.allclose(pe, pp, rtol=1e-6)
+
+
+def test_compiled_kernel_equals_the_same_kernel_interpreted(case_model, V0):
+    """The compiled kernel and its source run as plain Python give the same motion: events,
+    end state, transition matrix and speed derivative (to rounding; the compiled code may
+    reorder sums)."""
+    from shimmylib.exact.kernel import COMPILED, interpreted
+
+    m = case_model("both")
+    q0 = np.array([0.01, 5e-4, 0.0])
+    a = PiecewiseAffineFlow(m, 0.92 * V0).propagate(q0, 0.2, jacobian=True, speed_derivative=True)
+    with interpreted():
+        b = PiecewiseAffineFlow(m, 0.92 * V0).propagate(q0, 0.2, jacobian=True, speed_derivative=True)
+    assert [e.kind for e in a.events] == [e.kind for e in b.events] and len(a.events) > 5
+    assert np.allclose([e.time for e in a.events], [e.time for e in b.events], rtol=1e-12, atol=0)
+    for x, y in ((a.q, b.q), (a.Phi, b.Phi), (a.dq_dspeed, b.dq_dspeed)):
+        assert np.abs(x - y).max() <= 1e-10 * np.abs(y).max()
+    if COMPILED:  # the block really ran the interpreted functions
+        from shimmylib.exact import flow
+
+        with interpreted():
+            assert not hasattr(flow.segment, "py_func")
+        assert hasattr(flow.segment, "py_func")
