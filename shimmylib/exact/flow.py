@@ -187,7 +187,7 @@ class _Watch:
     """The surfaces of a mode as arrays: rows C, offsets D, extremum tracking, fixed sides."""
 
     __slots__ = ("surfaces", "C", "D", "track_list", "fixed_list", "keys", "CP", "S0", "absS0D", "fixedside",
-                 "track", "_index")
+                 "track", "_index", "unknown")
 
     def __init__(self, surfaces, n):
         self.surfaces = surfaces
@@ -208,17 +208,20 @@ class _Watch:
         self.fixedside = np.array(self.fixed_list, dtype=float)
         self.track = np.array(self.track_list, dtype=bool)
         self._index = {key: k for k, key in enumerate(self.keys)}
+        self.unknown = np.full(len(self.keys), np.nan)
 
     def side_in(self, sides):
         """The kernel's side_in: the side after the last event of each surface in ``sides`` (NaN: unknown)."""
-        out = np.full(len(self.keys), np.nan)
+        out = None
         if sides:
             index = self._index
             for key, sd in sides.items():
                 k = index.get(key)
                 if k is not None:
+                    if out is None:
+                        out = self.unknown.copy()
                     out[k] = sd
-        return out
+        return self.unknown if out is None else out  # the kernel only reads it
 
     def clone(self):
         """The same surfaces, without the per-mode products."""
