@@ -5,8 +5,8 @@ For V/V0 = 0.92 with freeplay only (1e-4 rad) and with both nonlinearities (100 
 
 * **shooting** -- :func:`shimmylib.exact.periodic_orbit` from the perturbation method's
   cycle (the guess the tool itself uses), exact piecewise flow, relative residual <= 1e-10;
-  timed from scratch (mode tables forgotten: the speedup line), and again at a speed whose
-  mode tables are built;
+  timed as a first solve at a new speed (mode tables forgotten: the speedup line), and again
+  at a speed whose mode tables are built;
 * **brute force** -- ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-8, atol 1e-12) on the
   plain right-hand side of Eq. (95) (sgn(0) = 0), from the same guess on the linear mode,
   run in chunks of 20 periods until the per-cycle peak and period pass the convergence
@@ -248,12 +248,13 @@ def main():
 
         pert = [c for c in multiple_scales.limit_cycles(model, V) if c.stable][0]
         guess = (2 * pert.amplitude, pert.omega)
-        # shooting (best of 5 timings), each from scratch: the flows' mode tables (shared by
-        # every flow of one system at one speed) forgotten before each, so each solve builds
-        # its modes as a first solve at a new speed does; then at a speed already set up
+        # shooting (best of 5 timings), each as a first solve at a new speed: the flows' mode
+        # tables (shared by every flow of one system at one speed) forgotten before each, so each
+        # solve builds its modes (what is computed once per system is kept); then again at a
+        # speed already set up
         times, warm = [], []
         for _ in range(5):
-            clear_caches()
+            clear_caches(systems=False)
             t = time.perf_counter()
             lc, info = periodic_orbit(model, V, guess, full_output=True)
             times.append(time.perf_counter() - t)
@@ -313,6 +314,7 @@ def main():
         # both from 1.05 times the cycle's amplitude on the linear mode: the unstable cycle above
         # it is close (from twice it the brute-force transient diverges), and below it sticks
         g = (1.05 * p.amplitude, p.omega)
+        clear_caches(systems=False)  # as a first solve at that speed (the branch built its modes)
         t = time.perf_counter()
         lc = periodic_orbit(model, p.speed, g)
         t_sh += time.perf_counter() - t
@@ -363,7 +365,7 @@ def main():
           f"{t_pf:.2f} s (target < 2 s)")
     t = time.perf_counter()
     ecurves, _ = exact_fold_curves(model, "coulomb_friction", 20 * LBFIN, 400 * LBFIN, seeds=[100 * LBFIN],
-                                   max_points=50)
+                                   max_points=50, ds=0.02)
     t_ef = time.perf_counter() - t
     print(f"exact fold curve in (V, C_cf), from 100 lbf*in, at most 50 points: "
           f"{sum(len(c.points) for c in ecurves)} points in {t_ef:.1f} s (target < 60 s)")

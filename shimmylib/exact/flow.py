@@ -429,9 +429,10 @@ _STRUCTURE_CACHE = {}
 _SPEED_CACHE = {}
 
 
-def clear_caches():
-    """Forget the mode tables of every system and speed (the next flow builds them anew)."""
-    for c in (_STRUCTURE_CACHE, _SPEED_CACHE, _AFFINE_CACHE, _WATCH_CACHE):
+def clear_caches(systems=True):
+    """Forget the mode tables of every speed (the next flow at any speed builds its modes anew)
+    and, with ``systems``, what was computed once per system (M^-1, affine parts, surfaces)."""
+    for c in (_SPEED_CACHE,) + ((_STRUCTURE_CACHE, _AFFINE_CACHE, _WATCH_CACHE) if systems else ()):
         c.clear()
 
 
