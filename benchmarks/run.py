@@ -367,7 +367,7 @@ def main():
     ecurves, _ = exact_fold_curves(model, "coulomb_friction", 20 * LBFIN, 400 * LBFIN, seeds=[100 * LBFIN],
                                    max_points=50, ds=0.02)
     t_ef = time.perf_counter() - t
-    print(f"exact fold curve in (V, C_cf), from 100 lbf*in, at most 50 points: "
+    print(f"exact fold curve in (V, C_cf), from 100 lbf*in, at most 50 points each way: "
           f"{sum(len(c.points) for c in ecurves)} points in {t_ef:.1f} s (target < 60 s)")
     print(f"speedup: {worst_speedup:.0f}x, error: {worst_ratio:.0f}x smaller")
 
