@@ -360,7 +360,8 @@ class _Mode:
 
 
 def _root(F, a, b, sa, ga=None, gb=None, noise=0.0):
-    """Root of F on [a, b] where F has the sign ``sa`` at a and the other sign at b.
+    """Root of F on [a, b] where F has the sign ``sa`` at a and the other sign at b (defective modes:
+    F from expm states; the sums of exponentials of the other modes are the kernel's, ``kernel._root``).
 
     Safeguarded Newton iteration (F returns value and derivative), bisection when a step
     leaves the bracket. Stops when |F| is at the rounding ``noise`` of the function (no point

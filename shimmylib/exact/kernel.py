@@ -1,7 +1,9 @@
 """The compiled segment kernel of the exact flow: one affine piece, from its start to its first event.
 
 This is *the* implementation of the event search of :mod:`shimmylib.exact.flow` (there is
-no second copy in Python): in a mode with the eigendecomposition ``A = P Lambda P^-1`` every
+no second copy in Python; only a defective mode, whose motion comes from ``expm`` and whose
+switching functions are no sums of exponentials, is searched by the flow's generic
+bisection-Newton on sampled states): in a mode with the eigendecomposition ``A = P Lambda P^-1`` every
 watched switching function is a sum of exponentials
 
     g_k(t) = S0_k + Re sum_j w_kj exp(lambda_j t),   w_kj = (C P)_kj c_j,   c = P^-1 (q0 - q*),
