@@ -38,7 +38,6 @@ of a periodic orbit comes out exact.
 
 from __future__ import annotations
 
-import cmath
 import math
 from dataclasses import dataclass
 from itertools import product
@@ -49,6 +48,7 @@ import scipy.linalg
 from ..errors import ShimmyInputError
 from ..system.nonlinearities import STUCK, CoulombFriction, FreeplaySpring
 from ..system.system import as_system
+from .kernel import saltate, segment, speed_step
 from .tolerances import (
     CONSTANT_TOL,
     DEFECTIVE_COND,
@@ -90,6 +90,10 @@ BAND_EXIT, BAND_ENTRY, ZERO_UP, ZERO_DOWN = "band_exit", "band_entry", "zero_up"
 PEAK_KINDS = (REVERSAL, STICK, EXTREMUM, GRAZE)
 #: Stop reasons besides an event kind.
 STOP_REST, STOP_MAX_EVENTS = "rest", "max_events"
+
+#: placeholders for the kernel's Phi and q_out when not asked for
+_NO_PHI = np.zeros((0, 0))
+_NO_Q = np.zeros(0)
 
 # surface tags
 _COULOMB, _EDGE, _PEAK, _ZERO, _EXIT = "coulomb", "edge", "peak", "zero", "exit"
@@ -154,6 +158,8 @@ class FlowResult:
     mode: tuple
     stopped: str
     at_rest: bool
+    #: d q / d V at fixed q0 and t (``propagate(..., speed_derivative=True)``), else None
+    dq_dspeed: np.ndarray = None
 
     def __getitem__(self, key):  # the dict-style access of earlier versions
         return getattr(self, key)
@@ -165,7 +171,7 @@ class _Surface:
     __slots__ = ("c", "d", "tags", "unit", "track", "key")
 
     def __init__(self, c, d, tag):
-        self.c = np.asarray(c, dtype=float)
+        self.c = np.array(c, dtype=float)  # a writable copy: one kernel signature
         self.d = float(d)
         self.tags = [tag]
         nz = np.flatnonzero(self.c)
@@ -180,7 +186,8 @@ class _Surface:
 class _Watch:
     """The surfaces of a mode as arrays: rows C, offsets D, extremum tracking, fixed sides."""
 
-    __slots__ = ("surfaces", "C", "D", "track_list", "fixed_list", "keys", "CP", "S0list", "absS0D", "CPl")
+    __slots__ = ("surfaces", "C", "D", "track_list", "fixed_list", "keys", "CP", "S0", "absS0D", "fixedside",
+                 "track", "_index", "unknown")
 
     def __init__(self, surfaces, n):
         self.surfaces = surfaces
@@ -193,13 +200,28 @@ class _Watch:
         self.CP = None
 
     def prepare(self, md):
-        """The per-mode products of the closed form: C P and C q* - D."""
-        self.CP = self.C @ md.P
-        self.CPl = self.CP.tolist()
+        """The per-mode arrays of the kernel: C P, C q* - D, |C q* - D| + |D|, fixed sides, tracking."""
+        self.CP = np.ascontiguousarray(self.C @ md.P, dtype=complex)
         S0 = self.C @ md.qs - self.D
-        self.S0list = S0.tolist()
-        self.absS0D = (np.abs(S0) + np.abs(self.D)).tolist()
+        self.S0 = np.ascontiguousarray(S0, dtype=float)
+        self.absS0D = np.abs(S0) + np.abs(self.D)
+        self.fixedside = np.array(self.fixed_list, dtype=float)
+        self.track = np.array(self.track_list, dtype=bool)
+        self._index = {key: k for k, key in enumerate(self.keys)}
+        self.unknown = np.full(len(self.keys), np.nan)
 
+    def side_in(self, sides):
+        """The kernel's side_in: the side after the last event of each surface in ``sides`` (NaN: unknown)."""
+        out = None
+        if sides:
+            index = self._index
+            for key, sd in sides.items():
+                k = index.get(key)
+                if k is not None:
+                    if out is None:
+                        out = self.unknown.copy()
+                    out[k] = sd
+        return self.unknown if out is None else out  # the kernel only reads it
 
     def clone(self):
         """The same surfaces, without the per-mode products."""
@@ -288,12 +310,16 @@ class _Mode:
                 self.P = Pc[:n]
                 self.Pinv = Pinv
                 self.Pin = Pinv[:, :n]
-        self.laml = [complex(x) for x in self.lam]
+        self.lam = np.ascontiguousarray(self.lam)
         self.abslam = np.abs(self.lam)
-        self.abslam_list = self.abslam.tolist()
         self.lam_max = float(self.abslam.max()) + 1e-300 if len(self.lam) else 1e-300
         #: states held fixed in this mode (zero row of A and b): copied exactly
         self.fixed = np.flatnonzero(np.all(A == 0.0, axis=1) & (b == 0.0)) if self.augmented else ()
+        self.fixed_mask = np.zeros(n, dtype=bool)
+        self.fixed_mask[list(self.fixed)] = True
+        if not self.defective:
+            self.P = np.ascontiguousarray(self.P)
+            self.Pinv = np.ascontiguousarray(self.Pinv)
         self._watch = {}
         self.h = None
 
@@ -334,7 +360,8 @@ class _Mode:
 
 
 def _root(F, a, b, sa, ga=None, gb=None, noise=0.0):
-    """Root of F on [a, b] where F has the sign ``sa`` at a and the other sign at b.
+    """Root of F on [a, b] where F has the sign ``sa`` at a and the other sign at b (defective modes:
+    F from expm states; the sums of exponentials of the other modes are the kernel's, ``kernel._root``).
 
     Safeguarded Newton iteration (F returns value and derivative), bisection when a step
     leaves the bracket. Stops when |F| is at the rounding ``noise`` of the function (no point
@@ -363,22 +390,6 @@ def _root(F, a, b, sa, ga=None, gb=None, noise=0.0):
             return xn
         x = xn
     return x
-
-
-def _exp_sum(w, lam, s0):
-    """t -> (s0 + Re sum w_k exp(lam_k t), its derivative): a switching function in closed form."""
-    pairs = list(zip(w, lam))
-
-    def F(t):
-        v = 0j
-        dv = 0j
-        for wk, lk in pairs:
-            e = wk * cmath.exp(lk * t)
-            v += e
-            dv += e * lk
-        return s0 + v.real, dv.real
-
-    return F
 
 
 def stuck_field(M, K, b, stuck):
@@ -411,6 +422,54 @@ def _sgn(x):
     return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
 
 
+#: What a flow needs of a system that does not depend on the speed, by system.
+_STRUCTURE_CACHE = {}
+
+#: The mode tables of a flow, by (flow class, system, speed): every flow at one speed (the
+#: half- and full-period problems, a scan, each Newton step and guess) builds each mode once.
+_SPEED_CACHE = {}
+
+
+def clear_caches(systems=True):
+    """Forget the mode tables of every speed (the next flow at any speed builds its modes anew)
+    and, with ``systems``, what was computed once per system (M^-1, affine parts, surfaces)."""
+    for c in (_SPEED_CACHE,) + ((_STRUCTURE_CACHE, _AFFINE_CACHE, _WATCH_CACHE) if systems else ()):
+        c.clear()
+
+
+def _structure(system):
+    """The speed-independent parts of the flows of ``system`` (computed once per system).
+
+    M, M^-1, the freeplay and Coulomb terms and the gating (Eq. 99), and for each pattern
+    of engaged freeplay springs ``A0 = -M^-1 (K0 + springs)``, with ``dA/dV = -M^-1 K1``,
+    so that a flow at speed V has ``A = A0 + V dA/dV`` without another solve.
+    """
+    st = _STRUCTURE_CACHE.get(system)
+    if st is None:
+        terms = system.nonlinearities
+        freeplay = [i for i, t in enumerate(terms) if isinstance(t, FreeplaySpring)]
+        coulomb = [i for i, t in enumerate(terms) if isinstance(t, CoulombFriction)]
+        names = {t.name: i for i, t in enumerate(terms)}
+        M = system.mass_matrix()
+        Minv = np.linalg.inv(M)
+        A0 = {}
+        for engaged in product((True, False), repeat=len(freeplay)):
+            Kt = system.stiffness_matrix(0.0)
+            for j, e in zip(freeplay, engaged):
+                if e:
+                    Kt = Kt + terms[j].engaged_stiffness()
+            A0[engaged] = -(Minv @ Kt)
+        eye = np.eye(system.n_states)
+        eye.setflags(write=False)
+        st = {"M": M, "Minv": Minv, "freeplay": freeplay, "coulomb": coulomb, "A0": A0, "eye": eye,
+              "gate": {i: names[terms[i].gated_by] for i in coulomb if terms[i].gated_by is not None},
+              "dA_dV": np.ascontiguousarray(-(Minv @ system.stiffness_derivative()))}
+        if len(_STRUCTURE_CACHE) > 256:
+            _STRUCTURE_CACHE.clear()
+        _STRUCTURE_CACHE[system] = st
+    return st
+
+
 class PiecewiseAffineFlow:
     """The exact flow of a piecewise-affine :class:`~shimmylib.system.ShimmySystem` at one speed.
 
@@ -430,30 +489,32 @@ class PiecewiseAffineFlow:
         self.speed = float(speed)
         self.n = n = system.n_states
         self.out = system.output
-        self.M = system.mass_matrix()
+        st = _structure(system)
+        self.M = st["M"]
         self.K = system.stiffness_matrix(self.speed)
         self.terms = system.nonlinearities
-        self.freeplay = [i for i, t in enumerate(self.terms) if isinstance(t, FreeplaySpring)]
-        self.coulomb = [i for i, t in enumerate(self.terms) if isinstance(t, CoulombFriction)]
-        names = {t.name: i for i, t in enumerate(self.terms)}
-        self.gate = {i: names[self.terms[i].gated_by] for i in self.coulomb if self.terms[i].gated_by is not None}
-        self._modes = {}
-        self._static = {}
-        lam_max = 0.0
-        #: -M^-1 (K + engaged freeplay springs) for each pattern of engaged springs
-        self._A_engaged = {}
-        for engaged in product((True, False), repeat=len(self.freeplay)):
-            Kt = self.K
-            for j, e in zip(self.freeplay, engaged):
-                if e:
-                    Kt = Kt + self.terms[j].engaged_stiffness()
-            A = -np.linalg.solve(self.M, Kt)
-            self._A_engaged[engaged] = A
-            lam_max = max(lam_max, np.abs(np.linalg.eigvals(A)).max())
-        #: sampling step for event bracketing (see module docstring)
-        self.h = SAMPLE_FRACTION / lam_max
-        self._eye = np.eye(n)
-        self._eye.setflags(write=False)
+        self.freeplay, self.coulomb, self.gate = st["freeplay"], st["coulomb"], st["gate"]
+        self._Minv = st["Minv"]
+        #: dA/dV of every mode without a stuck term: -M^-1 K1
+        self._dA_dV = st["dA_dV"]
+        self._eye = st["eye"]
+        key = (type(self), system, self.speed)
+        tables = _SPEED_CACHE.get(key)
+        if tables is None:
+            lam_max = 0.0
+            A_engaged = {}
+            for engaged, A0 in st["A0"].items():
+                A = A0 + self.speed * self._dA_dV
+                A_engaged[engaged] = A
+                lam_max = max(lam_max, np.abs(np.linalg.eigvals(A)).max())
+            tables = (A_engaged, SAMPLE_FRACTION / lam_max, {}, {})
+            if len(_SPEED_CACHE) > 64:
+                _SPEED_CACHE.clear()
+            _SPEED_CACHE[key] = tables
+        #: -M^-1 (K(V) + engaged freeplay springs) = A0 + V dA/dV for each pattern of engaged springs;
+        #: the sampling step for event bracketing (see module docstring); the modes built so far
+        #: and the static-force data: shared by every flow of this system at this speed
+        self._A_engaged, self.h, self._modes, self._static = tables
 
     def linear_state_matrix(self):
         """A(V) of the linear analysis (every freeplay spring engaged), as the system's state_matrix."""
@@ -496,7 +557,7 @@ class PiecewiseAffineFlow:
         Kt, bt = self._affine_sum(mode)
         if not stuck:
             A = self._A_engaged[tuple(mode[j] != 0 for j in self.freeplay)]
-            md = _Mode(mode, A, np.linalg.solve(self.M, bt))
+            md = _Mode(mode, A, self._Minv @ bt)
         else:
             A, b, static = stuck_field(self.M, Kt, bt, [self.terms[i] for i in stuck])
             static = dict(zip(stuck, static))
@@ -656,138 +717,26 @@ class PiecewiseAffineFlow:
         """First event of the mode from q0 within ``horizon`` s: (t, surface, side) or None.
 
         ``sides`` maps surface keys to the side the motion moves to after the event just
-        passed (whatever the rounding of the state).
+        passed (whatever the rounding of the state). The search is the compiled kernel's
+        (:func:`shimmylib.exact.kernel.segment`).
         """
         wt = md.watch(observe_zero)
         if md.defective:
             return self._next_event_expm(md, q0, horizon, wt.surfaces, sides)
         if not wt.surfaces:
             return None
+        k, t, side = self._kernel_segment(md, wt, q0, horizon, sides, None, False)
+        return None if k < 0 else (t, wt.surfaces[k], side)
+
+    def _kernel_segment(self, md, wt, q0, horizon, sides, Phi, advance, q_out=None):
+        """The kernel on one segment: (k, dt, side); the state (and Phi) advanced if ``advance``."""
         if wt.CP is None:
             wt.prepare(md)
-        lam = md.lam
-        laml = md.laml
-        absl = md.abslam_list
-        cl = md.coeffs(q0).tolist()
-        S0 = wt.S0list
-        fixed = wt.fixed_list
-        keys = wt.keys
-        lam_max = md.lam_max
-        live, sidel, tracked, rows, drows = [], [], [], [], []
-        size, rate = {}, {}
-        for k in range(len(S0)):
-            w = [a * b for a, b in zip(wt.CPl[k], cl)]  # g_k(t) = S0_k + Re sum_j w_j exp(lam_j t)
-            wl = [a * b for a, b in zip(w, laml)]
-            sz = sum(abs(a) for a in w) + wt.absS0D[k]
-            rt = sum(abs(a) * b for a, b in zip(w, absl))
-            if rt <= CONSTANT_TOL * sz * lam_max:
-                continue  # constant in this mode: never crossed
-            g0 = sum(w).real + S0[k]
-            if fixed[k] != 0.0:
-                sd = fixed[k]  # a stuck term starts inside its exit surfaces
-            elif sides and keys[k] in sides:
-                sd = sides[keys[k]]
-            elif abs(g0) > SIDE_TOL * sz:
-                sd = 1.0 if g0 > 0 else -1.0
-            else:
-                gp = sum(wl).real
-                gpp = sum(a * b for a, b in zip(wl, laml)).real
-                if gp != 0.0:
-                    sd = 1.0 if gp > 0 else -1.0
-                elif gpp != 0.0:
-                    sd = 1.0 if gpp > 0 else -1.0
-                else:
-                    continue
-            live.append(k)
-            sidel.append(sd)
-            rows.append(w)
-            size[k], rate[k] = sz, rt
-            if wt.track_list[k]:
-                tracked.append(len(live) - 1)
-                drows.append((wl, abs(g0) <= SIDE_TOL * sz))
-        if not live:
-            return None
-        m_live = len(live)
-        Wm = np.array(rows + [d[0] for d in drows]).T
-        sidea = np.array(sidel)
-        S0l = [S0[k] for k in live]
-        s0s = np.array(S0l) * sidea
-        on_first = [d[1] for d in drows]
-        h = md.h
-        n_s = SAMPLES_PER_CHUNK
-        E = md.grid_exp
-        grid = md.grid
-        t0 = 0.0
-        dprev = None
-        while t0 < horizon:
-            if t0 + n_s * h >= horizon:
-                m = int((horizon - t0) / h) + 1  # samples strictly below the horizon
-                while m > 1 and t0 + grid[m - 1] >= horizon:
-                    m -= 1
-                ts = np.empty(m + 1)
-                ts[:m] = t0 + grid[:m]
-                ts[m] = horizon
-                vals = (np.exp(ts[:, None] * lam) @ Wm).real
-            else:
-                ts = t0 + grid
-                vals = (E @ (Wm if t0 == 0.0 else np.exp(t0 * lam)[:, None] * Wm)).real
-            cross = vals[1:, :m_live] * sidea + s0s <= 0
-            flags = cross.any(axis=1)
-            dsg = None
-            if tracked:
-                dsg = np.sign(vals[:, m_live:])
-                if dprev is None:
-                    for jt, j in enumerate(tracked):
-                        if on_first[jt] or dsg[0, jt] == 0:
-                            dsg[0, jt] = sidel[j]
-                else:
-                    dsg[0] = dprev
-                dprev = dsg[-1].copy()
-                flags |= (dsg[1:] != dsg[:-1]).any(axis=1)
-            for i in np.flatnonzero(flags) + 1:
-                a, b = float(ts[i - 1]), float(ts[i])
-                best = None
-                # tracked surfaces first: an untracked one is monotone until the first of their roots
-                for jt, j in enumerate(tracked):
-                    k = live[j]
-                    sd = sidel[j]
-                    ext_here = dsg[i, jt] != dsg[i - 1, jt]
-                    if not (ext_here or cross[i - 1, j]):
-                        continue
-                    F = _exp_sum(rows[j], laml, S0l[j])
-                    noise = ROOT_NOISE * size[k]
-                    ga, gb = vals[i - 1, j] + S0l[j], vals[i, j] + S0l[j]
-                    tr = None
-                    if ext_here:
-                        Fd = _exp_sum(drows[jt][0], laml, 0.0)
-                        d0 = dsg[i - 1, jt]
-                        te = _root(Fd, a, b, d0 if d0 != 0 else -dsg[i, jt], vals[i - 1, m_live + jt],
-                                   vals[i, m_live + jt], noise=ROOT_NOISE * rate[k])
-                        ge = F(te)[0]
-                        if ge * sd <= 0:
-                            tr = _root(F, a, te, sd, ga, ge, noise=noise)
-                        elif gb * sd <= 0:
-                            tr = _root(F, te, b, sd, ge, gb, noise=noise)
-                    elif gb * sd <= 0:
-                        tr = _root(F, a, b, sd, ga, gb, noise=noise)
-                    if tr is not None and (best is None or tr < best[0]):
-                        best = (tr, wt.surfaces[k], sd)
-                tc = best[0] if best is not None else b
-                for j in range(m_live):
-                    k = live[j]
-                    if wt.track_list[k]:
-                        continue
-                    sd = sidel[j]
-                    F = _exp_sum(rows[j], laml, S0l[j])
-                    gc = vals[i, j] + S0l[j] if tc == b else F(tc)[0]
-                    if gc * sd <= 0:
-                        tr = _root(F, a, tc, sd, vals[i - 1, j] + S0l[j], gc, noise=ROOT_NOISE * size[k])
-                        if best is None or tr < best[0]:
-                            best = (tr, wt.surfaces[k], sd)
-                if best is not None:
-                    return best
-            t0 = float(ts[-1])
-        return None
+        side_in = wt.side_in(sides)
+        return segment(md.lam, md.abslam, md.lam_max, md.P, md.Pinv, md.qs, md.augmented, md.fixed_mask,
+                       wt.CP, wt.S0, wt.absS0D, wt.fixedside, wt.track, side_in, md.grid, md.grid_exp, md.h,
+                       q0, horizon, _NO_PHI if Phi is None else Phi, Phi is not None, advance,
+                       _NO_Q if q_out is None else q_out)
 
     def _next_event_expm(self, md, q0, horizon, surfaces, sides):
         """next_event for a defective mode: states by expm on the grid, roots by bisection-Newton."""
@@ -836,18 +785,46 @@ class PiecewiseAffineFlow:
         horizon = 40.0 / np.abs(re[nz]).min() if np.any(nz) else 1.0
         return self.next_event(md, q, horizon, False) is None
 
+    def _step(self, md, q, horizon, observe_zero, sides, Phi):
+        """One segment of the driver :meth:`propagate`: (event (dt, surface, side) or None, the
+        state at the event or the horizon, Phi times the segment's transition matrix).
+
+        Here the closed form (the compiled kernel; expm for a defective mode); the smooth flow
+        overrides it with DOP853."""
+        if md.defective:
+            ev = self.next_event(md, q, horizon, observe_zero, sides)
+            dt = horizon if ev is None else ev[0]
+            return ev, md.state(q, dt), (None if Phi is None else md.transition(dt) @ Phi)
+        wt = md.watch(observe_zero)
+        if not wt.surfaces:
+            return None, md.state(q, horizon), (None if Phi is None else md.transition(horizon) @ Phi)
+        q_new = np.empty(self.n)
+        k, dt, side = self._kernel_segment(md, wt, q, horizon, sides, Phi, True, q_new)
+        return (None if k < 0 else (dt, wt.surfaces[k], side)), q_new, Phi
+
+    def _rests(self, md, q_start, q_end):
+        """A stuck segment that met no event: is the gear at rest for ever (from its start state)?"""
+        return self._at_rest(md, q_start)
+
     def propagate(self, q0, t_end, *, jacobian=False, observe_zero=False, stop_on=(), max_events=1_000_000,
-                  record=True):
+                  record=True, speed_derivative=False):
         """Propagate q0 over [0, t_end] (or to the first event whose kind is in ``stop_on``).
+
+        ``speed_derivative=True`` also gives ``FlowResult.dq_dspeed``, the derivative of the
+        final state with respect to the ground speed V at fixed q0 and t_end (the
+        variational equations, see :meth:`_speed_step`).
 
         Returns
         -------
         FlowResult
         """
+        if speed_derivative and not self.system.piecewise_affine:
+            raise NotImplementedError("speed_derivative: only for piecewise-affine flows (use a central difference)")
         q = np.array(q0, dtype=float)
         mode = self.initial_mode(q)
         t = 0.0
         Phi = np.eye(self.n) if jacobian else None
+        sv = np.zeros(self.n) if speed_derivative else None
         events = []
         segments = []
         stopped = None
@@ -857,28 +834,77 @@ class PiecewiseAffineFlow:
             if record:
                 segments.append((t, mode, q.copy()))
             md = self.mode_data(mode)
-            ev = self.next_event(md, q, t_end - t, observe_zero, sides)
+            ev, q_new, Phi = self._step(md, q, t_end - t, observe_zero, sides, Phi)
+            if sv is not None:
+                sv = self._speed_step(md, q, sv, t_end - t if ev is None else ev[0])
             if ev is None:
-                tau = t_end - t
-                if jacobian:
-                    Phi = md.transition(tau) @ Phi
-                if md.stuck and self._at_rest(md, q):
+                if md.stuck and self._rests(md, q, q_new):
                     at_rest = True
                     if STOP_REST in stop_on:
                         stopped = STOP_REST
-                q = md.state(q, tau)
+                q = q_new
                 t = t_end
                 break
             dt, surf, side = ev
-            q_new = md.state(q, dt)
-            if jacobian:
-                Phi = md.transition(dt) @ Phi
             t += dt
             q, mode, Phi, sides, stopped = self._after_event(md, q_new, surf, side, t, Phi, events, stop_on, max_events)
+            if sv is not None and mode != md.key:
+                sv = self._speed_jump(md, mode, surf, q, sv)
             if stopped:
                 break
         f_end = self.field(mode, q)
-        return FlowResult(q, t, Phi, f_end, events, segments, mode, stopped, at_rest)
+        res = FlowResult(q, t, Phi, f_end, events, segments, mode, stopped, at_rest)
+        res.dq_dspeed = sv
+        return res
+
+    # ---- the derivative with respect to the ground speed (variational equations) ----------
+    def speed_derivative_data(self, md):
+        """(dA/dV, db/dV, {i: dtau_i/dV}) of a mode: K(V) = K0 + V K1 enters A linearly.
+
+        Unstuck: ``A = -M^-1 (K + J)``, so ``dA/dV = -M^-1 K1`` and ``db/dV = 0``. Stuck:
+        the pinned equations of :func:`stuck_field` are linear in K, so the same solve with
+        K1 (and no forcing) gives dA/dV and the static force's ``dtau/dV``.
+        """
+        d = getattr(md, "dspeed", None)
+        if d is None:
+            K1 = self.system.stiffness_derivative(self.speed)
+            if not md.stuck:
+                d = (self._dA_dV, np.zeros(self.n), {})
+            else:
+                A1, b1, st1 = stuck_field(self.M, K1, np.zeros(self.n), [self.terms[i] for i in md.stuck])
+                d = (np.ascontiguousarray(A1), b1, {i: tau for i, (tau, _) in zip(md.stuck, st1)})
+            md.dspeed = d
+        return d
+
+    def _speed_step(self, md, q0, sv, dt):
+        """s(dt) of s' = A s + dA/dV q + db/dV over one segment from q0, s(0) = sv, exact for an
+        affine mode: in its eigenbasis (:func:`shimmylib.exact.kernel.speed_step`), or for a
+        defective mode the exponential of the block matrix [[A, 0, b], [dA/dV, A, db/dV], [0, 0, 0]]."""
+        n = self.n
+        Ap, bp, _ = self.speed_derivative_data(md)
+        if not md.defective:
+            return speed_step(md.lam, md.P, md.Pinv, md.qs, md.augmented, md.fixed_mask, q0, sv, Ap, bp, dt)
+        B = np.zeros((2 * n + 1, 2 * n + 1))
+        B[:n, :n] = md.A
+        B[:n, 2 * n] = md.b
+        B[n:2 * n, :n] = Ap
+        B[n:2 * n, n:2 * n] = md.A
+        B[n:2 * n, 2 * n] = bp
+        E = scipy.linalg.expm(B * dt)
+        return E[n:2 * n, :n] @ q0 + E[n:2 * n, n:2 * n] @ sv + E[n:2 * n, 2 * n]
+
+    def _speed_jump(self, md, new_mode, surf, q, sv):
+        """s+ = s- + (f+ - f-) (c . s- + dc/dV . q - dd/dV) / (c . f-) at a switching on ``surf``
+        (the saltation of the speed derivative: the event time moves with V). Of the surfaces
+        only a stuck term's exit ``tau . q = +-level - tau0`` moves with V (tau0 does not)."""
+        fm = self.field(md.key, q)
+        fp = self.field(new_mode, q)
+        c = surf.c
+        num = float(c @ sv)
+        tag = surf.tags[0]
+        if tag[0] == _EXIT:
+            num += float(self.speed_derivative_data(md)[2][tag[1]] @ q)
+        return sv + (fp - fm) * (num / float(c @ fm))
 
     def _after_event(self, md, q, surf, side, t, Phi, events, stop_on, max_events):
         """Switch at an event: the new mode, the exact surface value, the saltation matrix, the record.
@@ -891,10 +917,7 @@ class PiecewiseAffineFlow:
                 q[surf.unit] = 0.0
         if Phi is not None and new_mode != md.key:
             # saltation S = I + (f+ - f-) n^T / (n^T f-)
-            fm = self.field(md.key, q)
-            fpl = self.field(new_mode, q)
-            nvec = surf.c
-            Phi = (np.eye(self.n) + np.outer(fpl - fm, nvec) / (nvec @ fm)) @ Phi
+            saltate(Phi, self.field(md.key, q), self.field(new_mode, q), surf.c)
         events.append(SwitchEvent(t, q.copy(), kind, term, peak))
         stopped = kind if kind in stop_on else (STOP_MAX_EVENTS if len(events) >= max_events else None)
         return q, new_mode, Phi, sides, stopped
