@@ -15,7 +15,8 @@ no worker idles at the tail:
   computed in this run, each once. The unit tests run without the cache (a test that
   mutates a function must see the effect);
 * the compiled exact-flow kernel, where there is one, is compiled (or loaded from numba's
-  cache) once before the workers start, so that they do not each compile it.
+  cache) once by the controller, in a thread beside the workers' start and collection, so
+  that the workers load it instead of each compiling it.
 
 At the end a summary gives the time of each part (unit tests, each notebook).
 """
@@ -78,12 +79,19 @@ def pytest_configure(config):
         path = tempfile.mkdtemp(prefix="shimmy-test-cache-")
         os.environ[RUN_CACHE_ENV] = path  # inherited by the xdist workers, started after this hook
         config._shimmy_run_cache = path
+    import threading
+
     from shimmylib.cache import warm_compiled
 
-    warm_compiled()
+    # beside the workers' start and collection (several seconds), which call no kernel
+    config._shimmy_warm = threading.Thread(target=warm_compiled, name="shimmy-warm-compiled")
+    config._shimmy_warm.start()
 
 
 def pytest_unconfigure(config):
+    warm = getattr(config, "_shimmy_warm", None)
+    if warm is not None:
+        warm.join()
     path = getattr(config, "_shimmy_run_cache", None)
     if path:
         shutil.rmtree(path, ignore_errors=True)
