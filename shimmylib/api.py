@@ -488,7 +488,7 @@ def branch(system, speed_from, speed_to, method=DEFAULT_METHOD, **options):
     return f(system, _speed(speed_from, "from"), _speed(speed_to, "to"), **options)
 
 
-def full_branch(system, speed_from, speed_toward, method="shooting", *, speed_limits=None, **options):
+def full_branch(system, speed_from, speed_toward, method="shooting", *, speed_limits=None, past_events=1, **options):
     """A branch continued from ``speed_from`` toward ``speed_toward`` and on through its folds until it ends.
 
     Unlike :func:`branch`, which stops at the speed asked for, the branch runs on until it
@@ -508,10 +508,16 @@ def full_branch(system, speed_from, speed_toward, method="shooting", *, speed_li
     speed_limits : (float, float), optional
         m/s; default from a tenth of the lower to ten times the higher of the two speeds,
         within the linear scan range 0.01-500 m/s.
+    past_events : int
+        Shooting: at a grazing or sticking end the event is located exactly and the branches
+        beyond it (stick-slip cycles) are continued onward, up to this many events in all
+        (:func:`shimmylib.exact.grazing.continue_past`); 0: stop at the first, as before.
 
     Returns
     -------
     Branch
+        With ``events`` (the grazing or sticking event it ends at, located exactly) and
+        ``continued`` (the branches continued past the events, each with its own ``events``).
     """
     from .linear import DEFAULT_SPEED_RANGE
 
@@ -524,7 +530,13 @@ def full_branch(system, speed_from, speed_toward, method="shooting", *, speed_li
     if method == "shooting":
         from .orbits import continue_branch
 
-        return continue_branch(system, v1, hi if v2 > v1 else lo, speed_range=(lo, hi), **options)
+        br = continue_branch(system, v1, hi if v2 > v1 else lo, speed_range=(lo, hi), **options)
+        if past_events:  # issue 9: report the grazing / sticking end and continue past it
+            from .exact.grazing import continue_past
+
+            rest = {k: v for k, v in options.items() if k not in ("start", "speed_range")}
+            _, br.continued = continue_past(system, br, (lo, hi), max_events=past_events, **rest)
+        return br
     return branch(system, lo, hi, method=method, **options)
 
 
@@ -553,7 +565,8 @@ def exact_branches(system, speed_from, speed_to, *, seeds=3, speed_limits=None, 
     Returns
     -------
     list of Branch
-        Two per continued cycle (up, down), in the order found.
+        Two per continued cycle (up, down), in the order found, each followed by the branches
+        it was continued onto past its grazing or sticking end (:func:`full_branch`).
     """
     v1, v2 = _speed(speed_from, "from"), _speed(speed_to, "to")
     if not v1 < v2:
@@ -571,10 +584,12 @@ def exact_branches(system, speed_from, speed_to, *, seeds=3, speed_limits=None, 
                 continue
             for toward in (speed_limits[1], speed_limits[0]):
                 try:
-                    found.append(full_branch(system, v, toward, method="shooting", speed_limits=speed_limits,
-                                             start=cycle, **options))
+                    b = full_branch(system, v, toward, method="shooting", speed_limits=speed_limits, start=cycle,
+                                    **options)
                 except ShimmyInputError:
                     continue  # the cycle does not continue that way (e.g. it sits at the edge of the range)
+                found.append(b)
+                found.extend(c for c in b.continued if not any(c.points[0] in x.points for x in found))
     return found
 
 

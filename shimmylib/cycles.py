@@ -83,6 +83,11 @@ class Branch:
         The continued parameter: ``"speed"``, or a named parameter of the system.
     values : list of float
         Its value at each point (a named parameter only; the speed is each point's own).
+    events : list
+        The grazing and sticking events the branch ends at, located exactly
+        (:class:`shimmylib.exact.grazing.BranchEvent`; :func:`shimmylib.api.full_branch`).
+    continued : list of Branch
+        The branches continued past those events (stick-slip branches beyond a grazing).
     """
 
     points: list
@@ -91,6 +96,8 @@ class Branch:
     reference_speed: float = float("nan")
     parameter: str = "speed"
     values: list = field(default_factory=list)
+    events: list = field(default_factory=list)
+    continued: list = field(default_factory=list)
 
     def as_dict(self):
         """The JSON form of the command-line contract (speeds as V/V0)."""
