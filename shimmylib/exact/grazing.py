@@ -43,6 +43,7 @@ import numpy as np
 
 from ..cycles import LimitCycle
 from ..errors import ShimmyInputError
+from ..system.nonlinearities import FreeplaySpring
 from ..system.system import as_system
 from .flow import BAND_ENTRY, BAND_EXIT, EXTREMUM, REVERSAL, STICK, UNSTICK, PiecewiseAffineFlow
 from .section import make_flow
@@ -50,6 +51,7 @@ from .simulation import ConvergenceError
 from .tolerances import SYMMETRIC_RTOL
 
 __all__ = ["GRAZING", "STICKING", "EVENT_KINDS", "BranchEvent", "EventChain", "locate_event", "branch_end_event",
+           "event_margins",
            "cycles_past", "continue_past", "event_curve", "EventCurvePoint"]
 
 GRAZING, STICKING = "grazing", "sticking"
@@ -232,10 +234,18 @@ class EventChain:
     def _special(self, flow, events):
         """The event held at the condition: the edge crossing of least rate, or the reversal of least stick margin."""
         best, term = None, ""
+        edges = {t.state: t for t in flow.terms if isinstance(t, FreeplaySpring)}
         for k, e in enumerate(events):
             if self.kind == GRAZING and e.kind in (BAND_EXIT, BAND_ENTRY):
                 s = self.surfaces[k][1]
                 m = abs(flow.field(self.modes[k], e.state)[s]) / (self.ys[s] * self.omega)
+            elif self.kind == GRAZING and e.kind == EXTREMUM and self.out in edges:
+                t = edges[self.out]  # an extremum inside the band touching its edge from inside
+                x = e.state[self.out]
+                if abs(x) > t.half_width * (1 + 1e-9):
+                    continue
+                m = (t.half_width - abs(x)) / t.half_width
+                e = type(e)(e.time, e.state, e.kind, t.name, e.peak)
             elif self.kind == STICKING and e.kind == REVERSAL:
                 i = flow._names[e.term]
                 lvl = flow.terms[i].level
@@ -250,6 +260,9 @@ class EventChain:
 
     def _condition(self, flow, mode, q):
         k = self.event_index
+        if self.kind == GRAZING and self.surfaces[k][0] == "peak":  # the extremum at the edge
+            hw = flow.terms[flow._names[self.term]].half_width
+            return (abs(q[self.out]) - hw) / self.ys[self.out]
         if self.kind == GRAZING:
             s = self.surfaces[k][1]
             return flow.field(mode, q)[s] / (self.ys[s] * self.omega)  # the rate across the edge
@@ -401,21 +414,47 @@ def locate_event(system, cycle, kind, *, half=None):
 
 def branch_end_event(system, branch):
     """The event a branch ends at (its ``end_reason`` grazing or sticking), located; None otherwise."""
-    from .continuation import END_GRAZING, END_STICKING
+    from .continuation import END_FAILED, END_GRAZING, END_STICKING
 
     reason = branch.end_reason or ""
+    last = branch.points[-1]
     if reason.startswith(END_GRAZING):
         kind = GRAZING
     elif reason.startswith(END_STICKING):
         kind = STICKING
+    elif reason.startswith(END_FAILED):  # a grazing from inside the band is not in the margins of continuation
+        try:
+            m = event_margins(system, last)
+        except (ConvergenceError, ShimmyInputError, np.linalg.LinAlgError):
+            return None
+        if min(m["band"], m["interior"]) < 1e-2:
+            kind = GRAZING
+        elif m["stick"] < 1e-2:
+            kind = STICKING
+        else:
+            return None
     else:
         return None
-    last = branch.points[-1]
     try:
         return locate_event(system, last, kind)
     except (ConvergenceError, np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
         return BranchEvent(kind=kind, speed=last.speed, amplitude=last.amplitude, omega=last.omega, exact=False,
                            how=f"the branch's last point ({exc})", cycle=last)
+
+
+def event_margins(system, cycle):
+    """How near a cycle is to each event: :func:`~shimmylib.exact.shooting.grazing_margins` and
+    ``interior``, the least ``(theta_fp - |theta|) / theta_fp`` at an extremum of the output inside a band."""
+    from .shooting import grazing_margins, periodic_orbit
+
+    system = as_system(system)
+    _, info = periodic_orbit(system, cycle.speed, cycle, full_output=True)
+    m = dict(grazing_margins(system, info.events))
+    hw = [t.half_width for t in system.terms_of(FreeplaySpring) if t.state == system.output]
+    inner = [(hw[0] - abs(e.state[system.output])) / hw[0] for e in info.events
+             if hw and e.kind == EXTREMUM and abs(e.state[system.output]) <= hw[0] * (1 + 1e-9)]
+    m["interior"] = min(inner, default=math.inf)
+    return m
 
 
 def _same(a, b, rel=1e-6):

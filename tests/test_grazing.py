@@ -1,0 +1,140 @@
+"""Grazing and sticking events (shimmylib.exact.grazing): located exactly, continued past, in two parameters."""
+
+import numpy as np
+import pytest
+
+from shimmylib import ShimmyInputError, ShimmyModel, api, appendix_b, nonlinearities_from
+from shimmylib.exact.grazing import GRAZING, EventChain, branch_end_event, event_curve, event_margins, locate_event
+from shimmylib.linear import linear_shimmy_speed
+from shimmylib.maps import with_parameter
+from shimmylib.orbits import continue_branch, grazing_margins, periodic_orbit
+
+
+def _model(c, f):
+    return ShimmyModel(appendix_b(), nonlinearities_from(c, f))
+
+
+@pytest.fixture(scope="module")
+def fig3_down():
+    """The Fig. 3 exact branch from 0.9 V0 down to its grazing end (past_events=1)."""
+    m = _model("100 lbf*in", "1e-4 rad")
+    V0 = linear_shimmy_speed(m).speed
+    return m, V0, api.full_branch(m, 0.9 * V0, 0.3 * V0)
+
+
+def _extrapolated_zero(speeds, margins):
+    """The speed where a margin (linear in V near the event) reaches 0: a quadratic fit through the points."""
+    return float(np.polyval(np.polyfit(margins, speeds, 2), 0.0))
+
+
+def test_fig3_grazing_speed_equals_the_shooting_margins_extrapolated_to_zero(fig3_down):
+    """The event chain's grazing speed against an independent estimate: shooting cycles just
+    above it, whose band-entry rate (the band margin) falls linearly to 0 at the grazing."""
+    m, V0, br = fig3_down
+    (ev,) = br.events
+    assert ev.kind == GRAZING and ev.exact and ev.term == "torque_link"
+    assert ev.speed / V0 == pytest.approx(0.7710445260885, abs=1e-9)  # ours (the branch stopped at 0.771092)
+    speeds, margins, guess = [], [], br.points[-1]
+    for d in (3e-5, 1e-5, 3e-6, 1e-6):
+        v = ev.speed * (1 + d)
+        lc, info = periodic_orbit(m, v, guess, half_period=True, full_output=True)
+        speeds.append(v)
+        margins.append(grazing_margins(m, info.events)["band"])
+        guess = lc
+    assert margins == sorted(margins, reverse=True) and margins[-1] < 1e-5
+    assert _extrapolated_zero(speeds, margins) == pytest.approx(ev.speed, rel=1e-9)
+    # the same event from three different points of the branch
+    for p in br.points[-8:-1:3]:
+        assert locate_event(m, p, "grazing").speed == pytest.approx(ev.speed, rel=1e-12)
+
+
+def test_grazing_obeys_the_similarity_law():
+    """C_cf and theta_fp scaled together by 5: the same grazing speed, every amplitude x5."""
+    a = _model("100 lbf*in", "1e-4 rad")
+    b = _model("500 lbf*in", "5e-4 rad")
+    V0 = linear_shimmy_speed(a).speed
+    ea = branch_end_event(a, continue_branch(a, 0.9 * V0, 0.3 * V0))
+    eb = branch_end_event(b, continue_branch(b, 0.9 * V0, 0.3 * V0))
+    assert eb.speed == pytest.approx(ea.speed, rel=1e-9)
+    assert eb.amplitude == pytest.approx(5 * ea.amplitude, rel=1e-9)
+
+
+def test_fig3_branch_continues_past_the_grazing_onto_a_stable_stick_slip_branch(fig3_down):
+    m, V0, br = fig3_down
+    (ev,) = br.events
+    (past,) = br.continued
+    assert past.points[0].speed < ev.speed and past.points[-1].speed < past.points[0].speed  # onward, down
+    assert all(p.stable for p in past.points)
+    mid = past.points[len(past.points) // 2]
+    _, info = periodic_orbit(m, mid.speed, mid, full_output=True)
+    kinds = [e.kind for e in info.events]
+    assert "stick" in kinds and "unstick" in kinds  # a stick-slip (relaxation-type) cycle
+    assert min(abs(x) for x in mid.multipliers) < 1e-10  # the stick phase collapses a direction
+    # independent of shooting: long exact integration released at 2.4e-4 rad settles on it
+    (settled,) = api.limit_cycles(m, mid.speed, method="integration", initial_amplitude=2.4e-4)
+    assert settled.amplitude == pytest.approx(mid.amplitude, rel=1e-6)
+    assert settled.omega == pytest.approx(mid.omega, rel=1e-6)
+    # it ends at a grazing of its own (V/V0 = 0.6564 in our run), reported as such
+    assert past.end_reason.startswith("grazing the freeplay band")
+
+
+def test_a_grazing_from_inside_the_band_is_reported_not_a_failure():
+    """At 50 lbf*in the branch down from 0.9 V0 stopped with "continuation failed": an extremum
+    of theta inside the band touches its edge. It is located as a grazing; independently, the
+    interior margin of shooting cycles above it falls linearly to 0 there."""
+    m = _model("50 lbf*in", "1e-4 rad")
+    V0 = linear_shimmy_speed(m).speed
+    br = continue_branch(m, 0.9 * V0, 0.2 * V0)
+    assert br.end_reason.startswith("continuation failed")
+    ev = branch_end_event(m, br)
+    assert ev.kind == GRAZING and ev.exact
+    assert ev.speed / V0 == pytest.approx(0.30846836365, abs=1e-9)  # ours
+    speeds, margins, guess = [], [], br.points[-1]
+    for d in (3e-5, 1e-5, 3e-6, 1e-6):
+        v = ev.speed * (1 + d)
+        lc = periodic_orbit(m, v, guess, half_period=True)
+        speeds.append(v)
+        margins.append(event_margins(m, lc)["interior"])
+        guess = lc
+    assert margins == sorted(margins, reverse=True)
+    assert _extrapolated_zero(speeds, margins) == pytest.approx(ev.speed, rel=1e-8)
+
+
+def test_grazing_curve_passes_through_the_one_parameter_grazing_and_the_similarity_law(fig3_down):
+    """The grazing curve in (V, C_cf), continued from 100 lbf*in, lands on 70 and 90 lbf*in:
+    each point equals the grazing speed of the one-parameter branch at that friction (1e-6),
+    and at (2 C_cf, 2 theta_fp) the curve's point is the same speed."""
+    m, V0, br = fig3_down
+    lbf_in = 0.1129848290276167
+    stations = [70 * lbf_in, 90 * lbf_in]
+    pts, why = event_curve(m, "coulomb_friction", 40 * lbf_in, 200 * lbf_in, br.points[-1], "grazing",
+                           stations=stations)
+    assert why
+    values = [p.value for p in pts]
+    assert values == sorted(values)
+    for s in stations:
+        (p,) = [q for q in pts if abs(q.value - s) < 1e-12 * s]
+        # the one-parameter branch at that friction from 0.9 V0 (as Fig. 3's), down to its grazing end
+        ms = with_parameter(m, "coulomb_friction", s)
+        one = branch_end_event(ms, continue_branch(ms, 0.9 * V0, 0.3 * V0))
+        assert one.kind == GRAZING and one.exact
+        assert p.speed / V0 == pytest.approx(one.speed / V0, abs=1e-6)
+        m2 = _model(f"{2 * s / lbf_in} lbf*in", "2e-4 rad")
+        one2 = branch_end_event(m2, continue_branch(m2, 0.9 * V0, 0.3 * V0))
+        assert one2.speed == pytest.approx(p.speed, rel=1e-9)
+    # where the curve goes (ours): from about 64 lbf*in (V/V0 = 0.44) to about 158 lbf*in (1.32)
+    assert values[0] / lbf_in == pytest.approx(64.06, abs=0.05) and pts[0].speed / V0 == pytest.approx(0.4425, abs=1e-3)
+    assert values[-1] / lbf_in == pytest.approx(157.7, abs=0.1) and pts[-1].speed / V0 == pytest.approx(1.3195, abs=1e-3)
+
+
+def test_event_chain_bad_kind_names_the_parameter(fig3_down):
+    m, _, br = fig3_down
+    with pytest.raises(ShimmyInputError, match="^kind:"):
+        EventChain(m, br.points[-1].speed, br.points[-1], "touching")
+
+
+def test_full_branch_without_past_events_stops_as_before(fig3_down):
+    m, V0, br = fig3_down
+    plain = api.full_branch(m, 0.9 * V0, 0.3 * V0, past_events=0)
+    assert plain.events == [] and plain.continued == []
+    assert plain.points[-1] == br.points[-1] and plain.end_reason == br.end_reason
