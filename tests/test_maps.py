@@ -479,3 +479,31 @@ def test_harmonic_balance_fold_curve_by_the_cli_and_the_similarity_law(capsys):
     assert law.amplitude == pytest.approx(2 * at50.amplitude, rel=1e-6)
     # ours, as docs/harmonic_balance.md records it (HB 1.10952; exact 1.11483, perturbation 1.16567)
     assert at50.speed / v0 == pytest.approx(1.10952, abs=1e-5)
+
+
+def test_cli_map_by_shooting_emits_the_exact_grazing_curve(capsys, V0):
+    """``shimmy map --method shooting`` carries the grazing curve (issue 9's JSON contract, kind
+    "grazing"): its point at the gear's own friction (100 lbf*in, where it is seeded) is the Fig. 3
+    branch's grazing speed located on its own (1e-6), and the other points follow the similarity
+    law (2 C_cf, 2 theta_fp: the same speed, to 1e-9)."""
+    import json
+
+    from shimmylib.exact.grazing import branch_end_event
+
+    status, out, err = _run_cli(capsys, "map", "--vary", "coulomb_friction", "--from", "60 lbf*in", "--to",
+                                "120 lbf*in", "--coulomb", "100 lbf*in", "--freeplay", "1e-4 rad", "--method",
+                                "shooting", "--json")
+    assert status == 0, err
+    data = json.loads(out)
+    (graze,) = [c for c in data["curves"] if c["kind"] == "grazing"]
+    values = [p["value"] for p in graze["points"]]
+    assert values == sorted(values) and 60 - 1e-9 <= values[0] and values[-1] <= 120 + 1e-9
+    (at100,) = [p for p in graze["points"] if abs(p["value"] - 100) < 1e-9]
+    m = ShimmyModel(appendix_b(), nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    one = branch_end_event(m, continue_branch(m, 0.9 * V0, 0.3 * V0))
+    assert at100["speed_ratio"] == pytest.approx(one.speed / V0, abs=1e-6)
+    assert at100["speed_ratio"] == pytest.approx(0.7710445, abs=1e-6)  # ours
+    p = graze["points"][len(graze["points"]) // 3]
+    m2 = ShimmyModel(appendix_b(), nonlinearities_from(f"{2 * p['value']} lbf*in", "2e-4 rad"))
+    two = branch_end_event(m2, continue_branch(m2, 0.9 * V0, 0.3 * V0))
+    assert two.speed / V0 == pytest.approx(p["speed_ratio"], rel=1e-9)

@@ -8,6 +8,7 @@ Modules, one concept each:
   (Eq. 39), their end on V = V0 from its large-amplitude limit;
 * :mod:`~shimmylib.maps.similarity`: the friction-freeplay similarity law;
 * :mod:`~shimmylib.maps.exact`: fold-of-cycles curves of the exact gear (augmented shooting);
+* :mod:`~shimmylib.maps.events`: grazing and sticking curves of the exact gear (event chains);
 * :mod:`~shimmylib.maps.assemble`: :func:`stability_map`, one map by one method;
 * :mod:`~shimmylib.maps.regions`: the (V, p) plane shaded by what the gear does;
 * :mod:`~shimmylib.maps.plot`: the figure.
@@ -26,6 +27,7 @@ from .curves import (
     parameter_value,
     with_parameter,
 )
+from .events import exact_event_curves
 from .exact import FoldShooting, exact_fold_curves, extrapolated_end
 from .hopf import critical_near, hopf_curves
 from .perturbation import (
@@ -53,6 +55,7 @@ __all__ = [
     "parameter_to_si",
     "parameter_value",
     "with_parameter",
+    "exact_event_curves",
     "FoldShooting",
     "exact_fold_curves",
     "extrapolated_end",

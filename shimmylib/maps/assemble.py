@@ -5,6 +5,7 @@ from __future__ import annotations
 from ..errors import ShimmyInputError
 from ..linear import DEFAULT_SPEED_RANGE, linear_shimmy_speed
 from .curves import StabilityMap, parameter_kind
+from .events import exact_event_curves
 from .exact import exact_fold_curves
 from .harmonic import harmonic_balance_fold_curves
 from .hopf import hopf_curves
@@ -17,7 +18,7 @@ MAP_METHODS = ("perturbation", "shooting", "harmonic-balance")
 
 
 def stability_map(model, name, value_from, value_to, method="perturbation", *, stations=(),
-                  speed_range=DEFAULT_SPEED_RANGE, speed_max_ratio=8.0, **options):
+                  speed_range=DEFAULT_SPEED_RANGE, speed_max_ratio=8.0, events=True, **options):
     """The curves of the (V, p) map of parameter ``name`` over [value_from, value_to] (SI).
 
     Parameters
@@ -34,13 +35,16 @@ def stability_map(model, name, value_from, value_to, method="perturbation", *, s
         points on a grid of the parameter (:mod:`shimmylib.maps.harmonic`).
     stations : sequence of float
         Values of p the fold curves land on exactly.
+    events : bool
+        Shooting: add the exact grazing and sticking curves (:mod:`shimmylib.maps.events`).
     **options
         Passed to the fold-curve function.
 
     Returns
     -------
     StabilityMap
-        Hopf curves (every critical speed in ``speed_range``), fold curves and fold ends;
+        Hopf curves (every critical speed in ``speed_range``), fold curves (and, by shooting,
+        grazing and sticking curves) and fold ends;
         no fold curve in the range is an answer (an empty list), not an error.
     """
     parameter_kind(name)
@@ -58,4 +62,6 @@ def stability_map(model, name, value_from, value_to, method="perturbation", *, s
     else:
         folds, ends = exact_fold_curves(model, name, lo, hi, stations=stations, speed_max_ratio=speed_max_ratio,
                                         **options)
+        if events:  # the grazing and sticking curves (issue 9, item 4)
+            folds = folds + exact_event_curves(model, name, lo, hi, stations=stations)
     return StabilityMap(parameter=name, reference_speed=v0, curves=curves + folds, fold_ends=ends)
