@@ -304,8 +304,61 @@ def _check_no_mode_change_above(claim, studies, method):
     return b.end_reason.startswith(END_RANGE), f"branch ends at V/V0 = {end:.4g} ({b.end_reason})"
 
 
+_MAP_FOLDS = {}
+
+
+def _map_folds(claim, studies, method):
+    """The turning points V_fold / V0 at each of ``claim.settings``, read off the two-parameter map.
+
+    The settings differ in one nonlinear parameter (Fig. 4: the friction, Fig. 5: the freeplay);
+    the fold curve of the map in (V, that parameter) over their range (:mod:`shimmylib.maps`:
+    G = 0, dG/dA = 0 continued for the perturbation solution, the augmented shooting system for
+    the exact gear), landed on each setting's value, not the one-parameter branches of the other
+    claims. None where the map has no fold above V0 at that value.
+    """
+    from .. import maps
+
+    key = (tuple(claim.settings), method)
+    if key in _MAP_FOLDS:
+        return _MAP_FOLDS[key]
+    models = [studies[n].model for n in claim.settings]
+    nls = [m.nonlinear for m in models]
+    name = "coulomb_friction" if len({n.coulomb_friction for n in nls}) > 1 else "freeplay"
+    values = [getattr(n, name) for n in nls]
+    base = models[0]
+    lo, hi = min(values), max(values)
+    if method == "perturbation":
+        curves, _ = maps.perturbation_fold_curves(base, name, lo, hi, stations=values)
+    else:
+        curves, _ = maps.exact_fold_curves(base, name, lo, hi, stations=values)
+    v0 = studies[claim.settings[0]].v0
+    out = []
+    for v in values:
+        speeds = [q.speed / v0 for c in curves for q in c.at(v) if q.speed / v0 > 1.0]
+        out.append(min(speeds) if speeds else None)
+    _MAP_FOLDS[key] = (name, out)
+    return _MAP_FOLDS[key]
+
+
+def _check_map_turning_point_rises_across_settings(claim, studies, method):
+    """Sec. V.C read off the map: the map's turning point rises along ``claim.settings``."""
+    name, tps = _map_folds(claim, studies, method)
+    detail = f"map in {name}: " + ", ".join(f"{n} {t:.5g}" if t else f"{n} none" for n, t in zip(claim.settings, tps))
+    return (None not in tps and _monotone(tps, increasing=True)), detail
+
+
+def _check_map_no_turning_point_above_v0(claim, studies, method):
+    """Sec. V.C read off the map: at the first of ``claim.settings`` (the map spans them all) the
+    fold curve has no point above V0, so no cycle survives above V0 (unstable for V/V0 > 1)."""
+    name, tps = _map_folds(claim, studies, method)
+    detail = f"map in {name}: " + ", ".join(f"{n} {t:.5g}" if t else f"{n} none" for n, t in zip(claim.settings, tps))
+    return tps[0] is None, detail
+
+
 #: The qualitative checks a claim may name (``check = "..."``), each f(claim, studies, method).
 CHECKS = {
+    "map_turning_point_rises_across_settings": _check_map_turning_point_rises_across_settings,
+    "map_no_turning_point_above_v0": _check_map_no_turning_point_above_v0,
     "no_limit_cycle": _check_no_limit_cycle,
     "one_limit_cycle": _check_one_limit_cycle,
     "stable_and_unstable": _check_stable_and_unstable,
