@@ -138,3 +138,27 @@ def test_full_branch_without_past_events_stops_as_before(fig3_down):
     plain = api.full_branch(m, 0.9 * V0, 0.3 * V0, past_events=0)
     assert plain.events == [] and plain.continued == []
     assert plain.points[-1] == br.points[-1] and plain.end_reason == br.end_reason
+
+
+def test_the_onset_of_sticking_on_the_stick_slip_branch_is_located_and_reported(fig3_down):
+    """The stick-slip branch past the Fig. 3 grazing goes continuously through an onset of
+    sticking (a friction reversal turns into a stick, |T| = C_cf there). interior_events locates
+    it on the event chain; independently, the stick margin (|T| - C_cf) / C_cf at that reversal of
+    shooting cycles above it falls linearly to 0 there."""
+    from shimmylib.exact.grazing import STICKING, interior_events
+
+    m, V0, br = fig3_down
+    (past,) = br.continued
+    events = interior_events(m, past)
+    (ev,) = [e for e in events if e.kind == STICKING]
+    assert ev.exact and ev.term == "strut_friction"
+    assert ev.speed / V0 == pytest.approx(0.69078348901, abs=1e-9)  # ours
+    above = min((p for p in past.points if p.speed > ev.speed), key=lambda p: p.speed)
+    speeds, margins, guess = [], [], above
+    for d in (1e-2, 3e-3, 1e-3, 3e-4):
+        v = ev.speed * (1 + d)
+        lc, info = periodic_orbit(m, v, guess, half_period=False, full_output=True)
+        speeds.append(v)
+        margins.append(grazing_margins(m, info.events)["stick"])
+    assert margins == sorted(margins, reverse=True) and 0 < margins[-1] < 1e-2
+    assert _extrapolated_zero(speeds, margins) == pytest.approx(ev.speed, rel=1e-7)

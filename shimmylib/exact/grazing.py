@@ -51,7 +51,7 @@ from .simulation import ConvergenceError
 from .tolerances import SYMMETRIC_RTOL
 
 __all__ = ["GRAZING", "STICKING", "EVENT_KINDS", "BranchEvent", "EventChain", "locate_event", "branch_end_event",
-           "event_margins",
+           "event_margins", "interior_events",
            "cycles_past", "continue_past", "event_curve", "EventCurvePoint"]
 
 GRAZING, STICKING = "grazing", "sticking"
@@ -442,6 +442,46 @@ def branch_end_event(system, branch):
                            how=f"the branch's last point ({exc})", cycle=last)
 
 
+def interior_events(system, branch):
+    """The events a branch passes through without ending: where the sequence of event kinds of
+    its cycles changes between two points (a reversal turning into a stick: the onset of
+    sticking; an edge crossing appearing or going: a grazing), each located on the event chain
+    from the point before it. The stick-slip branches go through such events continuously.
+
+    Returns
+    -------
+    list of BranchEvent
+        In branch order; only the events located exactly (and lying between the two points).
+    """
+    from .shooting import periodic_orbit
+
+    system = as_system(system)
+    out, prev = [], None
+    for p in branch.points:
+        try:
+            _, info = periodic_orbit(system, p.speed, p, full_output=True)
+        except (ConvergenceError, ShimmyInputError, np.linalg.LinAlgError, FloatingPointError):
+            prev = None
+            continue
+        kinds = [e.kind for e in info.events]
+        if prev is not None and kinds != prev[1]:
+            a, b = prev[1], kinds
+            n_stick = (a.count(STICK) != b.count(STICK)) or (a.count(REVERSAL) != b.count(REVERSAL))
+            n_edge = (a.count(BAND_EXIT) + a.count(BAND_ENTRY)) != (b.count(BAND_EXIT) + b.count(BAND_ENTRY))
+            for kind in ([STICKING] if n_stick else []) + ([GRAZING] if n_edge else []):
+                for start in (prev[0], p):
+                    try:
+                        ev = locate_event(system, start, kind)
+                    except (ConvergenceError, ShimmyInputError, np.linalg.LinAlgError, FloatingPointError):
+                        continue
+                    lo, hi = sorted((prev[0].speed, p.speed))
+                    if lo * (1 - 1e-9) <= ev.speed <= hi * (1 + 1e-9):
+                        out.append(ev)
+                        break
+        prev = (p, kinds)
+    return out
+
+
 def event_margins(system, cycle):
     """How near a cycle is to each event: :func:`~shimmylib.exact.shooting.grazing_margins` and
     ``interior``, the least ``(theta_fp - |theta|) / theta_fp`` at an extremum of the output inside a band."""
@@ -506,13 +546,15 @@ def _on_branch(cycle, branch, rel=1e-3):
     return False
 
 
-def continue_past(system, branch, speed_range, *, max_events=3, **options):
+def continue_past(system, branch, speed_range, *, max_events=3, interior=True, **options):
     """Continue a branch past the grazing and sticking events it ends at, onto the branches beyond.
 
     At each event (located by :func:`branch_end_event`) the cycles just beyond it
     (:func:`cycles_past`) that lie on no branch met so far are continued onward (in the
     branch's direction of speed) with :func:`~shimmylib.exact.continuation.continue_branch`;
-    their own end events are treated the same way, up to ``max_events`` events in all.
+    their own end events are treated the same way, up to ``max_events`` end events in all.
+    With ``interior``, the events each branch passes through (:func:`interior_events`) are
+    located and reported too.
 
     Parameters
     ----------
@@ -528,7 +570,7 @@ def continue_past(system, branch, speed_range, *, max_events=3, **options):
     Returns
     -------
     events : list of BranchEvent
-        In the order met (the branch's own first).
+        In the order met (the branch's own first); each branch's own are in its ``events``.
     continued : list of Branch
         The branches continued past them.
     """
@@ -537,15 +579,19 @@ def continue_past(system, branch, speed_range, *, max_events=3, **options):
     lo, hi = speed_range
     events, continued = [], []
     queue = [branch]
-    while queue and len(events) < max_events:
+    n_end = 0
+    while queue and n_end < max_events:
         b = queue.pop(0)
         if getattr(b, "parameter", "speed") != "speed" or len(b.points) < 2:
             continue
+        inner = interior_events(system, b) if interior else []
+        events.extend(inner)
         ev = branch_end_event(system, b)
+        b.events = inner + ([ev] if ev is not None else [])
         if ev is None:
             continue
         events.append(ev)
-        b.events = [ev]
+        n_end += 1
         direction = _sign(b.points[-1].speed - b.points[-2].speed)
         if not lo < ev.speed * (1 + direction * 1e-3) < hi:
             continue
