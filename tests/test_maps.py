@@ -507,3 +507,19 @@ def test_cli_map_by_shooting_emits_the_exact_grazing_curve(capsys, V0):
     m2 = ShimmyModel(appendix_b(), nonlinearities_from(f"{2 * p['value']} lbf*in", "2e-4 rad"))
     two = branch_end_event(m2, continue_branch(m2, 0.9 * V0, 0.3 * V0))
     assert two.speed / V0 == pytest.approx(p["speed_ratio"], rel=1e-9)
+
+
+def test_a_curve_running_out_of_critical_speed_says_so():
+    """Where the damping removes the destabilizing critical speed (the two Hopf speeds merge),
+    a fold curve's end is reported as "no destabilizing critical speed at torsional_damping = p*",
+    p* bisected on linear_shimmy_speed; independently, the continued Hopf curve turns back there."""
+    from shimmylib.maps.curves import critical_speed_end
+
+    m = ShimmyModel(appendix_b(), nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    why = critical_speed_end(m, "torsional_damping", 600.0, 100.0)
+    assert why.startswith("no destabilizing critical speed at torsional_damping = ")
+    p_star = float(why.split("= ")[1].split()[0])
+    top = max(q.value for c in hopf_curves(m, "torsional_damping", 600.0, 700.0) for q in c.points)
+    assert top <= p_star and p_star == pytest.approx(top, rel=1e-4)
+    assert p_star == pytest.approx(649.5655, abs=1e-3)  # ours, N*m*s/rad
+    assert critical_speed_end(m, "torsional_damping", 256.0, 10.0) is None  # a V0 on both sides: another cause

@@ -27,6 +27,7 @@ __all__ = [
     "parameter_value",
     "parameter_to_si",
     "with_parameter",
+    "critical_speed_end",
 ]
 
 #: Every parameter a map can vary: name -> kind of quantity (a key of ``units.DIMENSIONS``).
@@ -229,3 +230,45 @@ def _converter(name, unit):
     si = DIMENSIONS[parameter_kind(name)][0]
     factor = float(Q_(1.0, si).to(unit).magnitude)
     return lambda v: float(v) * factor
+
+
+def critical_speed_end(model, name, last, step):
+    """Where a continued curve runs out of a destabilizing critical speed, or None.
+
+    Parameters
+    ----------
+    model : ShimmyModel
+    name : str
+    last : float
+        The parameter value (SI) of the curve's last point (the gear has a V0 there).
+    step : float
+        The signed step in the parameter the continuation was trying (SI).
+
+    Returns
+    -------
+    str or None
+        ``"no destabilizing critical speed at <name> = <p*> SI"`` with p* bisected to 1e-9
+        relative between ``last`` and the first of ``last + step * (1e-3, 1e-2, 1e-1, 1)``
+        without one; None when all of them have one (the failure has another cause).
+    """
+    from ..linear import linear_shimmy_speed
+
+    def has_v0(p):
+        try:
+            linear_shimmy_speed(with_parameter(model, name, p, validate=False))
+            return True
+        except ShimmyInputError:
+            return False
+
+    if not has_v0(last):
+        return f"no destabilizing critical speed at {name} = {last:.6g} SI"
+    for k in (1e-3, 1e-2, 1e-1, 1.0):
+        b = last + k * step
+        if not has_v0(b):
+            a = last
+            while abs(b - a) > 1e-9 * max(abs(a), 1e-300):
+                c = 0.5 * (a + b)
+                a, b = (c, b) if has_v0(c) else (a, c)
+            return f"no destabilizing critical speed at {name} = {b:.9g} SI (the curve ends where the linear gear's shimmy does)"
+    return None
+

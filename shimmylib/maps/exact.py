@@ -41,7 +41,7 @@ from ..integration import ConvergenceError
 from ..linear import linear_shimmy_speed
 from ..model import RATE, TYRE
 from ..orbits import continue_branch, grazing_margins
-from .curves import FoldEnd, MapCurve, MapPoint, parameter_value, with_parameter
+from .curves import FoldEnd, MapCurve, MapPoint, critical_speed_end, parameter_value, with_parameter
 
 __all__ = ["exact_fold_curves", "extrapolated_end", "FoldShooting", "fold_at"]
 
@@ -316,7 +316,8 @@ def _continue(fs, z, J, direction, p_lo, p_hi, ds, max_points, amp_max, speed_ma
         if out is None:
             h *= 0.5
             if h < 1e-5:
-                return pts, f"corrector failed at p = {z[4] * fs.ps:.6g}, V/V0 = {z[3]:.6g}"
+                why = critical_speed_end(fs.model, fs.name, z[4] * fs.ps, ds * t[4] * fs.ps)
+                return pts, why or f"corrector failed at p = {z[4] * fs.ps:.6g}, V/V0 = {z[3]:.6g}"
             continue
         zn, Jn = out
         edge = None

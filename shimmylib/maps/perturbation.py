@@ -45,7 +45,7 @@ import numpy as np
 from ..errors import ShimmyInputError
 from ..linear import linear_shimmy_speed
 from ..multiple_scales import multiple_scales
-from .curves import FoldEnd, MapCurve, MapPoint, parameter_value, with_parameter
+from .curves import FoldEnd, MapCurve, MapPoint, critical_speed_end, parameter_value, with_parameter
 from .hopf import critical_near
 
 __all__ = [
@@ -327,7 +327,8 @@ def _continue(sysf, z, J, direction, p_lo, p_hi, ds, max_points, amp_max, kinks,
         if out is None:
             h *= 0.5
             if h < 1e-6:
-                return pts, f"corrector failed at p = {z[2] * sysf.ps:.6g}, V/V0 = {z[1]:.6g}", None
+                why = critical_speed_end(sysf.f.model, sysf.f.name, z[2] * sysf.ps, ds * t[2] * sysf.ps)
+                return pts, why or f"corrector failed at p = {z[2] * sysf.ps:.6g}, V/V0 = {z[1]:.6g}", None
             continue
         zn, Jn = out
         edge = None
