@@ -523,3 +523,24 @@ def test_a_curve_running_out_of_critical_speed_says_so():
     assert top <= p_star and p_star == pytest.approx(top, rel=1e-4)
     assert p_star == pytest.approx(649.5655, abs=1e-3)  # ours, N*m*s/rad
     assert critical_speed_end(m, "torsional_damping", 256.0, 10.0) is None  # a V0 on both sides: another cause
+
+
+def test_exact_region_map_from_the_continued_curves_equals_the_pointwise_one(gear, monkeypatch):
+    """The exact region map classified once per interval between the continued curves (Hopf,
+    fold, grazing) equals the map solved at every grid point, with a solve per interval only."""
+    import shimmylib.orbits
+    from shimmylib.maps import region_map, stability_map
+
+    m = ShimmyModel(gear, nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    smap = stability_map(m, "coulomb_friction", 70 * LBFIN, 110 * LBFIN, "shooting", seeds=[100 * LBFIN])
+    assert {c.kind for c in smap.curves} == {"hopf", "fold", "grazing"}
+    speeds = np.array([0.6, 0.7, 0.8, 1.1, 1.4, 1.6, 1.75, 1.9])
+    calls = []
+    real = shimmylib.orbits.limit_cycles
+    monkeypatch.setattr(shimmylib.orbits, "limit_cycles", lambda *a, **k: calls.append(a[1]) or real(*a, **k))
+    fast = region_map(m, "coulomb_friction", [100 * LBFIN], speeds, "shooting", curves=smap.curves)
+    n_fast = len(calls)
+    full = region_map(m, "coulomb_friction", [100 * LBFIN], speeds, "shooting")
+    assert len(calls) - n_fast == len(speeds) and n_fast <= 4  # intervals: grazing, V0, fold (and the grid)
+    assert fast.codes.tolist() == full.codes.tolist()
+    assert [fast.region(0, j) for j in range(len(speeds))] == ["bounded cycle"] * 3 + ["bistable"] * 3 + ["divergent"] * 2

@@ -12,7 +12,8 @@ Regions (from the limit cycles at each point):
 Perturbation: G is affine in V (Eq. 39), so the cycles at (V, p) are the crossings of the
 level V by the branch V_b(A) of :meth:`~shimmylib.multiple_scales.MultipleScales.branch_speed`,
 sampled once per p; a root is stable when dG/dA = -beta'_R A dV_b/dA > 0. Shooting: every
-cycle at every grid point by :func:`shimmylib.orbits.limit_cycles` (about a second a point).
+cycle at every grid point by :func:`shimmylib.orbits.limit_cycles` (about a second a point),
+or, given the map's continued curves, once per interval between them on each row.
 """
 
 from __future__ import annotations
@@ -56,8 +57,31 @@ def classify(n_stable, n_unstable, above_v0):
     return 3 if above_v0 else 0
 
 
-def region_map(model, name, values, speed_ratios, method="perturbation", samples=400):
+def _crossings(curves, p):
+    """Speeds (m/s) where the curves cross the parameter value p (linear between their points)."""
+    out = []
+    for c in curves:
+        pts = c.points
+        for a, b in zip(pts[:-1], pts[1:]):
+            if a.value == b.value or not min(a.value, b.value) <= p <= max(a.value, b.value):
+                continue
+            f = (p - a.value) / (b.value - a.value)
+            out.append(a.speed + f * (b.speed - a.speed))
+    return out
+
+
+def region_map(model, name, values, speed_ratios, method="perturbation", samples=400, curves=None):
     """Region codes on the grid ``values`` (SI) x ``speed_ratios`` (V / V0 of ``model``).
+
+    Parameters
+    ----------
+    curves : sequence of MapCurve, optional
+        Shooting only: the continued curves of the map (Hopf, fold, grazing, sticking, e.g.
+        ``stability_map(..., "shooting").curves``). The region changes only across them, so
+        each row is solved once per interval between the curves' crossings of it (at the grid
+        speed nearest the interval's middle) and the interval takes that code: a few solves a
+        row instead of one a grid point. A boundary missing from ``curves`` is missed; without
+        ``curves`` every grid point is solved.
 
     Returns
     -------
@@ -103,10 +127,19 @@ def region_map(model, name, values, speed_ratios, method="perturbation", samples
             except ShimmyInputError:
                 codes[i, :] = 3
                 continue
-            for j, r in enumerate(speed_ratios):
+            if curves is None:
+                groups = [[j] for j in range(speed_ratios.size)]
+            else:  # the grid speeds between consecutive crossings of the row by the curves
+                cuts = np.sort(np.array(_crossings(curves, float(p)) + [v0]) / v_ref)
+                which = np.searchsorted(cuts, speed_ratios)
+                groups = [list(np.flatnonzero(which == k)) for k in np.unique(which)]
+            for group in groups:
+                mid = 0.5 * (speed_ratios[group[0]] + speed_ratios[group[-1]])
+                j0 = min(group, key=lambda j: abs(speed_ratios[j] - mid))
+                r = speed_ratios[j0]
                 cyc = limit_cycles(mp, r * v_ref)
                 stable = sum(1 for c in cyc if c.stable)
-                codes[i, j] = classify(stable, len(cyc) - stable, r * v_ref > v0)
+                codes[i, group] = classify(stable, len(cyc) - stable, r * v_ref > v0)
     else:
         raise ShimmyInputError(f"method: got {method!r}; expected 'perturbation' or 'shooting' for a region map")
     return RegionMap(name, method, values, speed_ratios, codes, v_ref)
