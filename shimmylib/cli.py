@@ -339,9 +339,13 @@ def _branch(args, out):
             omega = multiple_scales(ctx.model).frequency(t.amplitude / 2, t.speed)  # Eq. (41) at the fold
             d["validity"] = api.perturbation_validity(SimpleNamespace(speed=t.speed, omega=omega), ctx.critical)
         turning.append(d)
+    v_ref = ctx.v0 if ctx.v0 is not None else float("nan")
+    events = [e.as_dict(v_ref) for e in getattr(branch, "events", [])]  # issue 9: grazing / sticking, located
+    continued = [{"points": [_annotate(ctx, p, args.method) for p in b.points], "end_reason": b.end_reason,
+                  "events": [e.as_dict(v_ref) for e in b.events]} for b in getattr(branch, "continued", [])]
     if args.json:
         json.dump({"points": points, "turning_points": turning, "end_reason": branch.end_reason,
-                   "method": args.method, **ctx.as_dict()}, out, indent=2)
+                   "events": events, "continued": continued, "method": args.method, **ctx.as_dict()}, out, indent=2)
         out.write("\n")
         return
     out.write(ctx.header())
@@ -357,6 +361,13 @@ def _branch(args, out):
         r = "" if t["speed_ratio"] is None else f"V/V0 = {t['speed_ratio']:.5f}, "
         out.write(f"turning point: {r}V = {t['speed_m_s']:.6g} m/s, theta peak = {t['amplitude_rad']:.6g} rad"
                   f"{_flags(t)}\n")
+    for e in events + [e for c in continued for e in c["events"]]:
+        out.write(f"{e['kind']}: V = {e['speed_m_s']:.8g} m/s, theta peak = {e['amplitude_rad']:.6g} rad"
+                  f"{'' if e['exact'] else ' (not located: ' + e['how'] + ')'}\n")
+    for c in continued:
+        ends = [p["speed_m_s"] for p in (c["points"][0], c["points"][-1])]
+        out.write(f"continued past it: {len(c['points'])} points, V = {ends[0]:.6g} to {ends[1]:.6g} m/s; "
+                  f"{c['end_reason']}\n")
     _legend(points + turning, args.method, out)
 
 
