@@ -162,3 +162,28 @@ def test_the_onset_of_sticking_on_the_stick_slip_branch_is_located_and_reported(
         margins.append(grazing_margins(m, info.events)["stick"])
     assert margins == sorted(margins, reverse=True) and 0 < margins[-1] < 1e-2
     assert _extrapolated_zero(speeds, margins) == pytest.approx(ev.speed, rel=1e-7)
+
+
+def test_cli_branch_to_end_reports_the_grazing_and_the_branch_past_it(capsys):
+    """``shimmy branch --to-end --json``: the stick-slip branch at 0.765 V0 (Fig. 3 gear, below the
+    symmetric branch's grazing) grazes on the way up; the event is located (the same speed as
+    branch_end_event from a continuation of its own) and the branch past it is in ``continued``."""
+    import json
+
+    from shimmylib.cli import main
+
+    status = main(["branch", "--coulomb", "100 lbf*in", "--freeplay", "1e-4 rad", "--from", "0.765", "--to", "0.9",
+                   "--method", "shooting", "--to-end", "--json"])
+    out, err = capsys.readouterr()
+    assert status == 0, err
+    data = json.loads(out)
+    (ev,) = data["events"]
+    assert ev["kind"] == "grazing" and ev["exact"] and ev["term"] == "torque_link"
+    assert ev["speed_ratio"] == pytest.approx(0.78078963, abs=1e-7)  # ours
+    m = _model("100 lbf*in", "1e-4 rad")
+    V0 = linear_shimmy_speed(m).speed
+    last = data["points"][-1]
+    assert data["points"][0]["speed_ratio"] < ev["speed_ratio"] and abs(ev["speed_ratio"] - last["speed_ratio"]) < 1e-3
+    again = branch_end_event(m, continue_branch(m, 0.765 * V0, 5.0 * V0, speed_range=(0.05 * V0, 9.0 * V0)))
+    assert ev["speed_m_s"] == pytest.approx(again.speed, rel=1e-12)
+    assert data["continued"] and all(c["points"][0]["speed_ratio"] > ev["speed_ratio"] for c in data["continued"])

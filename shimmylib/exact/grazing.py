@@ -130,6 +130,8 @@ class EventChain:
     parameter : str, optional
         A second named parameter (:meth:`ShimmySystem.with_parameter`) left free along with the
         speed (:func:`event_curve`); None: the speed alone is the extra unknown.
+    rank : int
+        Which candidate event is held at the condition (0: the one nearest to it).
 
     Notes
     -----
@@ -138,11 +140,12 @@ class EventChain:
     condition (module docstring). ``z`` has one more entry than conditions when ``parameter`` is set.
     """
 
-    def __init__(self, system, speed, cycle, kind, *, parameter=None, half=None):
+    def __init__(self, system, speed, cycle, kind, *, parameter=None, half=None, rank=0):
         if kind not in EVENT_KINDS:
             raise ShimmyInputError(f"kind: got {kind!r}; expected one of {', '.join(EVENT_KINDS)}")
         self.system = as_system(system)
         self.kind = kind
+        self.rank = rank
         self.parameter = parameter
         self.p_ref = 1.0
         if parameter is not None:
@@ -232,19 +235,18 @@ class EventChain:
         return (flow.static_force(mode, flow._names[name], q) - sign * level) / max(level, 1e-300)
 
     def _special(self, flow, events):
-        """The event held at the condition: the edge crossing of least rate, or the reversal of least stick margin."""
-        best, term = None, ""
+        """The event held at the condition: of the candidates (an edge crossing: its rate; an
+        extremum of the output: its distance from the edge; a reversal: its stick margin), the
+        ``rank``-th nearest to the condition (0: the nearest)."""
+        cands = []
         edges = {t.state: t for t in flow.terms if isinstance(t, FreeplaySpring)}
         for k, e in enumerate(events):
             if self.kind == GRAZING and e.kind in (BAND_EXIT, BAND_ENTRY):
                 s = self.surfaces[k][1]
                 m = abs(flow.field(self.modes[k], e.state)[s]) / (self.ys[s] * self.omega)
-            elif self.kind == GRAZING and e.kind == EXTREMUM and self.out in edges:
-                t = edges[self.out]  # an extremum inside the band touching its edge from inside
-                x = e.state[self.out]
-                if abs(x) > t.half_width * (1 + 1e-9):
-                    continue
-                m = (t.half_width - abs(x)) / t.half_width
+            elif self.kind == GRAZING and e.peak and self.out in edges and self.surfaces[k][0] in ("zero", "peak"):
+                t = edges[self.out]  # an extremum of the output (a reversal, a stick) on the band edge
+                m = abs(abs(e.state[self.out]) - t.half_width) / t.half_width
                 e = type(e)(e.time, e.state, e.kind, t.name, e.peak)
             elif self.kind == STICKING and e.kind == REVERSAL:
                 i = flow._names[e.term]
@@ -252,15 +254,15 @@ class EventChain:
                 m = (abs(flow.static_force(self.modes[k], i, e.state)) - lvl) / lvl
             else:
                 continue
-            if best is None or m < best[0]:
-                best, term = (m, k), e.term
-        if best is None:
-            raise ConvergenceError(f"event chain: the cycle has no event that can turn into {self.kind}")
-        return best[1], term
+            cands.append((m, k, e.term))
+        cands.sort(key=lambda c: c[0])
+        if len(cands) <= self.rank:
+            raise ConvergenceError(f"event chain: the cycle has no event {self.rank + 1} that can turn into {self.kind}")
+        return cands[self.rank][1], cands[self.rank][2]
 
     def _condition(self, flow, mode, q):
         k = self.event_index
-        if self.kind == GRAZING and self.surfaces[k][0] == "peak":  # the extremum at the edge
+        if self.kind == GRAZING and self.surfaces[k][0] in ("zero", "peak"):  # the extremum at the edge
             hw = flow.terms[flow._names[self.term]].half_width
             return (abs(q[self.out]) - hw) / self.ys[self.out]
         if self.kind == GRAZING:
@@ -402,10 +404,25 @@ def locate_event(system, cycle, kind, *, half=None):
         ``exact=True``; raises ConvergenceError if the chain does not converge or its solution
         is no orbit of the flow.
     """
-    chain = EventChain(system, cycle.speed, cycle, kind, half=half)
-    z = chain.solve()
-    if not chain.admissible(z):
-        raise ConvergenceError(f"event chain: the {kind} solution is not an orbit of the flow")
+    why, found = [], None
+    for rank in range(3):  # the candidate events, nearest to the condition first
+        try:
+            chain = EventChain(system, cycle.speed, cycle, kind, half=half, rank=rank)
+        except ConvergenceError as exc:
+            why.append(str(exc))
+            break
+        try:
+            z = chain.solve()
+        except ConvergenceError as exc:
+            why.append(str(exc))
+            continue
+        if chain.admissible(z):
+            found = (chain, z)
+            break
+        why.append(f"event chain: the {kind} solution is not an orbit of the flow ({chain.why})")
+    if found is None:
+        raise ConvergenceError("; ".join(why))
+    chain, z = found
     lc = chain.cycle(z)
     return BranchEvent(kind=kind, speed=lc.speed, amplitude=lc.amplitude, omega=lc.omega, term=chain.term,
                        exact=True, how=f"event chain of {chain.K} pieces ({'half' if chain.half else 'full'} period)",
