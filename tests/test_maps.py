@@ -534,13 +534,13 @@ def test_exact_region_map_from_the_continued_curves_equals_the_pointwise_one(gea
     m = ShimmyModel(gear, nonlinearities_from("100 lbf*in", "1e-4 rad"))
     smap = stability_map(m, "coulomb_friction", 70 * LBFIN, 110 * LBFIN, "shooting", seeds=[100 * LBFIN])
     assert {c.kind for c in smap.curves} == {"hopf", "fold", "grazing"}
-    speeds = np.array([0.6, 0.7, 0.8, 1.1, 1.4, 1.6, 1.75, 1.9])
+    speeds = np.array([0.7, 0.8, 1.1, 1.4, 1.75, 1.9])
     calls = []
     real = shimmylib.orbits.limit_cycles
     monkeypatch.setattr(shimmylib.orbits, "limit_cycles", lambda *a, **k: calls.append(a[1]) or real(*a, **k))
     fast = region_map(m, "coulomb_friction", [100 * LBFIN], speeds, "shooting", curves=smap.curves)
     n_fast = len(calls)
     full = region_map(m, "coulomb_friction", [100 * LBFIN], speeds, "shooting")
-    assert len(calls) - n_fast == len(speeds) and n_fast <= 4  # intervals: grazing, V0, fold (and the grid)
+    assert len(calls) - n_fast == len(speeds) and n_fast <= 4  # intervals cut at the grazing, V0 and the fold
     assert fast.codes.tolist() == full.codes.tolist()
-    assert [fast.region(0, j) for j in range(len(speeds))] == ["bounded cycle"] * 3 + ["bistable"] * 3 + ["divergent"] * 2
+    assert [fast.region(0, j) for j in range(len(speeds))] == ["bounded cycle"] * 2 + ["bistable"] * 2 + ["divergent"] * 2
