@@ -123,3 +123,14 @@ class ShimmyModel:
     def with_nonlinear(self, nonlinear):
         """The same gear with other nonlinear terms."""
         return ShimmyModel(self.gear, nonlinear)
+
+    def with_parameter(self, name, value, *, validate=True):
+        """The same model with one named parameter changed, as a ShimmyModel.
+
+        The change is made by :meth:`ShimmySystem.with_parameter <shimmylib.system.ShimmySystem.with_parameter>`
+        (the one path: same names, units, checks); the gear and levels are read back from it.
+        """
+        s = self.system.with_parameter(name, value, validate=validate)
+        nl = s.nonlinear
+        return ShimmyModel(s.source.gear, Nonlinearities(nl.coulomb_friction, nl.freeplay,
+                                                         self.nonlinear.friction_gated_by_freeplay))

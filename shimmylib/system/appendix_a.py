@@ -11,7 +11,7 @@ With the freeplay spring engaged (as the linear analysis takes it) the torque ro
 k1 = k2 + k_theta (Eq. A26); without freeplay the torsional spring is linear and K0 holds k1.
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -111,21 +111,30 @@ class _AppendixASource:
     def parameters(self):
         return {f.name: float(getattr(self.gear, f.name)) for f in fields(self.gear)}
 
-    def rebuild(self, system, name, value):
+    def rebuild(self, system, name, value, validate=True):
+        """The system with gear field or level ``name`` set to the SI float ``value``; ``validate=False``
+        skips the gear's range checks (the field replaced as it is) and clips a level at 0."""
         cf = system.terms_of(CoulombFriction)
         fp = system.terms_of(FreeplaySpring)
         levels = {"coulomb_friction": cf[0].level if cf else 0.0, "freeplay": fp[0].half_width if fp else 0.0}
         gear = self.gear
         if name in levels:
+            if not validate:
+                value = max(value, 0.0)
             if value < 0:
                 from ..errors import ShimmyInputError
 
                 raise ShimmyInputError(f"{name}: got {value!r}; expected a value of at least 0")
             levels[name] = value
+        elif not validate:
+            gear = replace(gear, **{name: value})
         else:
             gear = gear.with_values(**{name: f"{value!r} {_SI_UNITS[name]}"})
-        return appendix_a_system(gear, levels["coulomb_friction"], levels["freeplay"],
-                                 friction_gated_by_freeplay=self.friction_gated_by_freeplay)
+        rebuilt = appendix_a_system(gear, levels["coulomb_friction"], levels["freeplay"],
+                                    friction_gated_by_freeplay=self.friction_gated_by_freeplay)
+        # terms added to the Appendix A gear (e.g. an orifice damper) are kept as they are
+        extra = tuple(t for t in system.nonlinearities if not isinstance(t, CoulombFriction | FreeplaySpring))
+        return rebuilt.with_nonlinearities(rebuilt.nonlinearities + extra) if extra else rebuilt
 
 
 def appendix_a_system(gear, coulomb_friction=0.0, freeplay=0.0, *, friction_gated_by_freeplay=True):

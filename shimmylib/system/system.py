@@ -208,6 +208,8 @@ class ShimmySystem:
         """(term, field) of an alias or of ``<entry>.<field>``."""
         if name in ALIASES:
             return self._single(name)
+        if "." not in name:
+            raise ShimmyInputError(f"name: got {name!r}; expected one of {', '.join(self.parameters)}")
         entry, _, f = name.partition(".")
         t = self.term(entry)
         if f not in t.fields:
@@ -224,12 +226,20 @@ class ShimmySystem:
         su = self.state_units[t.state]
         return f"({ru})**{p_row}*({su})**{p_state}"
 
-    def with_parameter(self, name, value):
+    def with_parameter(self, name, value, *, validate=True):
         """A copy with the named parameter set to ``value`` (SI float, pint Quantity or string).
+
+        The one place a named parameter is changed: :func:`shimmylib.api.with_parameter`,
+        :meth:`shimmylib.model.ShimmyModel.with_parameter` and the maps'
+        :func:`shimmylib.maps.curves.with_parameter` call this.
 
         Names: the gear's own (e.g. ``torsional_damping`` for the Appendix A gear),
         ``coulomb_friction`` and ``freeplay`` (the single Coulomb / freeplay entry), and
         ``<entry>.<field>`` for any nonlinearity.
+
+        ``validate=False`` (SI floats only) skips the range checks of the gear's fields and
+        clips a term's field at 0: finite differences just past a bound such as zero damping,
+        inside the numerics only.
         """
         from ..units import quantity
 
@@ -244,8 +254,11 @@ class ShimmySystem:
         if not np.isfinite(value):
             raise ShimmyInputError(f"{name}: got {value!r}; expected a finite value")
         if self.source is not None and name in self.source.units():
-            return self.source.rebuild(self, name, value)
+            return self.source.rebuild(self, name, value) if validate else self.source.rebuild(
+                self, name, value, validate=False)
         t, f = self._term_field(name)
+        if not validate:
+            value = max(value, 0.0)
         if value < 0:
             raise ShimmyInputError(f"{name}: got {value!r}; expected a value of at least 0")
         terms = tuple(replace(x, **{f: value}) if x.name == t.name else x for x in self.nonlinearities)
