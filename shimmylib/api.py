@@ -579,34 +579,22 @@ def exact_branches(system, speed_from, speed_to, *, seeds=3, speed_limits=None, 
 
 
 def with_parameter(system, name, value):
-    """The same system with one named parameter replaced (a gear parameter, ``coulomb_friction`` or ``freeplay``).
+    """The same system with one named parameter replaced (a gear parameter, ``coulomb_friction``,
+    ``freeplay`` or ``<entry>.<field>`` of a term).
 
     Parameters
     ----------
     system : ShimmyModel or ShimmySystem
+        A ShimmyModel comes back as a ShimmyModel; both are changed by
+        :meth:`ShimmySystem.with_parameter` (the one path).
     name : str
-        A ShimmySystem takes any name of :meth:`ShimmySystem.with_parameter`; a ShimmyModel
-        a field of :class:`shimmylib.parameters.GearParameters` (e.g. ``"torsional_damping"``),
-        or ``"coulomb_friction"`` / ``"freeplay"``.
+        Any name of :meth:`ShimmySystem.with_parameter`: for the Appendix A gear a field of
+        :class:`shimmylib.parameters.GearParameters` (e.g. ``"torsional_damping"``),
+        ``"coulomb_friction"`` / ``"freeplay"``, or ``"strut_friction.level"``.
     value : str or pint.Quantity
         In any units pint reads (``"150 N*m*s/rad"``).
     """
-    from dataclasses import replace
-
-    from .parameters import nonlinearities_from
-    from .system import ShimmySystem
-
-    if isinstance(system, ShimmySystem):  # the system object names its own parameters (issue 8)
-        return system.with_parameter(name, value)
-    nl = system.nonlinear
-    if name in ("coulomb_friction", "freeplay"):
-        values = {"coulomb_friction": Q_(nl.coulomb_friction, "N*m"), "freeplay": Q_(nl.freeplay, "rad"), name: value}
-        return system.with_nonlinear(nonlinearities_from(**values, friction_gated_by_freeplay=nl.friction_gated_by_freeplay))
-    if name not in system.gear.__dataclass_fields__:
-        raise ShimmyInputError(
-            f"name: got {name!r}; expected coulomb_friction, freeplay or one of {', '.join(system.gear.__dataclass_fields__)}"
-        )
-    return replace(system, gear=system.gear.with_values(**{name: value}))
+    return system.with_parameter(name, value)
 
 
 # ---- stability maps (issue 9) -----------------------------------------------------------
@@ -640,11 +628,11 @@ def stability_map(system, parameter, value_from, value_to, method=DEFAULT_METHOD
     return _stability_map(system, parameter, value(value_from, "from"), value(value_to, "to"), method, **options)
 
 
-def design(system, speed=None, max_speed=None, method=DEFAULT_METHOD):
+def design(system, speed=None, max_speed=None, method=DEFAULT_METHOD, **vary):
     """Design answers (:func:`shimmylib.design.design_answers`): the largest safe disturbance at
     ``speed`` and the damping / friction / freeplay limits up to ``max_speed`` (floats in m/s
-    or quantities)."""
+    or quantities); ``vary``, ``value_from``, ``value_to``, ``unit``: one named parameter's limit."""
     from .design import design_answers
 
     return design_answers(system, None if speed is None else _speed(speed, "speed"),
-                          None if max_speed is None else _speed(max_speed, "max-speed"), method)
+                          None if max_speed is None else _speed(max_speed, "max-speed"), method, **vary)
