@@ -8,12 +8,10 @@ SI float; the JSON form of :meth:`StabilityMap.as_dict` gives ``value`` in any u
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 
 from ..errors import ShimmyInputError
-from ..model import ShimmyModel
 from ..units import DIMENSIONS, Q_, to_si
 
 __all__ = [
@@ -91,13 +89,13 @@ def parameter_value(model, name):
 def with_parameter(model, name, value, *, validate=True):
     """``model`` with parameter ``name`` set to the SI float ``value``.
 
-    Adapter over today's :class:`~shimmylib.model.ShimmyModel` (gear fields are replaced in
-    the frozen :class:`~shimmylib.parameters.GearParameters`, friction and freeplay in a new
-    :class:`~shimmylib.parameters.Nonlinearities`); when the system object gains
-    ``with_parameter(name, value)`` this becomes that one call.
+    The maps' physical range of each parameter is checked here; the change itself is
+    :meth:`ShimmySystem.with_parameter <shimmylib.system.ShimmySystem.with_parameter>` (the one
+    path; a :class:`~shimmylib.model.ShimmyModel` comes back as one, through its
+    ``with_parameter``).
 
     ``validate=False`` skips the range check (finite differences just past a bound such as
-    zero damping, inside the numerics only).
+    zero damping, inside the numerics only; friction and freeplay are clipped at 0).
 
     Raises
     ------
@@ -107,14 +105,10 @@ def with_parameter(model, name, value, *, validate=True):
     parameter_kind(name)
     positive, minimum = _RANGE[name]
     v = float(value)
-    if name in _NONLINEAR and not validate:
-        v = max(v, 0.0)
     if validate and (not math.isfinite(v) or (positive and not v > 0) or (minimum is not None and v < minimum)):
         need = "greater than zero" if positive else f"at least {minimum:g}" if minimum is not None else "finite"
         raise ShimmyInputError(f"{name}: got {v!r} {DIMENSIONS[PARAMETER_KINDS[name]][0]}; expected a value {need}")
-    if name in _NONLINEAR:
-        return model.with_nonlinear(dataclasses.replace(model.nonlinear, **{name: v}))
-    return ShimmyModel(dataclasses.replace(model.gear, **{name: v}), model.nonlinear)
+    return model.with_parameter(name, v, validate=validate)
 
 
 @dataclass(frozen=True)
