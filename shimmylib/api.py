@@ -320,7 +320,7 @@ def _cycles_perturbation(system, speed, **options):
     from .multiple_scales import limit_cycles as perturbation_cycles
 
     _require_v0(system, "perturbation")
-    return perturbation_cycles(system, speed, **options)
+    return perturbation_cycles(system, speed, full_output=True, **options)
 
 
 def _cycles_shooting(system, speed, **options):
@@ -339,7 +339,7 @@ def _cycles_integration(system, speed, **options):
 def _cycles_harmonic_balance(system, speed, **options):
     from .harmonic_balance import limit_cycles as harmonic_balance_cycles
 
-    return harmonic_balance_cycles(system, speed, **options)
+    return harmonic_balance_cycles(system, speed, full_output=True, **options)
 
 
 def _branch_perturbation(system, speed_from, speed_to, **options):

@@ -672,9 +672,30 @@ class HarmonicBalance:
             method=METHOD,
         )
 
+    def _at_band_edge(self, x):
+        from .exact.tolerances import BAND_EDGE_RTOL
+        from .system.nonlinearities import FreeplaySpring
+        from .system.system import as_system
+
+        edges = [t.half_width for t in as_system(self.system).terms_of(FreeplaySpring)
+                 if t.state == output_index(self.system) and t.half_width > 0]
+        return any(abs(x / h - 1) <= BAND_EDGE_RTOL for h in edges)
+
     def limit_cycles(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60):
-        """Every harmonic-balance cycle at ``speed`` (list of LimitCycle, by amplitude)."""
-        return [self.limit_cycle(x, w, speed) for x, w in self.roots(speed, amplitude_range, points_per_decade)]
+        """Every harmonic-balance cycle at ``speed`` (list of LimitCycle, by amplitude); a root at a
+        freeplay band edge (:meth:`band_edge_stops`) is no limit cycle and is left out."""
+        return self.cycles_and_stops(speed, amplitude_range, points_per_decade)[0]
+
+    def cycles_and_stops(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60):
+        """(:meth:`limit_cycles`, :meth:`band_edge_stops`) from one search for the roots."""
+        roots = self.roots(speed, amplitude_range, points_per_decade)
+        return ([self.limit_cycle(x, w, speed) for x, w in roots if not self._at_band_edge(x)],
+                [x for x, _ in roots if self._at_band_edge(x)])
+
+    def band_edge_stops(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60):
+        """Peaks X (rad) of the roots at a freeplay band edge: the motion sticks there, no cycle
+        (:meth:`shimmylib.multiple_scales.MultipleScales.band_edge_stops`)."""
+        return self.cycles_and_stops(speed, amplitude_range, points_per_decade)[1]
 
     # ---- branch in speed ----------------------------------------------------------------------
     def solve_speed(self, amplitude, speed_guess, omega_guess):
@@ -718,17 +739,23 @@ def _check_speed(name, v):
     return float(v)
 
 
-def limit_cycles(system, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
+def limit_cycles(system, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE, *, full_output=False):
     """All harmonic-balance limit cycles of a system at ground speed ``speed`` (m/s).
 
     Returns
     -------
     list of LimitCycle
         Sorted by amplitude (peak theta, rad), ``method="harmonic-balance"``; empty if none
-        (and for the linear gear).
+        (and for the linear gear). A root at a freeplay band edge is no cycle
+        (:meth:`HarmonicBalance.band_edge_stops`).
+    notes : list of str
+        Only with ``full_output``: one per band-edge stop.
     """
+    from .multiple_scales import band_edge_note
+
     speed = _check_speed("speed", speed)
-    return harmonic_balance(system).limit_cycles(speed, amplitude_range)
+    cycles, stops = harmonic_balance(system).cycles_and_stops(speed, amplitude_range)
+    return (cycles, band_edge_note(stops)) if full_output else cycles
 
 
 def harmonic_balance_branch(system, speed_from, speed_to, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60,

@@ -302,15 +302,40 @@ class MultipleScales:
                 roots.append(r)
         return np.array(sorted(roots))
 
+    def _at_band_edge(self, amplitude):
+        from .exact.tolerances import BAND_EDGE_RTOL
+
+        return any(abs(amplitude / k - 1) <= BAND_EDGE_RTOL for k in self.kink_amplitudes())
+
     def limit_cycles(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
         """The perturbation limit cycles at ``speed``: amplitude 2A_LC, Eq. (41) frequency, stability.
+
+        A root at a band edge (:meth:`band_edge_stops`) is no limit cycle and is left out.
 
         Returns
         -------
         list of LimitCycle
             Sorted by amplitude; ``method="perturbation"``.
         """
-        return [self.limit_cycle(a, speed) for a in self.amplitude_roots(speed, amplitude_range)]
+        return self.cycles_and_stops(speed, amplitude_range)[0]
+
+    def cycles_and_stops(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
+        """(:meth:`limit_cycles`, :meth:`band_edge_stops`) from one search for the roots of G."""
+        roots = self.amplitude_roots(speed, amplitude_range)
+        return ([self.limit_cycle(a, speed) for a in roots if not self._at_band_edge(a)],
+                [float(2 * a) for a in roots if self._at_band_edge(a)])
+
+    def band_edge_stops(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
+        """Peaks 2A (rad) of the roots of G at a switching surface's kink (a freeplay band edge).
+
+        With friction gated by the freeplay (Eq. 99), G(A) has a kink at the band edge
+        2A = theta_fp: inside the band G < 0 (the free gear grows), and just outside it the
+        friction switches on; a friction level far above what the growth can overcome puts a
+        root within :data:`~shimmylib.exact.tolerances.BAND_EDGE_RTOL` of the edge. That root
+        is no limit cycle: the motion grows to the band edge, the friction switches on and
+        holds it there (exact integration: the gear comes to rest stuck at |theta| = theta_fp).
+        """
+        return self.cycles_and_stops(speed, amplitude_range)[1]
 
     def limit_cycle(self, amplitude, speed):
         """The LimitCycle of a root A_LC of G at ``speed``: peak 2A, Eq. (41) frequency, sign of G'(A)."""
@@ -429,19 +454,29 @@ def multiple_scales(model, normalization=None, critical=None):
     return MultipleScales(system, tuple(model_terms(system)), critical, normalization, system.output)
 
 
-def limit_cycles(model, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
+def band_edge_note(stops):
+    """The note for band-edge stops (peaks in rad): what they are, since they are no limit cycles."""
+    return [f"a root at the freeplay band edge (peak {x:.6g} rad) is no limit cycle: the motion grows to the band "
+            "edge, where the friction switches on and holds the gear (it comes to rest stuck there)" for x in stops]
+
+
+def limit_cycles(model, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE, *, full_output=False):
     """All perturbation limit cycles of a ShimmyModel at ground speed ``speed`` (m/s).
 
     Returns
     -------
     list of LimitCycle
-        Sorted by amplitude (peak theta, rad); empty if there is none.
+        Sorted by amplitude (peak theta, rad); empty if there is none. A root at a freeplay
+        band edge is no cycle (:meth:`MultipleScales.band_edge_stops`).
+    notes : list of str
+        Only with ``full_output``: one per band-edge stop.
     """
     if not speed > 0:
         raise ShimmyInputError(f"speed: got {speed!r} m/s; expected a ground speed greater than zero")
     if not as_system(model).nonlinearities:
-        return []  # the linear gear: no isolated cycle
-    return multiple_scales(model).limit_cycles(speed, amplitude_range)
+        return ([], []) if full_output else []  # the linear gear: no isolated cycle
+    cycles, stops = multiple_scales(model).cycles_and_stops(speed, amplitude_range)
+    return (cycles, band_edge_note(stops)) if full_output else cycles
 
 
 def perturbation_branch(model, speed_from, speed_to, amplitude_range=DEFAULT_AMPLITUDE_RANGE):

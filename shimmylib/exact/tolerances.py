@@ -4,7 +4,8 @@ import numpy as np
 
 __all__ = ["EPS", "REGION_TOL", "SIDE_TOL", "ROOT_NOISE", "PARALLEL_TOL", "CONSTANT_TOL", "DEFECTIVE_COND",
            "SINGULAR_COND", "SAMPLE_FRACTION", "SAMPLES_PER_CHUNK", "NEWTON_TOL", "STALL_TOL", "BRANCH_TOL",
-           "SAME_CYCLE_RTOL", "SYMMETRIC_RTOL", "SMOOTH_RTOL", "SMOOTH_ATOL", "CYCLE_RTOL_EXACT", "CYCLE_RTOL_PAPER", "ROUNDING_NOISE"]
+           "SAME_CYCLE_RTOL", "SYMMETRIC_RTOL", "SMOOTH_RTOL", "SMOOTH_ATOL", "CYCLE_RTOL_EXACT", "CYCLE_RTOL_PAPER", "ROUNDING_NOISE",
+           "BAND_EDGE_RTOL"]
 
 EPS = float(np.finfo(float).eps)
 #: A state within this many ulps (times the band half width) of a freeplay edge is on it.
@@ -44,3 +45,7 @@ SMOOTH_RTOL = 1e-11
 SMOOTH_ATOL = 1e-13
 #: Successive differences below this many ulps pass as rounding noise.
 ROUNDING_NOISE = 100 * EPS
+#: A perturbation / harmonic-balance root whose peak lies within this (relative) of a freeplay band
+#: edge is the band-edge stop, not a limit cycle (the gated friction switches on at the edge and
+#: holds the gear there: :meth:`shimmylib.multiple_scales.MultipleScales.band_edge_stops`).
+BAND_EDGE_RTOL = 1e-6

@@ -1,0 +1,52 @@
+"""Issue 8 item: the degenerate band-edge root. With friction gated by the freeplay (Eq. 99) and a
+friction level far above what the growth inside the band can overcome (C_cf = 1e12 lbf*in,
+theta_fp = 1e-4 rad, V/V0 = 1.3), G(A) has its root at the kink 2A = theta_fp. That is no limit
+cycle: exact integration shows the gear growing to the band edge and coming to rest stuck there."""
+
+import numpy as np
+import pytest
+
+from shimmylib import ShimmyModel, api, appendix_b, nonlinearities_from
+from shimmylib import harmonic_balance as hb
+from shimmylib import multiple_scales as ms
+from shimmylib.exact.simulation import simulate
+from shimmylib.exact.tolerances import BAND_EDGE_RTOL
+
+V0 = 4.985013233598139
+FP = 1e-4
+
+
+@pytest.fixture(scope="module")
+def absurd():
+    return ShimmyModel(appendix_b(), nonlinearities_from("1e12 lbf*in", f"{FP} rad"))
+
+
+def test_perturbation_and_harmonic_balance_report_a_band_edge_stop_not_a_cycle(absurd):
+    assert ms.limit_cycles(absurd, 1.3 * V0) == []
+    assert hb.limit_cycles(absurd, 1.3 * V0) == []
+    (p,) = ms.multiple_scales(absurd).band_edge_stops(1.3 * V0)
+    (h,) = hb.harmonic_balance(absurd).band_edge_stops(1.3 * V0)
+    assert abs(p / FP - 1) <= BAND_EDGE_RTOL and abs(h / FP - 1) <= BAND_EDGE_RTOL
+    for method in ("perturbation", "harmonic-balance"):
+        cycles, notes = api.limit_cycles(absurd, 1.3 * V0, method=method, full_output=True)
+        assert cycles == [] and any("band edge" in n and "no limit cycle" in n for n in notes)
+
+
+@pytest.mark.parametrize("q0", [[1e-3, 0.0, 0.0], [0.0, 5e-5, 0.0], [0.0, -2e-5, 1e-6]])
+def test_exact_integration_comes_to_rest_stuck_at_the_band_edge(absurd, q0):
+    """Independent physics: the exact flow from inside the band grows to |theta| = theta_fp and
+    sticks there for ever (the friction outside the band holds it)."""
+    r = simulate(absurd, 1.3 * V0, np.array(q0), 5.0)
+    assert r.at_rest and r.events[-1].kind == "stick"
+    theta_dot, theta, _ = r.states[-1]
+    assert theta_dot == 0.0
+    assert abs(abs(theta) / FP - 1) < 1e-6  # on the band edge (the friction engages just outside it)
+
+
+def test_an_ordinary_gear_has_no_band_edge_stop(case_model):
+    """Fig. 3 (100 lbf*in): its cycles at 1.3 V0 are far from the band edge (1.465e-4 rad > 1e-4)."""
+    m = case_model("both")
+    s = ms.multiple_scales(m)
+    assert s.band_edge_stops(1.3 * V0) == []
+    assert [c.stable for c in ms.limit_cycles(m, 1.3 * V0)] == [True, False]
+    assert hb.harmonic_balance(m).band_edge_stops(1.3 * V0) == []
