@@ -7,7 +7,8 @@ import numpy as np
 from .flow import STOP_REST, ZERO_DOWN, ZERO_UP
 from .section import ShootingProblem
 
-__all__ = ["scan_section_map", "section_return", "reduced_map", "bracket_refine"]
+__all__ = ["scan_section_map", "section_return", "reduced_map", "bracket_refine", "continued_scan",
+           "rest_boundaries"]
 
 
 def section_return(problem, w, y, jacobian=True):
@@ -96,6 +97,60 @@ def scan_section_map(model, speed, amplitudes, half_period=True):
         w = a * problem.omega_lin / problem.gain
         r = reduced_map(problem, w, y0)
         out.append((w, None, y0, None) if r is None else (w, r[0], r[1], r[2]))
+    return out
+
+
+def continued_scan(model, speed, amplitudes, half_period=True):
+    """:func:`scan_section_map` with y* followed down the amplitude grid.
+
+    The grid is walked from the largest amplitude down, each y* guessed from the last one
+    found (scaled by the pivot), the linear mode's y only where no earlier one converged.
+    Near the freeplay band the cycles (stick-slip cycles above all) are far from the linear
+    mode, and its y makes the trial come to rest although a cycle passes through that w
+    (issue 8: the nose gear at 0.61 and 4.0 V0). Returns the table in ascending order.
+    """
+    problem = ShootingProblem(model, speed, half=half_period)
+    out = []
+    prev = None
+    for a in sorted(amplitudes, reverse=True):
+        q = problem.section_state(a)
+        w, y0 = problem.split(problem.x_of(q, 0.0))
+        w = a * problem.omega_lin / problem.gain
+        r = reduced_map(problem, w, prev[1] * (w / prev[0])) if prev is not None else None
+        if r is None:
+            r = reduced_map(problem, w, y0)
+        if r is not None:
+            prev = (w, r[1])
+        out.append((w, None, y0, None) if r is None else (w, r[0], r[1], r[2]))
+    return out[::-1]
+
+
+def rest_boundaries(problem, table, iters=48, rtol=1e-12):
+    """Where the trials start coming to rest, between neighbours of a scan table.
+
+    For each pair of neighbours of which one comes to rest (G None) and the other returns,
+    the boundary is bisected in log w, y* followed from the returning side, to ``rtol``.
+    A cycle with a stick phase sits on such a boundary: the trials on one side stick for
+    ever, on the other they decay onto it, so G has no sign change to bracket it
+    (the nose gear at 4.0 V0). Returns (w, G, y*, tau) at the returning side of each boundary.
+    """
+    out = []
+    for lo, hi in zip(table[:-1], table[1:]):
+        if (lo[1] is None) == (hi[1] is None):
+            continue
+        good, bad = (hi, lo) if lo[1] is None else (lo, hi)
+        wg, wb = good[0], bad[0]
+        best = good
+        for _ in range(iters):
+            if abs(wg / wb - 1) <= rtol:
+                break
+            w = math.copysign(math.sqrt(wg * wb), wg)
+            r = reduced_map(problem, w, best[2] * (w / best[0]))
+            if r is None:
+                wb = w
+            else:
+                wg, best = w, (w, r[0], r[1], r[2])
+        out.append(best)
     return out
 
 
