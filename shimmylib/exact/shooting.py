@@ -29,7 +29,7 @@ from ..system.nonlinearities import FreeplaySpring
 from ..system.system import as_system
 from .common import amplitude_scale, check_speed, static_force
 from .flow import BAND_ENTRY, BAND_EXIT, REVERSAL, STOP_REST, ZERO_UP
-from .scan import bracket_refine, reduced_map, scan_section_map
+from .scan import bracket_refine, continued_scan, reduced_map, rest_boundaries, scan_section_map
 from .section import ShootingProblem
 from .simulation import ConvergenceError
 from .tolerances import NEWTON_TOL, SAME_CYCLE_RTOL, STALL_TOL
@@ -389,9 +389,19 @@ def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None,
         # the grid is in w = pivot at output = 0, as a peak on the linear mode; relaxation
         # cycles cross output = 0 much slower than that, so the grid starts 100x lower
         grid = np.geomspace(1e-2 * lo, hi, n_scan)
-        for half in (True, False):
+        tables = [(half, scan_section_map(system, speed, grid, half_period=half)) for half in (True, False)]
+        band = [t.half_width for t in system.terms_of(FreeplaySpring) if t.state == system.output]
+        near = grid[grid <= 10 * max(band)] if band else grid[:0]
+        if len(near) > 1:
+            # near the freeplay band: y* followed down the grid from 10 band widths, and the
+            # boundaries where the trials start to stick for ever (scan.continued_scan,
+            # scan.rest_boundaries); the stick-slip cycles there are far from the linear mode
+            for half in (True, False):
+                table = continued_scan(system, speed, near, half_period=half)
+                table = sorted(table + rest_boundaries(problems[half], table), key=lambda row: abs(row[0]))
+                tables.append((half, table))
+        for half, table in tables:
             problem = problems[half]
-            table = scan_section_map(system, speed, grid, half_period=half)
             for (w1, g1, y1, t1), (w2, g2, y2, t2) in zip(table[:-1], table[1:]):
                 s1 = -1.0 if g1 is None else np.sign(g1)
                 s2 = -1.0 if g2 is None else np.sign(g2)
