@@ -212,10 +212,12 @@ def _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range, legend_bel
     labels += ["stable", "unstable"]
     if legend_below:  # many curves: a legend inside would hide them
         fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=2, frameon=False)
-    else:
-        ax_a.legend(handles, labels, fontsize=8, loc="best")
+    else:  # above the amplitude panel, outside the axes: inside it covered the stable branches (Fig. 3)
+        ax_a.legend(handles, labels, fontsize=7, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=3,
+                    frameon=False)
     if title:
-        ax_a.set_title(title, fontsize=10)
+        rows_above = 0 if legend_below else (len(labels) + 2) // 3
+        ax_a.set_title(title, fontsize=10, pad=6 + 11 * rows_above)
     xlabel = r"ground speed $V$ (m/s)" if absolute else r"ground-speed ratio $V/V_0$"
     if ax_f is not None:
         if not absolute:
