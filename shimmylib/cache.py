@@ -258,11 +258,12 @@ def limit_cycles(model, speed, method):
         return harmonic_balance_cycles(model, speed)
     if method not in ("exact", "shooting"):
         raise ValueError(f"method: got {method!r}; expected 'perturbation', 'harmonic-balance', 'exact' or 'shooting'")
+    from .errors import ShimmyInputError
     from .orbits import limit_cycles as shooting_cycles
 
-    try:  # as orbits.limit_cycles does with use_perturbation=True: the guesses are optional
+    try:  # the guesses are optional where the perturbation method does not apply (no V0);
         guesses = limit_cycles(model, speed, "perturbation")
-    except Exception:
+    except ShimmyInputError:  # any other exception is a failure and propagates
         guesses = []
     return shooting_cycles(model, speed, guesses=guesses)
 
