@@ -134,6 +134,11 @@ def build_parser():
     up.add_argument("--max-speed", metavar="Q", help="the same as a quantity")
     p.add_argument("--method", choices=("perturbation", "shooting"), default=api.DEFAULT_METHOD,
                    help="how the cycles and folds are found (default: %(default)s)")
+    p.add_argument("--vary", metavar="NAME",
+                   help="only this parameter's limit up to the maximum speed: any named parameter, e.g. "
+                        "damper.coefficient (a gear file's entry.field); needs --from and --to")
+    p.add_argument("--from", dest="value_from", metavar="Q", help="with --vary: lowest value searched")
+    p.add_argument("--to", dest="value_to", metavar="Q", help="with --vary: highest value searched")
 
     p = sub.add_parser("sweep", help="a Monte Carlo tolerance study over gear parameters, on Dask (resumable CSV)")
     _common(p)
@@ -432,7 +437,13 @@ def _design(args, out):
     vmax = speed_of(args.max_speed_ratio, args.max_speed, "max-speed-ratio" if args.max_speed is None else "max-speed")
     if speed is None and vmax is None:
         raise ShimmyInputError("design: give --speed-ratio/--speed, --max-speed-ratio/--max-speed, or both")
-    data = api.design(model, speed, vmax, method=args.method)
+    vary = {}
+    if args.vary is not None:
+        if vmax is None or args.value_from is None or args.value_to is None:
+            raise ShimmyInputError(f"vary: {args.vary} needs --max-speed-ratio/--max-speed, --from and --to")
+        vary = {"vary": args.vary, "value_from": args.value_from, "value_to": args.value_to,
+                "unit": _unit_of(args.value_from, "from")}
+    data = api.design(model, speed, vmax, method=args.method, **vary)
     if args.json:
         json.dump(data, out, indent=2)
         out.write("\n")

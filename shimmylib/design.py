@@ -16,6 +16,15 @@ Definitions
 * A **design limit** for a parameter p and a maximum speed V_max is the value p_b with
   V_div(p_b) = V_max: the least torsional damping, the least friction or the most freeplay
   (whichever side V_div > V_max lies on) with no divergent shimmy up to V_max.
+* **Any other named parameter** (:meth:`~shimmylib.system.ShimmySystem.with_parameter`: a
+  gear field, or ``<entry>.<field>`` of a term, e.g. ``damper.coefficient`` of an orifice
+  damper) is searched through one-parameter branches (:func:`branch_divergence_speed`):
+  V_div(p) is the speed of the first fold met by the stable cycle of V0(p) followed up in
+  speed, ``inf`` when the branch has no fold. A term that grows with amplitude (the
+  quadratic damper, c theta_dot |theta_dot|) bounds every motion, so past that fold the gear
+  does not diverge but jumps to a larger damper-limited cycle; the limit is then the least
+  value with no fold (no jump) up to V_max, which may be the cusp where the branch's two
+  folds meet (V_div jumps there from a fold speed to ``inf``: the search brackets the jump).
 """
 
 from __future__ import annotations
@@ -39,6 +48,7 @@ __all__ = [
     "design_limit",
     "design_answers",
     "DESIGN_PARAMETERS",
+    "branch_divergence_speed",
 ]
 
 #: The limits of ``shimmy design``: parameter -> (unit of the answer, default search range as
@@ -48,6 +58,15 @@ DESIGN_PARAMETERS = {
     "coulomb_friction": ("lbf*in", (0.05, 20.0), 11.298482902761),  # 100 lbf*in
     "freeplay": ("rad", (0.05, 20.0), 1e-4),
 }
+
+
+#: Relative tolerance of a limit found from exact branches: each step is a continuation of
+#: several seconds, and near a cusp the continuation resolves the fold pair to about 1e-2
+#: anyway (the damper example: the same cusp bracket with 12x smaller steps).
+BRANCH_LIMIT_RTOL_SHOOTING = 1e-4
+#: Largest continuation step (scaled unknowns, about ln of the amplitude) on the steepest
+#: stretch of an exact branch without a fold, looked at again for a close pair of folds.
+CUSP_STEP = 0.01
 
 
 @dataclass(frozen=True)
@@ -95,12 +114,13 @@ class DesignLimit:
     max_speed: float
     method: str
     note: str = ""
+    si_unit: str = ""
 
     def as_dict(self, unit=None):
         from .units import Q_
 
-        unit = unit or DIMENSIONS[PARAMETER_KINDS[self.parameter]][0]
-        si = DIMENSIONS[PARAMETER_KINDS[self.parameter]][0]
+        si = self.si_unit or DIMENSIONS[PARAMETER_KINDS[self.parameter]][0]
+        unit = unit or (_pretty(si) if self.si_unit else si)
         v = float(Q_(self.value, si).to(unit).magnitude) if math.isfinite(self.value) else None
         return {"parameter": self.parameter, "bound": self.bound, "value": v, "unit": unit,
                 "method": self.method, "note": self.note}
@@ -211,6 +231,158 @@ def _bounded_at(model, name, p, speed, method, samples=300):
     return any(slope_sign * (d[k + 1] - d[k]) < 0 for k in cross)
 
 
+def _first_fold_perturbation(system, v_start):
+    """Speed of the first turning point of the perturbation branch V_b(A) (Eq. 39 solved for V)
+    met by the smallest stable cycle at ``v_start`` followed toward higher speed; inf if none."""
+    from .multiple_scales import multiple_scales
+
+    ms = multiple_scales(system)
+    stable = [c for c in ms.limit_cycles(v_start) if c.stable]
+    if not stable:
+        return v_start  # no stable cycle above V0: every disturbance grows from V0 on
+    a0 = stable[0].amplitude / 2  # A of Eq. (39); the cycle's peak is 2A
+    h = 1e-7 * a0
+    up = ms.branch_speed(a0 + h) > ms.branch_speed(a0 - h)  # the side of A on which V rises
+    turning = ms.branch(1e-3 * v_start, 1e3 * v_start).turning_points
+    ahead = sorted((t for t in turning if (t.amplitude / 2 > a0) == up), key=lambda t: abs(t.amplitude / 2 - a0))
+    return ahead[0].speed if ahead else math.inf
+
+
+def _first_fold_shooting(system, v_start, max_speed):
+    """Speed of the first fold of the exact branch of the smallest stable cycle at ``v_start``,
+    continued toward ``max_speed`` (:func:`shimmylib.exact.continue_branch`); inf if none."""
+    from .exact import continuation, periodic_orbit
+    from .exact import limit_cycles as exact_cycles
+    from .exact.simulation import ConvergenceError
+    from .multiple_scales import limit_cycles as perturbation_cycles
+
+    def start_at(v):
+        try:
+            guess = [c for c in perturbation_cycles(system, v) if c.stable]
+            lc = periodic_orbit(system, v, guess[0]) if guess else None
+        except (ConvergenceError, ShimmyInputError):
+            lc = None
+        if lc is None or not lc.stable:
+            stable = [c for c in exact_cycles(system, v) if c.stable]
+            lc = stable[0] if stable else None
+        return lc
+
+    start = start_at(v_start)
+    if start is None:
+        return v_start  # no stable cycle above V0: every disturbance grows from V0 on
+    # a start cycle that grazes the band (a large damper pulls it there) cannot be continued:
+    # start a little higher (up to 10 % above V0, said in the message if that fails too)
+    for k in range(6):
+        v = v_start * (1 + 0.02 * k)
+        if k:
+            start = start_at(v)
+            if start is None:
+                continue
+        try:
+            b = continuation.continue_branch(system, v, max_speed, start=start)
+            break
+        except ShimmyInputError:
+            continue
+    else:
+        raise ConvergenceError(f"design: the exact branch of the stable cycle cannot be continued from "
+                               f"V = {v_start:g} to {1.1 * v_start:g} m/s")
+    if b.turning_points:
+        return b.turning_points[0].speed
+    if b.end_reason.startswith(continuation.END_RANGE):
+        # near a cusp the two folds are closer than a step: follow the steepest stretch again
+        # with small steps (a pair of folds 2 % apart in amplitude is then seen)
+        pts = b.points
+        rise = [(math.log(q.amplitude / p.amplitude) / (q.speed - p.speed), i)
+                for i, (p, q) in enumerate(zip(pts[:-1], pts[1:])) if q.speed > p.speed]
+        if rise:
+            i = max(rise)[1]
+            a, z = pts[max(i - 1, 0)], pts[min(i + 2, len(pts) - 1)]
+            fine = continuation.continue_branch(system, a.speed, z.speed, start=a, ds=CUSP_STEP / 2, ds_max=CUSP_STEP)
+            if fine.turning_points:
+                return fine.turning_points[0].speed
+        return math.inf
+    if b.end_reason.startswith(continuation.END_AMPLITUDE_UNBOUNDED):
+        return b.points[-1].speed
+    raise ConvergenceError(f"design: the exact branch from V = {v_start:g} m/s ends before the maximum speed "
+                           f"without a fold ({b.end_reason})")
+
+
+def branch_divergence_speed(model, name, p, max_speed, method="perturbation"):
+    """V_div at parameter value p (SI) from the one-parameter branch of the gear at p.
+
+    The stable cycle at V0(p) (the smallest) is followed up in speed: by the perturbation
+    branch V_b(A) of Eq. (39) (its turning points located by Brent's method), or by
+    pseudo-arclength continuation of the exact cycles (shooting). V_div is the speed of the
+    first fold met; ``inf`` when the branch has none (up to ``max_speed`` for shooting); V0(p)
+    when there is no stable cycle at V0(p) (every disturbance grows from V0 on).
+
+    Parameters
+    ----------
+    model : ShimmySystem or ShimmyModel
+    name : str
+        Any name of :meth:`ShimmySystem.with_parameter` (``damper.coefficient``, ...).
+    p : float
+        SI.
+    max_speed : float
+        m/s; a gear with V0(p) above it, or with no destabilizing critical speed, gives ``inf``.
+    method : {"perturbation", "shooting"}
+
+    Returns
+    -------
+    float
+        m/s.
+    """
+    from .system.system import as_system
+
+    system = as_system(model).with_parameter(name, float(p))
+    try:
+        v_start = linear_shimmy_speed(system).speed
+    except ShimmyInputError:
+        return math.inf  # no destabilizing critical speed: the state of rest holds
+    if v_start >= max_speed:
+        return math.inf
+    if method == "perturbation":
+        return _first_fold_perturbation(system, v_start)
+    return _first_fold_shooting(system, v_start, max_speed)
+
+
+def _branch_design_limit(model, name, max_speed, lo, hi, method, tol):
+    """:func:`design_limit` for any named parameter: V_div of :func:`branch_divergence_speed`,
+    bracketed on a geometric grid and refined by Brent's method in log p."""
+    from .system.system import as_system
+
+    system = as_system(model)
+    si_unit = system.parameter_unit(name)
+    if method != "perturbation":
+        tol = max(tol, BRANCH_LIMIT_RTOL_SHOOTING)
+    if not lo > 0:
+        raise ShimmyInputError(f"{name}: the range searched starts at {lo!r}; expected values above 0")
+
+    def D(p):
+        return min(branch_divergence_speed(system, name, p, max_speed, method), 10 * max_speed) - max_speed
+
+    grid = np.geomspace(lo, hi, 5)
+    vals = [D(p) for p in grid]
+    for a, b, fa, fb in zip(grid[:-1], grid[1:], vals[:-1], vals[1:]):
+        if fa == 0 or fa * fb < 0:
+            bound = "minimum" if fb > fa else "maximum"
+            break
+    else:
+        safe = all(v > 0 for v in vals)
+        note = ("no divergent shimmy up to the maximum speed anywhere in the range" if safe
+                else "divergent shimmy below the maximum speed everywhere in the range")
+        return DesignLimit(name, "none", float("nan"), float(max_speed), method, note, si_unit)
+    from scipy.optimize import brentq
+
+    # Brent's method in log p: bisection where the secant does not help, so it also closes on a
+    # jump of V_div (the cusp where the fold disappears) as on a root of a continuous D
+    z = brentq(lambda z: D(math.exp(z)), math.log(a), math.log(b), xtol=tol, rtol=4 * np.finfo(float).eps,
+               maxiter=200)
+    return DesignLimit(name, bound, float(math.exp(z)), float(max_speed), method,
+                       "the first fold of the branch from V0 is at the maximum speed, or the branch loses its "
+                       f"fold (a cusp) here (to {tol:.0e} relative)", si_unit)
+
+
 def design_limit(model, name, max_speed, value_from, value_to, method="perturbation", *, curves=None, tol=1e-10):
     """The value of ``name`` at which the divergence speed equals ``max_speed`` (module docstring).
 
@@ -234,6 +406,8 @@ def design_limit(model, name, max_speed, value_from, value_to, method="perturbat
     from .maps import stability_map
 
     lo, hi = sorted((float(value_from), float(value_to)))
+    if name not in PARAMETER_KINDS:  # a name the maps do not vary: one-parameter branches
+        return _branch_design_limit(model, name, max_speed, lo, hi, method, tol)
     if curves is None:
         curves = [c for c in stability_map(model, name, lo, hi, method).curves if c.kind == "fold"]
 
@@ -270,7 +444,34 @@ def design_limit(model, name, max_speed, value_from, value_to, method="perturbat
                        "here the divergence speed (the fold of cycles, or V0) equals the maximum speed")
 
 
-def design_answers(model, speed=None, max_speed=None, method="perturbation"):
+def parameter_si(model, name, value):
+    """The SI float of a value (float, pint string or Quantity) of any named parameter of ``model``."""
+    from .system.system import as_system
+    from .units import quantity
+
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if name in PARAMETER_KINDS:
+        from .maps import parameter_to_si
+
+        return parameter_to_si(name, value)
+    unit = as_system(model).parameter_unit(name)  # names the parameter if it is unknown
+    q = quantity(value, name)
+    try:
+        return float(q.to(unit).magnitude)
+    except Exception:
+        raise ShimmyInputError(f"{name}: got '{value}'; expected a quantity in units of {_pretty(unit)}") from None
+
+
+def _pretty(unit):
+    """A unit string as pint writes it briefly (``N*m*s**2/rad**2``)."""
+    from .units import Q_
+
+    return format(Q_(1.0, unit).units, "~C")
+
+
+def design_answers(model, speed=None, max_speed=None, method="perturbation", *, vary=None, value_from=None,
+                   value_to=None, unit=None):
     """The answers of ``shimmy design`` as a JSON-ready dict.
 
     Parameters
@@ -283,6 +484,10 @@ def design_answers(model, speed=None, max_speed=None, method="perturbation"):
         with no divergent shimmy up to this speed, each searched over
         :data:`DESIGN_PARAMETERS` factors of the gear's value (the others held).
     method : {"perturbation", "shooting"}
+    vary : str, optional
+        Only this parameter's limit, searched from ``value_from`` to ``value_to`` (SI floats
+        or quantities; ``unit`` of the answer, default that of ``value_from`` or SI): any name
+        of :meth:`ShimmySystem.with_parameter`, e.g. ``damper.coefficient``.
 
     Returns
     -------
@@ -307,7 +512,14 @@ def design_answers(model, speed=None, max_speed=None, method="perturbation"):
         else:
             out["safe_disturbance"] = "bounded by the unstable limit cycle"
             out["largest_safe_disturbance_rad"] = s.amplitude
-    if max_speed is not None:
+    if max_speed is not None and vary is not None:
+        out["max_speed_ratio"] = max_speed / v0
+        if value_from is None or value_to is None:
+            raise ShimmyInputError(f"vary: {vary} needs the range searched (from and to)")
+        lo, hi = parameter_si(model, vary, value_from), parameter_si(model, vary, value_to)
+        d = design_limit(model, vary, max_speed, lo, hi, method)
+        out["limits"].append(d.as_dict(unit))
+    elif max_speed is not None:
         out["max_speed_ratio"] = max_speed / v0
         for name, (unit, (f_lo, f_hi), fallback) in DESIGN_PARAMETERS.items():
             base = parameter_value(model, name) or fallback
