@@ -91,6 +91,18 @@ from scipy.optimize import brentq, minimize_scalar, root
 
 from .cycles import Branch, LimitCycle, TurningPoint
 from .errors import ShimmyInputError
+from .exact.tolerances import (
+    ARC_MIN,
+    EXTREMUM_XTOL,
+    FLAT_NOISE,
+    KINK_GRID_START,
+    KINK_SIDE,
+    ROOT_RTOL,
+    ROOT_XTOL,
+    SAME_ROOT_RTOL,
+    SLOPE_STEP,
+    TURNING_XTOL,
+)
 
 __all__ = [
     "METHOD",
@@ -238,7 +250,7 @@ def first_harmonics(force, phasors, surfaces=()):
     breaks = np.sort(np.column_stack(breaks), axis=1)
     a, b = breaks[:, :-1], breaks[:, 1:]
     half = 0.5 * (b - a)
-    half = np.where(b - a > 1e-15, half, 0.0)
+    half = np.where(b - a > ARC_MIN, half, 0.0)
     psi = (0.5 * (a + b))[..., None] + half[..., None] * _GAUSS_NODES  # (B, pieces, 24)
     w = (half[..., None] * _GAUSS_WEIGHTS).reshape(B, -1) / np.pi
     psi = psi.reshape(B, -1)
@@ -427,7 +439,7 @@ class HarmonicBalance:
         """Two close roots of Re D between grid points: an extremum that keeps the grid sign but
         dips through zero (found by minimising |Re D| there, then Brent on each side)."""
         found = []
-        noise = 1e-13 * np.max(np.abs(re))
+        noise = FLAT_NOISE * np.max(np.abs(re))
         for j in range(1, len(grid) - 1):
             lower = re[j] < min(re[j - 1], re[j + 1]) - noise
             upper = re[j] > max(re[j - 1], re[j + 1]) + noise
@@ -436,7 +448,7 @@ class HarmonicBalance:
             sign = 1.0 if lower else -1.0
             res = minimize_scalar(
                 lambda w: sign * self._d(amplitude, w, speed).real,
-                bounds=(grid[j - 1], grid[j + 1]), method="bounded", options={"xatol": 1e-14 * grid[j]},
+                bounds=(grid[j - 1], grid[j + 1]), method="bounded", options={"xatol": EXTREMUM_XTOL * grid[j]},
             )
             if sign * res.fun * re[j] < 0:
                 found += [self._omega_in(amplitude, speed, grid[j - 1], res.x), self._omega_in(amplitude, speed, res.x, grid[j + 1])]
@@ -488,7 +500,7 @@ class HarmonicBalance:
             w = self._omega_near(x, speed, w0, fgrid)
             return x * abs(complex(self.linear_response(1j * w, speed)[1][0] @ c)) - abs(d)
 
-        return brentq(h, a, b, xtol=1e-15 * a, rtol=1e-14)
+        return brentq(h, a, b, xtol=ROOT_XTOL * a, rtol=ROOT_RTOL)
 
     def _amplitude_grid(self, amplitude_range, points_per_decade):
         lo, hi = amplitude_range
@@ -536,7 +548,7 @@ class HarmonicBalance:
                 out[i].append(float(r))
         # interior extrema that keep the sign of the grid values may hide two close roots
         inner = re[:, 1:-1]
-        noise = 1e-13 * np.max(np.abs(re), axis=1, keepdims=True)
+        noise = FLAT_NOISE * np.max(np.abs(re), axis=1, keepdims=True)
         lower = (inner < np.minimum(re[:, :-2], re[:, 2:]) - noise) & (inner > 0)
         upper = (inner > np.maximum(re[:, :-2], re[:, 2:]) + noise) & (inner < 0)
         for i in np.flatnonzero(np.any(lower | upper, axis=1)):
@@ -573,7 +585,7 @@ class HarmonicBalance:
         first = [w[0] if w.size == 1 else None for w in omegas]
         kinks = [k for k in self._kinks(grid, first, speed) if lo < k < hi]
         if kinks:  # N has a kink there: put points on both sides
-            extra = np.array([k * f for k in kinks for f in (1 - 1e-12, 1 + 1e-12)])
+            extra = np.array([k * f for k in kinks for f in (1 - KINK_SIDE, 1 + KINK_SIDE)])
             grid = np.r_[grid, extra]
             omegas = omegas + self._scan(speed, extra)
             order = np.argsort(grid)
@@ -591,7 +603,7 @@ class HarmonicBalance:
             i = j + 1 if j > i else i + 1
         roots = []
         for x, w in sorted(found):
-            if not any(abs(x - x2) <= 1e-10 * x2 and abs(w - w2) <= 1e-8 * w2 for x2, w2 in roots):
+            if not any(abs(x - x2) <= SAME_ROOT_RTOL * x2 and abs(w - w2) <= 1e-8 * w2 for x2, w2 in roots):
                 roots.append((float(x), float(w)))
         return roots
 
@@ -613,7 +625,7 @@ class HarmonicBalance:
                 brackets.append((xs[i], xs[i]))
             elif g[i] * g[i + 1] < 0:
                 brackets.append((xs[i], xs[i + 1]))
-        noise = 1e-13 * np.max(np.abs(g))  # where N does not depend on X (e.g. inside the freeplay band) g is flat
+        noise = FLAT_NOISE * np.max(np.abs(g))  # where N does not depend on X (e.g. inside the freeplay band) g is flat
         for i in range(1, len(xs) - 1):  # an extremum that keeps the grid sign may hide two roots
             lower = g[i] < min(g[i - 1], g[i + 1]) - noise
             upper = g[i] > max(g[i - 1], g[i + 1]) + noise
@@ -621,18 +633,18 @@ class HarmonicBalance:
                 continue
             sign = 1.0 if lower else -1.0
             res = minimize_scalar(
-                lambda x: sign * gfun(x), bounds=(xs[i - 1], xs[i + 1]), method="bounded", options={"xatol": 1e-14 * xs[i]}
+                lambda x: sign * gfun(x), bounds=(xs[i - 1], xs[i + 1]), method="bounded", options={"xatol": EXTREMUM_XTOL * xs[i]}
             )
             if sign * res.fun * g[i] < 0:
                 brackets += [(xs[i - 1], res.x), (res.x, xs[i + 1])]
         out = []
         for a, b in brackets:
-            x = a if a == b else brentq(gfun, a, b, xtol=1e-15 * a, rtol=1e-14, maxiter=200)
+            x = a if a == b else brentq(gfun, a, b, xtol=ROOT_XTOL * a, rtol=ROOT_RTOL, maxiter=200)
             out.append((x, omega_at(x)))
         return out
 
     # ---- stability ------------------------------------------------------------------------
-    def growth_slope(self, amplitude, omega, speed, rel_step=1e-6):
+    def growth_slope(self, amplitude, omega, speed, rel_step=SLOPE_STEP):
         """d sigma / dX of the generalised Loeb criterion (see the module); < 0 is stable."""
         hx, hw = rel_step * amplitude, rel_step * omega
         s = 1j * omega
@@ -787,7 +799,7 @@ def harmonic_balance_branch(system, speed_from, speed_to, amplitude_range=DEFAUL
     lo, hi = amplitude_range
     kink = max([abs(d) for c, d in hb.surfaces if d != 0 and abs(c[hb.output]) > 0 and np.count_nonzero(c) == 1] or [0.0])
     if lo < kink < hi:
-        grid = kink * (1 + np.geomspace(1e-9, hi / kink - 1, max(int((9 + np.log10(hi / kink)) * points_per_decade), 16)))
+        grid = kink * (1 + np.geomspace(KINK_GRID_START, hi / kink - 1, max(int((9 + np.log10(hi / kink)) * points_per_decade), 16)))
     else:
         grid = np.geomspace(lo, hi, max(int(np.log10(hi / lo) * points_per_decade), 16))
     curves = []
@@ -873,7 +885,7 @@ def _turning_point(hb, curve, i, sign):
         cache[x] = sol
         return sign * sol[0]
 
-    res = minimize_scalar(speed_at, bounds=(curve[i - 1][0], curve[i + 1][0]), method="bounded", options={"xatol": 1e-13 * x0})
+    res = minimize_scalar(speed_at, bounds=(curve[i - 1][0], curve[i + 1][0]), method="bounded", options={"xatol": TURNING_XTOL * x0})
     if not np.isfinite(res.fun):
         return None
     return TurningPoint(speed=float(sign * res.fun), amplitude=float(res.x))

@@ -36,6 +36,17 @@ from scipy.optimize import brentq, minimize_scalar
 
 from .cycles import Branch, LimitCycle, TurningPoint
 from .errors import ShimmyInputError
+from .exact.tolerances import (
+    ARC_MIN,
+    EXTREMUM_XTOL,
+    KINK_GRID_START,
+    KINK_SIDE,
+    ROOT_RTOL,
+    ROOT_XTOL,
+    SAME_ROOT_RTOL,
+    SLOPE_STEP,
+    TURNING_XTOL,
+)
 from .linear import eigenvectors, linear_shimmy_speed
 from .system.system import as_system
 
@@ -131,7 +142,7 @@ def fourier_coefficient(force, u, amplitude, surfaces=(), n=1):
     """
     breaks = np.unique(np.r_[0.0, _switching_angles(u, amplitude, surfaces), 2 * np.pi])
     a, b = breaks[:-1], breaks[1:]
-    keep = b - a > 1e-15
+    keep = b - a > ARC_MIN
     a, b = a[keep], b[keep]
     half = 0.5 * (b - a)
     psi = (0.5 * (a + b))[:, None] + half[:, None] * _GAUSS_NODES[None, :]
@@ -221,7 +232,7 @@ class MultipleScales:
         """G(A) = beta_R A + gamma_R + delta_R, Eq. (39); dA/dt = -G(A) (Eq. 37)."""
         return self.beta(speed).real * amplitude + self.nonlinear_coefficient(amplitude).real
 
-    def amplitude_slope(self, amplitude, speed, rel_step=1e-6):
+    def amplitude_slope(self, amplitude, speed, rel_step=SLOPE_STEP):
         """G'(A) = dG/dA (central difference); the cycle is stable when G'(A_LC) > 0 (Sec. IV.B)."""
         h = rel_step * amplitude
         return (self.amplitude_function(amplitude + h, speed) - self.amplitude_function(amplitude - h, speed)) / (2 * h)
@@ -247,7 +258,7 @@ class MultipleScales:
         grid = np.geomspace(lo, hi, n)
         for k in self.kink_amplitudes():  # the function has a kink there: put points on both sides
             if lo < k < hi:
-                grid = np.r_[grid, k * (1 - 1e-12), k * (1 + 1e-12)]
+                grid = np.r_[grid, k * (1 - KINK_SIDE), k * (1 + KINK_SIDE)]
         return np.unique(grid)
 
     def amplitude_roots(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60):
@@ -288,7 +299,7 @@ class MultipleScales:
                 lambda a: sign * self.amplitude_function(a, speed),
                 bounds=(grid[i - 1], grid[i + 1]),
                 method="bounded",
-                options={"xatol": 1e-14 * grid[i]},
+                options={"xatol": EXTREMUM_XTOL * grid[i]},
             )
             if sign * res.fun * g[i] < 0:  # G changes sign twice between grid[i-1] and grid[i+1]
                 brackets += [(grid[i - 1], res.x), (res.x, grid[i + 1])]
@@ -297,8 +308,8 @@ class MultipleScales:
             if a == b:
                 r = a
             else:
-                r = brentq(lambda x: self.amplitude_function(x, speed), a, b, xtol=1e-15 * a, rtol=1e-14, maxiter=200)
-            if not any(abs(r - s) <= 1e-10 * s for s in roots):
+                r = brentq(lambda x: self.amplitude_function(x, speed), a, b, xtol=ROOT_XTOL * a, rtol=ROOT_RTOL, maxiter=200)
+            if not any(abs(r - s) <= SAME_ROOT_RTOL * s for s in roots):
                 roots.append(r)
         return np.array(sorted(roots))
 
@@ -371,7 +382,7 @@ class MultipleScales:
         hi = amplitude_range[1] / 2
         if kinks:  # V(A) is steep just above the kink 2A = theta_fp: sample A - kink logarithmically
             lo = kinks[-1]
-            grid = lo * (1 + np.geomspace(1e-9, hi / lo - 1, max(int((9 + np.log10(hi / lo)) * points_per_decade), 16)))
+            grid = lo * (1 + np.geomspace(KINK_GRID_START, hi / lo - 1, max(int((9 + np.log10(hi / lo)) * points_per_decade), 16)))
         else:
             lo = amplitude_range[0] / 2
             grid = np.geomspace(lo, hi, max(int(np.log10(hi / lo) * points_per_decade), 16))
@@ -385,7 +396,7 @@ class MultipleScales:
                     lambda a: sign * self.branch_speed(a),
                     bounds=(grid[i - 1], grid[i + 1]),
                     method="bounded",
-                    options={"xatol": 1e-13 * grid[i]},
+                    options={"xatol": TURNING_XTOL * grid[i]},
                 )
                 v = sign * res.fun
                 if lo_speed <= v <= hi_speed:

@@ -5,7 +5,8 @@ import numpy as np
 __all__ = ["EPS", "REGION_TOL", "SIDE_TOL", "ROOT_NOISE", "PARALLEL_TOL", "CONSTANT_TOL", "DEFECTIVE_COND",
            "SINGULAR_COND", "SAMPLE_FRACTION", "SAMPLES_PER_CHUNK", "NEWTON_TOL", "STALL_TOL", "BRANCH_TOL",
            "SAME_CYCLE_RTOL", "SYMMETRIC_RTOL", "SMOOTH_RTOL", "SMOOTH_ATOL", "CYCLE_RTOL_EXACT", "CYCLE_RTOL_PAPER", "ROUNDING_NOISE",
-           "BAND_EDGE_RTOL"]
+           "BAND_EDGE_RTOL", "ARC_MIN", "KINK_SIDE", "KINK_GRID_START", "ROOT_XTOL", "ROOT_RTOL",
+           "EXTREMUM_XTOL", "TURNING_XTOL", "SAME_ROOT_RTOL", "SLOPE_STEP", "FLAT_NOISE"]
 
 EPS = float(np.finfo(float).eps)
 #: A state within this many ulps (times the band half width) of a freeplay edge is on it.
@@ -49,3 +50,24 @@ ROUNDING_NOISE = 100 * EPS
 #: edge is the band-edge stop, not a limit cycle (the gated friction switches on at the edge and
 #: holds the gear there: :meth:`shimmylib.multiple_scales.MultipleScales.band_edge_stops`).
 BAND_EDGE_RTOL = 1e-6
+
+# ---- the frequency-domain methods (multiple scales, harmonic balance) --------------------------
+#: Quadrature arcs (rad of the phase psi) shorter than this between switching angles are dropped.
+ARC_MIN = 1e-15
+#: A kink amplitude k gets grid points at k (1 -+ KINK_SIDE) on both sides.
+KINK_SIDE = 1e-12
+#: Above the largest kink the amplitude grid is k (1 + geomspace(KINK_GRID_START, ...)).
+KINK_GRID_START = 1e-9
+#: Brent's method on an amplitude bracket [a, b]: xtol = ROOT_XTOL a, rtol = ROOT_RTOL.
+ROOT_XTOL = 1e-15
+ROOT_RTOL = 1e-14
+#: Bounded minimisation for an extremum hiding two roots (xatol relative to the grid point).
+EXTREMUM_XTOL = 1e-14
+#: Bounded minimisation for a turning point of a branch V(A) (xatol relative to the grid point).
+TURNING_XTOL = 1e-13
+#: Roots closer than this (relative) are the same root.
+SAME_ROOT_RTOL = 1e-10
+#: Relative step of the central difference of a growth function's slope (stability).
+SLOPE_STEP = 1e-6
+#: Values below this fraction of the largest on the grid are rounding noise (a flat function).
+FLAT_NOISE = 1e-13
