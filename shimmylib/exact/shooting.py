@@ -392,7 +392,10 @@ def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None,
         tables = [(half, scan_section_map(system, speed, grid, half_period=half)) for half in (True, False)]
         band = [t.half_width for t in system.terms_of(FreeplaySpring) if t.state == system.output]
         near = grid[grid <= 10 * max(band)] if band else grid[:0]
-        if len(near) > 1:
+        # trials that come to rest just below trials that decay: a stable cycle hides between
+        hidden = any(table[k][1] is None and table[k + 1][1] is not None and table[k + 1][1] < 0
+                     for _, table in tables for k in range(len(near) - 1))
+        if len(near) > 1 and hidden:
             # near the freeplay band: y* followed down the grid from 10 band widths, and the
             # boundaries where the trials start to stick for ever (scan.continued_scan,
             # scan.rest_boundaries); the stick-slip cycles there are far from the linear mode
