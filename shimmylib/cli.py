@@ -123,7 +123,8 @@ def build_parser():
     p.add_argument("--method", choices=MAP_METHODS, default=api.DEFAULT_METHOD,
                    help="how the fold curves are found (default: %(default)s)")
 
-    p = sub.add_parser("design", help="largest safe disturbance at a speed; damping/friction/freeplay limits up to a speed")
+    p = sub.add_parser("design", help="largest safe disturbance at a speed; damping/friction/freeplay limits (or any "
+                       "named parameter's, --vary) up to a speed")
     _common(p)
     _nonlinear(p)
     at = p.add_mutually_exclusive_group()
