@@ -38,6 +38,7 @@ __all__ = [
     "plot_curve",
     "limit_cycle_figure",
     "variation_figure",
+    "design_figure",
     "save_figure",
     "METHOD_STYLE",
     "CURVE_COLUMNS",
@@ -359,6 +360,58 @@ def variation_figure(
                 plot_curve(Curve(part, f"{label}, exact" if k == 0 else "", colour, ".", 0.8), v0, ax_a, ax_f)
     fig.set_size_inches(7, 8.5)
     _decorate(fig, ax_a, ax_f, title, log_amplitude, f0, speed_range, legend_below=True, absolute=v0 is None)
+    return fig
+
+
+def design_figure(values, folds, amplitudes, answers, max_speed_ratio, *, parameter="damper coefficient",
+                  unit="lbf*in*s**2/rad**2", title=None):
+    """A design limit in one parameter: the fold speeds of the branch against the parameter
+    (above), and the peak of the cycle the gear settles on at the maximum speed (below).
+
+    Parameters
+    ----------
+    values : dict
+        method -> the parameter values (in ``unit``) of its points.
+    folds : dict
+        method -> list, per value, of the fold speeds V/V0 of the branch (empty: no fold).
+    amplitudes : dict
+        method -> peak theta (rad) per value of the stable cycle at the maximum speed that the
+        branch from V0 reaches (the damper-limited one past the fold); nan where none.
+    answers : dict
+        method -> the design limit (in ``unit``), drawn as a vertical line.
+    max_speed_ratio : float
+    """
+    colors = {"perturbation": "tab:blue", "shooting": "tab:red"}
+    labels = {"perturbation": "perturbation", "shooting": "exact (shooting)"}
+    fig, (ax_v, ax_a) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True, height_ratios=(1.2, 1))
+    for m, vs in values.items():
+        c = colors.get(m, "k")
+        style = dict(color=c, linestyle="none", marker="." if m == "perturbation" else "o",
+                     markersize=3 if m == "perturbation" else 4)
+        xs = [v for v, f in zip(vs, folds[m]) for _ in f]
+        ys = [s for f in folds[m] for s in f]
+        ax_v.plot(xs, ys, label=f"folds of the branch, {labels.get(m, m)}", **style)
+        ax_a.plot(vs, amplitudes[m], label=labels.get(m, m), **style)
+        if m in answers:
+            for ax in (ax_v, ax_a):
+                ax.axvline(answers[m], color=c, linewidth=1.0, linestyle="--")
+            ax_v.annotate(f"{answers[m]:.4g}", (answers[m], max_speed_ratio), textcoords="offset points",
+                          xytext=(3, 4 if m == "perturbation" else -12), fontsize=7, color=c)
+    ax_v.axhline(max_speed_ratio, color="0.4", linewidth=0.8, linestyle=":")
+    ax_v.set_xscale("log")
+    ax_v.set_ylabel(r"fold speed $V/V_0$")
+    ax_v.grid(True, which="both", alpha=0.3)
+    ax_v.legend(fontsize=7, loc="upper left")
+    ax_a.set_yscale("log")
+    ax_a.axhspan(MODEL_ANGLE_LIMIT, max(MODEL_ANGLE_LIMIT * 3, np.nanmax([np.nanmax(a) for a in amplitudes.values()])),
+                 color="0.85", zorder=0, label="outside the model's range (> 10 deg)")
+    ax_a.set_ylabel(rf"peak $\theta$ at $V/V_0$ = {max_speed_ratio:g} (rad)")
+    ax_a.set_xlabel(f"{parameter} ({unit})")
+    ax_a.grid(True, which="both", alpha=0.3)
+    ax_a.legend(fontsize=7, loc="upper right")
+    if title:
+        ax_v.set_title(title, fontsize=10)
+    fig.tight_layout()
     return fig
 
 

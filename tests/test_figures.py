@@ -158,3 +158,17 @@ def test_variation_figure_draws_every_branch_of_a_tuple():
     assert len({ln.get_color() for ln in lines}) == 1
     labels = [ln.get_label() for ln in lines if not ln.get_label().startswith("_")]
     assert labels == ["level, exact"]
+
+
+def test_design_figure_draws_the_folds_and_the_answers():
+    import math
+
+    values = {"perturbation": [10.0, 100.0, 1000.0], "shooting": [10.0, 1000.0]}
+    folds = {"perturbation": [[1.80, 1.06], [1.81, 1.1], []], "shooting": [[1.69, 1.06], []]}
+    amps = {"perturbation": [0.3, 0.1, 3e-4], "shooting": [0.33, math.nan]}
+    fig = figures.design_figure(values, folds, amps, {"perturbation": 500.0, "shooting": 400.0}, 2.0, title="t")
+    ax_v, ax_a = fig.axes
+    assert ax_v.get_xscale() == "log" and ax_a.get_yscale() == "log" and ax_v.get_title() == "t"
+    xs = sorted(x for line in ax_v.get_lines() for x in line.get_xdata() if line.get_marker() in (".", "o"))
+    assert xs == [10.0, 10.0, 10.0, 10.0, 100.0, 100.0]  # two folds at each value that has them
+    assert {line.get_xdata()[0] for line in ax_v.get_lines() if line.get_linestyle() == "--"} == {500.0, 400.0}
