@@ -2,11 +2,13 @@
 coefficient with no divergent shimmy (no fold of the small stable cycles) up to V/V0 = 2 on the
 Fig. 3 gear (C_cf = 100 lbf*in, theta_fp = 1e-4 rad), by perturbation and by shooting.
 
-Run: ``.venv/bin/python docs/damper_example.py`` (about 10 min on a loaded 2-core machine);
-writes docs/damper.png and prints the numbers quoted in the README.
+Run: ``.venv/bin/python docs/damper_example.py`` (7 min CPU; 30 min wall on the loaded 2-core
+machine); writes docs/damper.png and prints the numbers quoted in the README. With two numbers
+(the perturbation and exact answers of an earlier run) it only draws the figure.
 """
 
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -41,11 +43,15 @@ def settled(cycles, first_fold, v):
 def main():
     V0 = linear_shimmy_speed(gear(0.0)).speed
     t0 = time.time()
-    answers = {m: design_limit(gear(50.0), "damper.coefficient", RMAX * V0, 1e2 * UNIT, 1e6 * UNIT, m).value / UNIT
-               for m in ("perturbation", "shooting")}
+    if len(sys.argv) == 3:  # the answers of an earlier run (lbf*in*s**2/rad**2): only the figure
+        answers = {"perturbation": float(sys.argv[1]), "shooting": float(sys.argv[2])}
+    else:
+        answers = {m: design_limit(gear(50.0), "damper.coefficient", RMAX * V0, 1e3 * UNIT, 1e5 * UNIT, m).value
+                   / UNIT for m in ("perturbation", "shooting")}
     print("answers (lbf*in*s**2/rad**2):", answers, f"{time.time() - t0:.0f} s")
+    # exact from 50: at 10 the continuation of the DOP853 flow fails at 1.026 V0 (a known limit)
     values = {"perturbation": list(np.geomspace(10, 3e4, 60)),
-              "shooting": [10.0, 50.0, 300.0, 1e3, 3e3, 6e3, 1e4, 1.2e4, 1.3e4, 2e4]}
+              "shooting": [50.0, 300.0, 1e3, 3e3, 6e3, 1e4, 1.2e4, 1.3e4, 2e4]}
     folds = {m: [] for m in values}
     amps = {m: [] for m in values}
     for c in values["perturbation"]:
