@@ -36,6 +36,17 @@ from scipy.optimize import brentq, minimize_scalar
 
 from .cycles import Branch, LimitCycle, TurningPoint
 from .errors import ShimmyInputError
+from .exact.tolerances import (
+    ARC_MIN,
+    EXTREMUM_XTOL,
+    KINK_GRID_START,
+    KINK_SIDE,
+    ROOT_RTOL,
+    ROOT_XTOL,
+    SAME_ROOT_RTOL,
+    SLOPE_STEP,
+    TURNING_XTOL,
+)
 from .linear import eigenvectors, linear_shimmy_speed
 from .system.system import as_system
 
@@ -131,7 +142,7 @@ def fourier_coefficient(force, u, amplitude, surfaces=(), n=1):
     """
     breaks = np.unique(np.r_[0.0, _switching_angles(u, amplitude, surfaces), 2 * np.pi])
     a, b = breaks[:-1], breaks[1:]
-    keep = b - a > 1e-15
+    keep = b - a > ARC_MIN
     a, b = a[keep], b[keep]
     half = 0.5 * (b - a)
     psi = (0.5 * (a + b))[:, None] + half[:, None] * _GAUSS_NODES[None, :]
@@ -221,7 +232,7 @@ class MultipleScales:
         """G(A) = beta_R A + gamma_R + delta_R, Eq. (39); dA/dt = -G(A) (Eq. 37)."""
         return self.beta(speed).real * amplitude + self.nonlinear_coefficient(amplitude).real
 
-    def amplitude_slope(self, amplitude, speed, rel_step=1e-6):
+    def amplitude_slope(self, amplitude, speed, rel_step=SLOPE_STEP):
         """G'(A) = dG/dA (central difference); the cycle is stable when G'(A_LC) > 0 (Sec. IV.B)."""
         h = rel_step * amplitude
         return (self.amplitude_function(amplitude + h, speed) - self.amplitude_function(amplitude - h, speed)) / (2 * h)
@@ -247,7 +258,7 @@ class MultipleScales:
         grid = np.geomspace(lo, hi, n)
         for k in self.kink_amplitudes():  # the function has a kink there: put points on both sides
             if lo < k < hi:
-                grid = np.r_[grid, k * (1 - 1e-12), k * (1 + 1e-12)]
+                grid = np.r_[grid, k * (1 - KINK_SIDE), k * (1 + KINK_SIDE)]
         return np.unique(grid)
 
     def amplitude_roots(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE, points_per_decade=60):
@@ -288,7 +299,7 @@ class MultipleScales:
                 lambda a: sign * self.amplitude_function(a, speed),
                 bounds=(grid[i - 1], grid[i + 1]),
                 method="bounded",
-                options={"xatol": 1e-14 * grid[i]},
+                options={"xatol": EXTREMUM_XTOL * grid[i]},
             )
             if sign * res.fun * g[i] < 0:  # G changes sign twice between grid[i-1] and grid[i+1]
                 brackets += [(grid[i - 1], res.x), (res.x, grid[i + 1])]
@@ -297,20 +308,45 @@ class MultipleScales:
             if a == b:
                 r = a
             else:
-                r = brentq(lambda x: self.amplitude_function(x, speed), a, b, xtol=1e-15 * a, rtol=1e-14, maxiter=200)
-            if not any(abs(r - s) <= 1e-10 * s for s in roots):
+                r = brentq(lambda x: self.amplitude_function(x, speed), a, b, xtol=ROOT_XTOL * a, rtol=ROOT_RTOL, maxiter=200)
+            if not any(abs(r - s) <= SAME_ROOT_RTOL * s for s in roots):
                 roots.append(r)
         return np.array(sorted(roots))
 
+    def _at_band_edge(self, amplitude):
+        from .exact.tolerances import BAND_EDGE_RTOL
+
+        return any(abs(amplitude / k - 1) <= BAND_EDGE_RTOL for k in self.kink_amplitudes())
+
     def limit_cycles(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
         """The perturbation limit cycles at ``speed``: amplitude 2A_LC, Eq. (41) frequency, stability.
+
+        A root at a band edge (:meth:`band_edge_stops`) is no limit cycle and is left out.
 
         Returns
         -------
         list of LimitCycle
             Sorted by amplitude; ``method="perturbation"``.
         """
-        return [self.limit_cycle(a, speed) for a in self.amplitude_roots(speed, amplitude_range)]
+        return self.cycles_and_stops(speed, amplitude_range)[0]
+
+    def cycles_and_stops(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
+        """(:meth:`limit_cycles`, :meth:`band_edge_stops`) from one search for the roots of G."""
+        roots = self.amplitude_roots(speed, amplitude_range)
+        return ([self.limit_cycle(a, speed) for a in roots if not self._at_band_edge(a)],
+                [float(2 * a) for a in roots if self._at_band_edge(a)])
+
+    def band_edge_stops(self, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
+        """Peaks 2A (rad) of the roots of G at a switching surface's kink (a freeplay band edge).
+
+        With friction gated by the freeplay (Eq. 99), G(A) has a kink at the band edge
+        2A = theta_fp: inside the band G < 0 (the free gear grows), and just outside it the
+        friction switches on; a friction level far above what the growth can overcome puts a
+        root within :data:`~shimmylib.exact.tolerances.BAND_EDGE_RTOL` of the edge. That root
+        is no limit cycle: the motion grows to the band edge, the friction switches on and
+        holds it there (exact integration: the gear comes to rest stuck at |theta| = theta_fp).
+        """
+        return self.cycles_and_stops(speed, amplitude_range)[1]
 
     def limit_cycle(self, amplitude, speed):
         """The LimitCycle of a root A_LC of G at ``speed``: peak 2A, Eq. (41) frequency, sign of G'(A)."""
@@ -346,7 +382,7 @@ class MultipleScales:
         hi = amplitude_range[1] / 2
         if kinks:  # V(A) is steep just above the kink 2A = theta_fp: sample A - kink logarithmically
             lo = kinks[-1]
-            grid = lo * (1 + np.geomspace(1e-9, hi / lo - 1, max(int((9 + np.log10(hi / lo)) * points_per_decade), 16)))
+            grid = lo * (1 + np.geomspace(KINK_GRID_START, hi / lo - 1, max(int((9 + np.log10(hi / lo)) * points_per_decade), 16)))
         else:
             lo = amplitude_range[0] / 2
             grid = np.geomspace(lo, hi, max(int(np.log10(hi / lo) * points_per_decade), 16))
@@ -360,7 +396,7 @@ class MultipleScales:
                     lambda a: sign * self.branch_speed(a),
                     bounds=(grid[i - 1], grid[i + 1]),
                     method="bounded",
-                    options={"xatol": 1e-13 * grid[i]},
+                    options={"xatol": TURNING_XTOL * grid[i]},
                 )
                 v = sign * res.fun
                 if lo_speed <= v <= hi_speed:
@@ -429,19 +465,29 @@ def multiple_scales(model, normalization=None, critical=None):
     return MultipleScales(system, tuple(model_terms(system)), critical, normalization, system.output)
 
 
-def limit_cycles(model, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
+def band_edge_note(stops):
+    """The note for band-edge stops (peaks in rad): what they are, since they are no limit cycles."""
+    return [f"a root at the freeplay band edge (peak {x:.6g} rad) is no limit cycle: the motion grows to the band "
+            "edge, where the friction switches on and holds the gear (it comes to rest stuck there)" for x in stops]
+
+
+def limit_cycles(model, speed, amplitude_range=DEFAULT_AMPLITUDE_RANGE, *, full_output=False):
     """All perturbation limit cycles of a ShimmyModel at ground speed ``speed`` (m/s).
 
     Returns
     -------
     list of LimitCycle
-        Sorted by amplitude (peak theta, rad); empty if there is none.
+        Sorted by amplitude (peak theta, rad); empty if there is none. A root at a freeplay
+        band edge is no cycle (:meth:`MultipleScales.band_edge_stops`).
+    notes : list of str
+        Only with ``full_output``: one per band-edge stop.
     """
     if not speed > 0:
         raise ShimmyInputError(f"speed: got {speed!r} m/s; expected a ground speed greater than zero")
     if not as_system(model).nonlinearities:
-        return []  # the linear gear: no isolated cycle
-    return multiple_scales(model).limit_cycles(speed, amplitude_range)
+        return ([], []) if full_output else []  # the linear gear: no isolated cycle
+    cycles, stops = multiple_scales(model).cycles_and_stops(speed, amplitude_range)
+    return (cycles, band_edge_note(stops)) if full_output else cycles
 
 
 def perturbation_branch(model, speed_from, speed_to, amplitude_range=DEFAULT_AMPLITUDE_RANGE):
