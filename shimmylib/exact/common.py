@@ -20,14 +20,18 @@ def check_speed(speed):
     return float(speed)
 
 
-def oscillatory_eigenvector(system, speed, state_matrix=None):
+def oscillatory_eigenvector(system, speed, state_matrix=None, eig=None):
     """Eigenvalue and eigenvector (u[output] = 1) of the linear pair with the highest positive frequency.
 
-    ``state_matrix``: A(V) if already computed (the linear analysis', freeplay springs engaged).
+    ``state_matrix``: A(V) if already computed (the linear analysis', freeplay springs engaged);
+    ``eig``: its ``numpy.linalg.eig`` (eigenvalues, eigenvectors) if already computed.
     """
     system = as_system(system)
-    A = system.state_matrix(speed) if state_matrix is None else state_matrix
-    lam, vec = np.linalg.eig(A)
+    if eig is not None:
+        lam, vec = eig
+    else:
+        A = system.state_matrix(speed) if state_matrix is None else state_matrix
+        lam, vec = np.linalg.eig(A)
     osc = np.flatnonzero(lam.imag > 1e-9)
     if len(osc) == 0:
         raise ShimmyInputError(f"speed: the linear gear has no oscillatory mode at {speed:g} m/s")

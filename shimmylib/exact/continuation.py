@@ -14,6 +14,7 @@ from ..progress import bar
 from ..system.nonlinearities import FreeplaySpring
 from ..system.system import as_system
 from .common import amplitude_scale, check_speed, oscillatory_eigenvector
+from .flow import _structure
 from .section import ShootingProblem
 from .shooting import finish, grazing_margins, limit_cycles, periodic_orbit
 from .simulation import ConvergenceError
@@ -261,8 +262,16 @@ def continue_branch(model, speed_from, speed_to, *, start=None, max_points=400, 
     if speed_from == speed_to:
         raise ShimmyInputError("speed_ratio: the branch needs two different speeds (from and to)")
     # ---- issue 12: a gear without V0 is continued at absolute speeds ------------------
+    st = _structure(system)  # V0 once per system (a speed scan of the linear gear)
+    if "v0" not in st:
+        try:
+            st["v0"] = linear_shimmy_speed(system)
+        except ShimmyInputError as exc:
+            st["v0"] = exc
     try:
-        crit = linear_shimmy_speed(system)
+        crit = st["v0"]
+        if isinstance(crit, ShimmyInputError):
+            raise crit
         v0, omega0, has_v0 = crit.speed, crit.omega, True
     except ShimmyInputError:
         v_ref = float(speed_from) if parameter is None else speed

@@ -168,7 +168,7 @@ class FlowResult:
 class _Surface:
     """A surface c . q = d of one mode, with what crossing it means (tags)."""
 
-    __slots__ = ("c", "d", "tags", "unit", "track", "key")
+    __slots__ = ("c", "d", "tags", "unit", "track", "key", "snap")
 
     def __init__(self, c, d, tag):
         self.c = np.array(c, dtype=float)  # a writable copy: one kernel signature
@@ -198,6 +198,8 @@ class _Watch:
         self.fixed_list = [-float(s.tags[0][2]) if s.tags[0][0] == _EXIT else 0.0 for s in surfaces]
         self.keys = [s.key for s in surfaces]
         self.CP = None
+        for s in surfaces:  # a unit surface q_k = 0 of a Coulomb state or the output's rate: set exactly to 0 on it
+            s.snap = s.unit is not None and s.d == 0.0 and any(tg[0] in (_COULOMB, _PEAK) for tg in s.tags)
 
     def prepare(self, md):
         """The per-mode arrays of the kernel: C P, C q* - D, |C q* - D| + |D|, fixed sides, tracking."""
@@ -274,7 +276,7 @@ class _LazyWatch(dict):
 class _Mode:
     """The affine field q' = A q + b of one mode and its closed-form solution."""
 
-    def __init__(self, key, A, b, stuck=(), static=None):
+    def __init__(self, key, A, b, stuck=(), static=None, eig=None):
         self.key = key
         self.A = A
         self.b = b
@@ -283,14 +285,20 @@ class _Mode:
         n = len(b)
         self.n = n
         self.defective = False
-        lam, P = np.linalg.eig(A)
+        # eig: [lam, P, P^-1 or None] of A shared by the modes of one A (filled in here on first use)
+        lam, P = np.linalg.eig(A) if eig is None else eig[:2]
         la = np.abs(lam)
         self.augmented = bool(la.min() <= la.max() / SINGULAR_COND)
         if not self.augmented:
             self.qs = -np.linalg.solve(A, b)
             self.lam = lam.astype(complex)
             self.P = P.astype(complex)
-            self.Pinv = np.linalg.inv(self.P)
+            if eig is not None and eig[2] is not None:
+                self.Pinv = eig[2]
+            else:
+                self.Pinv = np.linalg.inv(self.P)
+                if eig is not None:
+                    eig[2] = self.Pinv
             self.Pin = self.Pinv
         else:
             Aa = np.zeros((n + 1, n + 1))
@@ -491,7 +499,6 @@ class PiecewiseAffineFlow:
         self.out = system.output
         st = _structure(system)
         self.M = st["M"]
-        self.K = system.stiffness_matrix(self.speed)
         self.terms = system.nonlinearities
         self.freeplay, self.coulomb, self.gate = st["freeplay"], st["coulomb"], st["gate"]
         self._Minv = st["Minv"]
@@ -501,24 +508,36 @@ class PiecewiseAffineFlow:
         key = (type(self), system, self.speed)
         tables = _SPEED_CACHE.get(key)
         if tables is None:
-            lam_max = 0.0
-            A_engaged = {}
-            for engaged, A0 in st["A0"].items():
-                A = A0 + self.speed * self._dA_dV
-                A_engaged[engaged] = A
-                lam_max = max(lam_max, np.abs(np.linalg.eigvals(A)).max())
-            tables = (A_engaged, SAMPLE_FRACTION / lam_max, {}, {})
+            patterns = list(st["A0"])
+            stack = np.array([st["A0"][e] for e in patterns]) + self.speed * self._dA_dV
+            lams, Ps = np.linalg.eig(stack)  # every pattern's eigendecomposition in one call
+            A_engaged = {e: stack[k] for k, e in enumerate(patterns)}
+            eig_engaged = {e: [lams[k], Ps[k], None] for k, e in enumerate(patterns)}  # lam, P, P^-1 (on first use)
+            lam_max = float(np.abs(lams).max())
+            tables = (A_engaged, SAMPLE_FRACTION / lam_max, {}, {}, eig_engaged)
             if len(_SPEED_CACHE) > 64:
                 _SPEED_CACHE.clear()
             _SPEED_CACHE[key] = tables
         #: -M^-1 (K(V) + engaged freeplay springs) = A0 + V dA/dV for each pattern of engaged springs;
         #: the sampling step for event bracketing (see module docstring); the modes built so far
         #: and the static-force data: shared by every flow of this system at this speed
-        self._A_engaged, self.h, self._modes, self._static = tables
+        self._A_engaged, self.h, self._modes, self._static, self._eig_engaged = tables
+
+    @property
+    def K(self):
+        """K(V), the linear stiffness matrix at this speed (computed on first use: stuck modes only)."""
+        K = self.__dict__.get("_K")
+        if K is None:
+            K = self._K = self.system.stiffness_matrix(self.speed)
+        return K
 
     def linear_state_matrix(self):
         """A(V) of the linear analysis (every freeplay spring engaged), as the system's state_matrix."""
         return self._A_engaged[tuple(True for _ in self.freeplay)]
+
+    def linear_eig(self):
+        """``numpy.linalg.eig`` (eigenvalues, eigenvectors) of :meth:`linear_state_matrix` (computed once per speed)."""
+        return tuple(self._eig_engaged[tuple(True for _ in self.freeplay)][:2])
 
     # ---- modes ------------------------------------------------------------------------
     def active(self, mode, i):
@@ -526,8 +545,9 @@ class PiecewiseAffineFlow:
         g = self.gate.get(i)
         return g is None or mode[g] != 0
 
-    def _affine_sum(self, mode):
-        """K(V) + sum of the terms' J and the sum of their b in ``mode`` (force -J q + b)."""
+    def _affine_sum(self, mode, stiffness=True):
+        """K(V) + sum of the terms' J and the sum of their b in ``mode`` (force -J q + b); only the
+        sum of b (as the second item, the first None) without ``stiffness``."""
         key = (self.system, mode)
         Jb = _AFFINE_CACHE.get(key)
         if Jb is None:
@@ -542,6 +562,8 @@ class PiecewiseAffineFlow:
             if len(_AFFINE_CACHE) > 4096:
                 _AFFINE_CACHE.clear()
             Jb = _AFFINE_CACHE[key] = (J, b)
+        if not stiffness:
+            return None, Jb[1].copy()
         return self.K + Jb[0], Jb[1].copy()
 
     def mode_data(self, mode):
@@ -554,10 +576,13 @@ class PiecewiseAffineFlow:
     def _build(self, mode):
         n = self.n
         stuck = tuple(i for i in self.coulomb if mode[i] == STUCK)
-        Kt, bt = self._affine_sum(mode)
+        Kt, bt = self._affine_sum(mode, stiffness=bool(stuck))
+        eig = None
         if not stuck:
-            A = self._A_engaged[tuple(mode[j] != 0 for j in self.freeplay)]
-            md = _Mode(mode, A, self._Minv @ bt)
+            engaged = tuple(mode[j] != 0 for j in self.freeplay)
+            A = self._A_engaged[engaged]
+            eig = self._eig_engaged[engaged]
+            md = _Mode(mode, A, self._Minv @ bt, eig=eig)
         else:
             A, b, static = stuck_field(self.M, Kt, bt, [self.terms[i] for i in stuck])
             static = dict(zip(stuck, static))
@@ -566,9 +591,15 @@ class PiecewiseAffineFlow:
         lam_abs = np.abs(md.lam).max() if len(md.lam) else 0.0
         if lam_abs > 0:
             md.h = min(self.h, SAMPLE_FRACTION / lam_abs)
-        md.grid = md.h * np.arange(SAMPLES_PER_CHUNK + 1)
-        if not md.defective:
-            md.grid_exp = np.exp(md.grid[:, None] * md.lam[None, :])
+        shared = eig is not None and not md.augmented  # its lam is the pattern's: so are h, the grid, exp(grid lam)
+        if shared and len(eig) > 3:
+            md.grid, md.grid_exp = eig[3], eig[4]
+        else:
+            md.grid = md.h * np.arange(SAMPLES_PER_CHUNK + 1)
+            if not md.defective:
+                md.grid_exp = np.exp(md.grid[:, None] * md.lam[None, :])
+            if shared:
+                eig += [md.grid, md.grid_exp]
         md._watch = _LazyWatch(self, md)
         return md
 
@@ -823,7 +854,7 @@ class PiecewiseAffineFlow:
         q = np.array(q0, dtype=float)
         mode = self.initial_mode(q)
         t = 0.0
-        Phi = np.eye(self.n) if jacobian else None
+        Phi = self._eye.copy() if jacobian else None
         sv = np.zeros(self.n) if speed_derivative else None
         events = []
         segments = []
@@ -912,7 +943,7 @@ class PiecewiseAffineFlow:
         Returns (q, mode, Phi, sides, stopped).
         """
         kind, new_mode, term, peak, sides = self._switch(md, q, surf, side)
-        if surf.unit is not None and surf.d == 0.0 and any(tg[0] in (_COULOMB, _PEAK) for tg in surf.tags):
+        if surf.snap:
             if kind in (REVERSAL, STICK, GRAZE, EXTREMUM):
                 q[surf.unit] = 0.0
         if Phi is not None and new_mode != md.key:

@@ -41,14 +41,14 @@ class ShootingProblem:
         self.n = n
         self.out = out = system.output
         self.others = [k for k in range(n) if k != out]
-        self._eye = np.eye(n)
+        self._cols = np.arange(n - 1)
         self._linear = None
 
     def _linear_mode(self):
         """The linear oscillatory mode (computed on first use: a residual alone does not need it)."""
         if self._linear is None:
             A = self.flow.linear_state_matrix()
-            lam, u = oscillatory_eigenvector(self.system, self.speed, A)
+            lam, u = oscillatory_eigenvector(self.system, self.speed, A, eig=self.flow.linear_eig())
             out = self.out
             pivot = max(self.others, key=lambda j: abs(A[out, j] * u[j]))
             ip = self.others.index(pivot)
@@ -63,13 +63,14 @@ class ShootingProblem:
             }
         return self._linear
 
-    omega_lin = property(lambda self: self._linear_mode()["omega_lin"])
-    u = property(lambda self: self._linear_mode()["u"])
-    shape = property(lambda self: self._linear_mode()["shape"])
-    pivot = property(lambda self: self._linear_mode()["pivot"])
-    gain = property(lambda self: self._linear_mode()["gain"])
-    ip = property(lambda self: self._linear_mode()["ip"])
-    rest = property(lambda self: self._linear_mode()["rest"])
+    #: attributes computed from the linear mode on first use (then plain attributes)
+    _LINEAR = ("omega_lin", "u", "shape", "pivot", "gain", "ip", "rest")
+
+    def __getattr__(self, name):
+        if name in ShootingProblem._LINEAR:
+            self.__dict__.update(self._linear_mode())
+            return self.__dict__[name]
+        raise AttributeError(name)
 
     # ---- unknowns ----------------------------------------------------------------------
     def state_of(self, x):
@@ -121,8 +122,10 @@ class ShootingProblem:
         R = res.q + sign * q0
         if not jacobian:
             return R, None, res
-        Phi = res.Phi
-        J = np.column_stack([Phi[:, j] + sign * self._eye[:, j] for j in self.others] + [res.f])
+        J = np.empty((self.n, self.n))
+        J[:, :-1] = res.Phi[:, self.others]
+        J[self.others, self._cols] += sign  # + sign I on the other states' columns
+        J[:, -1] = res.f
         return R, J, res
 
     def amplitude_of(self, w):

@@ -68,13 +68,18 @@ class ShootingResult:
         return getattr(self, key)
 
 
+def _norm(v):
+    """The 2-norm of a vector (as numpy.linalg.norm computes it, without its dispatch)."""
+    return math.sqrt(float(v.dot(v)))
+
+
 def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
     """Damped Newton iteration on the shooting residual; returns (x, relative residual)."""
     x = np.array(x, dtype=float)
     R, J, _ = problem.residual(x)
     c = problem.scales(x[problem.ip])
-    rn = float(np.max(np.abs(R) / c))
-    r2 = float(np.linalg.norm(R / c))  # merit function of the line search
+    rn = float((np.abs(R) / c).max())
+    r2 = _norm(R / c)  # merit function of the line search
     for _ in range(max_iter):
         if rn <= tol:
             return x, rn
@@ -83,15 +88,15 @@ def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
             dz = np.linalg.solve((J / c[:, None]) * D[None, :], -R / c)
         except np.linalg.LinAlgError:
             break
-        dz *= min(1.0, 0.5 / max(np.max(np.abs(dz)), 1e-300))  # at most 50 % change per step
+        dz *= min(1.0, 0.5 / max(float(np.abs(dz).max()), 1e-300))  # at most 50 % change per step
         step = 1.0
         for _ in range(12):
             xn = x + step * dz * D
             if problem.upward(xn):
                 Rn, Jn, _ = problem.residual(xn)
                 cn = problem.scales(xn[problem.ip])
-                rnn = float(np.max(np.abs(Rn) / cn))
-                r2n = float(np.linalg.norm(Rn / cn))
+                rnn = float((np.abs(Rn) / cn).max())
+                r2n = _norm(Rn / cn)
                 if r2n < r2 or rnn <= tol:
                     break
             step *= 0.5
