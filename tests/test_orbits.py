@@ -300,3 +300,42 @@ def test_bad_input(case_model):
         periodic_orbit(m, 5.0, (1e-3, 100.0, 1.0, 2.0))
     with pytest.raises(ShimmyInputError, match="^amplitude_range:"):
         limit_cycles(m, 5.0, amplitude_range=(1e-3, 1e-4))
+
+
+@pytest.mark.parametrize("ratio", [0.6, 0.92, 1.4])
+def test_flow_shared_eigendecomposition_is_the_state_matrix_one(case_model, V0, ratio):
+    """The flow's one eigendecomposition per speed (shared by its modes and the linear mode) is that of the
+    system's own A(V) (independent: M, K(V) from the system, not A0 + V dA/dV), and each mode's closed form
+    solves its field: q(t) from the shared P, Lambda against expm of [[A, b], [0, 0]]."""
+    import scipy.linalg
+
+    from shimmylib.exact.flow import clear_caches
+
+    model = case_model("both")
+    V = ratio * V0
+    clear_caches(systems=False)
+    flow = PiecewiseAffineFlow(model, V)
+    A_sys = model.system.state_matrix(V)
+    lam_s, u_s = oscillatory_eigenvector(model, V)
+    lam_f, u_f = oscillatory_eigenvector(model, V, eig=flow.linear_eig())
+    assert abs(lam_f - lam_s) <= 1e-10 * abs(lam_s)
+    assert np.max(np.abs(u_f - u_s)) <= 1e-9 * np.max(np.abs(u_s))
+    assert np.max(np.abs(flow.linear_state_matrix() - A_sys)) <= 1e-12 * np.max(np.abs(A_sys))
+    q0 = np.array([1.5e-4, 2e-3, -1e-5])[: flow.n]
+    for mode in [(1, 1), (-1, 1), (1, -1), (0, 0)]:
+        md = flow.mode_data(mode)
+        n = flow.n
+        B = np.zeros((n + 1, n + 1))
+        B[:n, :n] = md.A
+        B[:n, n] = md.b
+        t = 0.013
+        want = (scipy.linalg.expm(B * t) @ np.append(q0, 1.0))[:n]
+        assert np.max(np.abs(md.state(q0, t) - want)) <= 1e-10 * np.max(np.abs(want))
+
+
+def test_branch_reference_speed_is_v0_on_every_call(case_model, V0):
+    """V0 is computed once per system for continue_branch: every call still reports the gear's V0."""
+    model = case_model("both")
+    for _ in range(2):
+        br = continue_branch(model, 1.3 * V0, 1.35 * V0, max_points=3)
+        assert abs(br.reference_speed / V0 - 1) <= 1e-12
