@@ -320,7 +320,7 @@ def _cycles_perturbation(system, speed, **options):
     from .multiple_scales import limit_cycles as perturbation_cycles
 
     _require_v0(system, "perturbation")
-    return perturbation_cycles(system, speed, **options)
+    return perturbation_cycles(system, speed, full_output=True, **options)
 
 
 def _cycles_shooting(system, speed, **options):
@@ -339,7 +339,7 @@ def _cycles_integration(system, speed, **options):
 def _cycles_harmonic_balance(system, speed, **options):
     from .harmonic_balance import limit_cycles as harmonic_balance_cycles
 
-    return harmonic_balance_cycles(system, speed, **options)
+    return harmonic_balance_cycles(system, speed, full_output=True, **options)
 
 
 def _branch_perturbation(system, speed_from, speed_to, **options):
@@ -488,7 +488,7 @@ def branch(system, speed_from, speed_to, method=DEFAULT_METHOD, **options):
     return f(system, _speed(speed_from, "from"), _speed(speed_to, "to"), **options)
 
 
-def full_branch(system, speed_from, speed_toward, method="shooting", *, speed_limits=None, **options):
+def full_branch(system, speed_from, speed_toward, method="shooting", *, speed_limits=None, past_events=1, **options):
     """A branch continued from ``speed_from`` toward ``speed_toward`` and on through its folds until it ends.
 
     Unlike :func:`branch`, which stops at the speed asked for, the branch runs on until it
@@ -508,10 +508,16 @@ def full_branch(system, speed_from, speed_toward, method="shooting", *, speed_li
     speed_limits : (float, float), optional
         m/s; default from a tenth of the lower to ten times the higher of the two speeds,
         within the linear scan range 0.01-500 m/s.
+    past_events : int
+        Shooting: at a grazing or sticking end the event is located exactly and the branches
+        beyond it (stick-slip cycles) are continued onward, up to this many events in all
+        (:func:`shimmylib.exact.grazing.continue_past`); 0: stop at the first, as before.
 
     Returns
     -------
     Branch
+        With ``events`` (the grazing or sticking event it ends at, located exactly) and
+        ``continued`` (the branches continued past the events, each with its own ``events``).
     """
     from .linear import DEFAULT_SPEED_RANGE
 
@@ -524,7 +530,13 @@ def full_branch(system, speed_from, speed_toward, method="shooting", *, speed_li
     if method == "shooting":
         from .orbits import continue_branch
 
-        return continue_branch(system, v1, hi if v2 > v1 else lo, speed_range=(lo, hi), **options)
+        br = continue_branch(system, v1, hi if v2 > v1 else lo, speed_range=(lo, hi), **options)
+        if past_events:  # issue 9: report the grazing / sticking end and continue past it
+            from .exact.grazing import continue_past
+
+            rest = {k: v for k, v in options.items() if k not in ("start", "speed_range")}
+            _, br.continued = continue_past(system, br, (lo, hi), max_events=past_events, **rest)
+        return br
     return branch(system, lo, hi, method=method, **options)
 
 
@@ -553,7 +565,8 @@ def exact_branches(system, speed_from, speed_to, *, seeds=3, speed_limits=None, 
     Returns
     -------
     list of Branch
-        Two per continued cycle (up, down), in the order found.
+        Two per continued cycle (up, down), in the order found, each followed by the branches
+        it was continued onto past its grazing or sticking end (:func:`full_branch`).
     """
     v1, v2 = _speed(speed_from, "from"), _speed(speed_to, "to")
     if not v1 < v2:
@@ -571,42 +584,32 @@ def exact_branches(system, speed_from, speed_to, *, seeds=3, speed_limits=None, 
                 continue
             for toward in (speed_limits[1], speed_limits[0]):
                 try:
-                    found.append(full_branch(system, v, toward, method="shooting", speed_limits=speed_limits,
-                                             start=cycle, **options))
+                    b = full_branch(system, v, toward, method="shooting", speed_limits=speed_limits, start=cycle,
+                                    **options)
                 except ShimmyInputError:
                     continue  # the cycle does not continue that way (e.g. it sits at the edge of the range)
+                found.append(b)
+                found.extend(c for c in b.continued if not any(c.points[0] in x.points for x in found))
     return found
 
 
 def with_parameter(system, name, value):
-    """The same system with one named parameter replaced (a gear parameter, ``coulomb_friction`` or ``freeplay``).
+    """The same system with one named parameter replaced (a gear parameter, ``coulomb_friction``,
+    ``freeplay`` or ``<entry>.<field>`` of a term).
 
     Parameters
     ----------
     system : ShimmyModel or ShimmySystem
+        A ShimmyModel comes back as a ShimmyModel; both are changed by
+        :meth:`ShimmySystem.with_parameter` (the one path).
     name : str
-        A ShimmySystem takes any name of :meth:`ShimmySystem.with_parameter`; a ShimmyModel
-        a field of :class:`shimmylib.parameters.GearParameters` (e.g. ``"torsional_damping"``),
-        or ``"coulomb_friction"`` / ``"freeplay"``.
+        Any name of :meth:`ShimmySystem.with_parameter`: for the Appendix A gear a field of
+        :class:`shimmylib.parameters.GearParameters` (e.g. ``"torsional_damping"``),
+        ``"coulomb_friction"`` / ``"freeplay"``, or ``"strut_friction.level"``.
     value : str or pint.Quantity
         In any units pint reads (``"150 N*m*s/rad"``).
     """
-    from dataclasses import replace
-
-    from .parameters import nonlinearities_from
-    from .system import ShimmySystem
-
-    if isinstance(system, ShimmySystem):  # the system object names its own parameters (issue 8)
-        return system.with_parameter(name, value)
-    nl = system.nonlinear
-    if name in ("coulomb_friction", "freeplay"):
-        values = {"coulomb_friction": Q_(nl.coulomb_friction, "N*m"), "freeplay": Q_(nl.freeplay, "rad"), name: value}
-        return system.with_nonlinear(nonlinearities_from(**values, friction_gated_by_freeplay=nl.friction_gated_by_freeplay))
-    if name not in system.gear.__dataclass_fields__:
-        raise ShimmyInputError(
-            f"name: got {name!r}; expected coulomb_friction, freeplay or one of {', '.join(system.gear.__dataclass_fields__)}"
-        )
-    return replace(system, gear=system.gear.with_values(**{name: value}))
+    return system.with_parameter(name, value)
 
 
 # ---- stability maps (issue 9) -----------------------------------------------------------
@@ -640,11 +643,11 @@ def stability_map(system, parameter, value_from, value_to, method=DEFAULT_METHOD
     return _stability_map(system, parameter, value(value_from, "from"), value(value_to, "to"), method, **options)
 
 
-def design(system, speed=None, max_speed=None, method=DEFAULT_METHOD):
+def design(system, speed=None, max_speed=None, method=DEFAULT_METHOD, **vary):
     """Design answers (:func:`shimmylib.design.design_answers`): the largest safe disturbance at
     ``speed`` and the damping / friction / freeplay limits up to ``max_speed`` (floats in m/s
-    or quantities)."""
+    or quantities); ``vary``, ``value_from``, ``value_to``, ``unit``: one named parameter's limit."""
     from .design import design_answers
 
     return design_answers(system, None if speed is None else _speed(speed, "speed"),
-                          None if max_speed is None else _speed(max_speed, "max-speed"), method)
+                          None if max_speed is None else _speed(max_speed, "max-speed"), method, **vary)

@@ -479,3 +479,68 @@ def test_harmonic_balance_fold_curve_by_the_cli_and_the_similarity_law(capsys):
     assert law.amplitude == pytest.approx(2 * at50.amplitude, rel=1e-6)
     # ours, as docs/harmonic_balance.md records it (HB 1.10952; exact 1.11483, perturbation 1.16567)
     assert at50.speed / v0 == pytest.approx(1.10952, abs=1e-5)
+
+
+def test_cli_map_by_shooting_emits_the_exact_grazing_curve(capsys, V0):
+    """``shimmy map --method shooting`` carries the grazing curve (issue 9's JSON contract, kind
+    "grazing"): its point at the gear's own friction (100 lbf*in, where it is seeded) is the Fig. 3
+    branch's grazing speed located on its own (1e-6), and the other points follow the similarity
+    law (2 C_cf, 2 theta_fp: the same speed, to 1e-9)."""
+    import json
+
+    from shimmylib.exact.grazing import branch_end_event
+
+    status, out, err = _run_cli(capsys, "map", "--vary", "coulomb_friction", "--from", "60 lbf*in", "--to",
+                                "120 lbf*in", "--coulomb", "100 lbf*in", "--freeplay", "1e-4 rad", "--method",
+                                "shooting", "--json")
+    assert status == 0, err
+    data = json.loads(out)
+    (graze,) = [c for c in data["curves"] if c["kind"] == "grazing"]
+    values = [p["value"] for p in graze["points"]]
+    assert values == sorted(values) and 60 - 1e-9 <= values[0] and values[-1] <= 120 + 1e-9
+    (at100,) = [p for p in graze["points"] if abs(p["value"] - 100) < 1e-9]
+    m = ShimmyModel(appendix_b(), nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    one = branch_end_event(m, continue_branch(m, 0.9 * V0, 0.3 * V0))
+    assert at100["speed_ratio"] == pytest.approx(one.speed / V0, abs=1e-6)
+    assert at100["speed_ratio"] == pytest.approx(0.7710445, abs=1e-6)  # ours
+    p = graze["points"][len(graze["points"]) // 3]
+    m2 = ShimmyModel(appendix_b(), nonlinearities_from(f"{2 * p['value']} lbf*in", "2e-4 rad"))
+    two = branch_end_event(m2, continue_branch(m2, 0.9 * V0, 0.3 * V0))
+    assert two.speed / V0 == pytest.approx(p["speed_ratio"], rel=1e-9)
+
+
+def test_a_curve_running_out_of_critical_speed_says_so():
+    """Where the damping removes the destabilizing critical speed (the two Hopf speeds merge),
+    a fold curve's end is reported as "no destabilizing critical speed at torsional_damping = p*",
+    p* bisected on linear_shimmy_speed; independently, the continued Hopf curve turns back there."""
+    from shimmylib.maps.curves import critical_speed_end
+
+    m = ShimmyModel(appendix_b(), nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    why = critical_speed_end(m, "torsional_damping", 600.0, 100.0)
+    assert why.startswith("no destabilizing critical speed at torsional_damping = ")
+    p_star = float(why.split("= ")[1].split()[0])
+    top = max(q.value for c in hopf_curves(m, "torsional_damping", 600.0, 700.0) for q in c.points)
+    assert top <= p_star and p_star == pytest.approx(top, rel=1e-4)
+    assert p_star == pytest.approx(649.5655, abs=1e-3)  # ours, N*m*s/rad
+    assert critical_speed_end(m, "torsional_damping", 256.0, 10.0) is None  # a V0 on both sides: another cause
+
+
+def test_exact_region_map_from_the_continued_curves_equals_the_pointwise_one(gear, monkeypatch):
+    """The exact region map classified once per interval between the continued curves (Hopf,
+    fold, grazing) equals the map solved at every grid point, with a solve per interval only."""
+    import shimmylib.orbits
+    from shimmylib.maps import region_map, stability_map
+
+    m = ShimmyModel(gear, nonlinearities_from("100 lbf*in", "1e-4 rad"))
+    smap = stability_map(m, "coulomb_friction", 70 * LBFIN, 110 * LBFIN, "shooting", seeds=[100 * LBFIN])
+    assert {c.kind for c in smap.curves} == {"hopf", "fold", "grazing"}
+    speeds = np.array([0.7, 0.8, 1.1, 1.4, 1.75, 1.9])
+    calls = []
+    real = shimmylib.orbits.limit_cycles
+    monkeypatch.setattr(shimmylib.orbits, "limit_cycles", lambda *a, **k: calls.append(a[1]) or real(*a, **k))
+    fast = region_map(m, "coulomb_friction", [100 * LBFIN], speeds, "shooting", curves=smap.curves)
+    n_fast = len(calls)
+    full = region_map(m, "coulomb_friction", [100 * LBFIN], speeds, "shooting")
+    assert len(calls) - n_fast == len(speeds) and n_fast <= 4  # intervals cut at the grazing, V0 and the fold
+    assert fast.codes.tolist() == full.codes.tolist()
+    assert [fast.region(0, j) for j in range(len(speeds))] == ["bounded cycle"] * 2 + ["bistable"] * 2 + ["divergent"] * 2

@@ -29,7 +29,7 @@ from ..system.nonlinearities import FreeplaySpring
 from ..system.system import as_system
 from .common import amplitude_scale, check_speed, static_force
 from .flow import BAND_ENTRY, BAND_EXIT, REVERSAL, STOP_REST, ZERO_UP
-from .scan import bracket_refine, reduced_map, scan_section_map
+from .scan import bracket_refine, continued_scan, reduced_map, rest_boundaries, scan_section_map
 from .section import ShootingProblem
 from .simulation import ConvergenceError
 from .tolerances import NEWTON_TOL, SAME_CYCLE_RTOL, STALL_TOL
@@ -68,13 +68,18 @@ class ShootingResult:
         return getattr(self, key)
 
 
+def _norm(v):
+    """The 2-norm of a vector (as numpy.linalg.norm computes it, without its dispatch)."""
+    return math.sqrt(float(v.dot(v)))
+
+
 def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
     """Damped Newton iteration on the shooting residual; returns (x, relative residual)."""
     x = np.array(x, dtype=float)
     R, J, _ = problem.residual(x)
     c = problem.scales(x[problem.ip])
-    rn = float(np.max(np.abs(R) / c))
-    r2 = float(np.linalg.norm(R / c))  # merit function of the line search
+    rn = float((np.abs(R) / c).max())
+    r2 = _norm(R / c)  # merit function of the line search
     for _ in range(max_iter):
         if rn <= tol:
             return x, rn
@@ -83,15 +88,15 @@ def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
             dz = np.linalg.solve((J / c[:, None]) * D[None, :], -R / c)
         except np.linalg.LinAlgError:
             break
-        dz *= min(1.0, 0.5 / max(np.max(np.abs(dz)), 1e-300))  # at most 50 % change per step
+        dz *= min(1.0, 0.5 / max(float(np.abs(dz).max()), 1e-300))  # at most 50 % change per step
         step = 1.0
         for _ in range(12):
             xn = x + step * dz * D
             if problem.upward(xn):
                 Rn, Jn, _ = problem.residual(xn)
                 cn = problem.scales(xn[problem.ip])
-                rnn = float(np.max(np.abs(Rn) / cn))
-                r2n = float(np.linalg.norm(Rn / cn))
+                rnn = float((np.abs(Rn) / cn).max())
+                r2n = _norm(Rn / cn)
                 if r2n < r2 or rnn <= tol:
                     break
             step *= 0.5
@@ -389,9 +394,22 @@ def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None,
         # the grid is in w = pivot at output = 0, as a peak on the linear mode; relaxation
         # cycles cross output = 0 much slower than that, so the grid starts 100x lower
         grid = np.geomspace(1e-2 * lo, hi, n_scan)
-        for half in (True, False):
+        tables = [(half, scan_section_map(system, speed, grid, half_period=half)) for half in (True, False)]
+        band = [t.half_width for t in system.terms_of(FreeplaySpring) if t.state == system.output]
+        near = grid[grid <= 10 * max(band)] if band else grid[:0]
+        # trials that come to rest just below trials that decay: a stable cycle hides between
+        hidden = any(table[k][1] is None and table[k + 1][1] is not None and table[k + 1][1] < 0
+                     for _, table in tables for k in range(len(near) - 1))
+        if len(near) > 1 and hidden:
+            # near the freeplay band: y* followed down the grid from 10 band widths, and the
+            # boundaries where the trials start to stick for ever (scan.continued_scan,
+            # scan.rest_boundaries); the stick-slip cycles there are far from the linear mode
+            for half in (True, False):
+                table = continued_scan(system, speed, near, half_period=half)
+                table = sorted(table + rest_boundaries(problems[half], table), key=lambda row: abs(row[0]))
+                tables.append((half, table))
+        for half, table in tables:
             problem = problems[half]
-            table = scan_section_map(system, speed, grid, half_period=half)
             for (w1, g1, y1, t1), (w2, g2, y2, t2) in zip(table[:-1], table[1:]):
                 s1 = -1.0 if g1 is None else np.sign(g1)
                 s2 = -1.0 if g2 is None else np.sign(g2)

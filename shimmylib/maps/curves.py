@@ -8,12 +8,10 @@ SI float; the JSON form of :meth:`StabilityMap.as_dict` gives ``value`` in any u
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 
 from ..errors import ShimmyInputError
-from ..model import ShimmyModel
 from ..units import DIMENSIONS, Q_, to_si
 
 __all__ = [
@@ -27,6 +25,7 @@ __all__ = [
     "parameter_value",
     "parameter_to_si",
     "with_parameter",
+    "critical_speed_end",
 ]
 
 #: Every parameter a map can vary: name -> kind of quantity (a key of ``units.DIMENSIONS``).
@@ -91,13 +90,13 @@ def parameter_value(model, name):
 def with_parameter(model, name, value, *, validate=True):
     """``model`` with parameter ``name`` set to the SI float ``value``.
 
-    Adapter over today's :class:`~shimmylib.model.ShimmyModel` (gear fields are replaced in
-    the frozen :class:`~shimmylib.parameters.GearParameters`, friction and freeplay in a new
-    :class:`~shimmylib.parameters.Nonlinearities`); when the system object gains
-    ``with_parameter(name, value)`` this becomes that one call.
+    The maps' physical range of each parameter is checked here; the change itself is
+    :meth:`ShimmySystem.with_parameter <shimmylib.system.ShimmySystem.with_parameter>` (the one
+    path; a :class:`~shimmylib.model.ShimmyModel` comes back as one, through its
+    ``with_parameter``).
 
     ``validate=False`` skips the range check (finite differences just past a bound such as
-    zero damping, inside the numerics only).
+    zero damping, inside the numerics only; friction and freeplay are clipped at 0).
 
     Raises
     ------
@@ -107,14 +106,10 @@ def with_parameter(model, name, value, *, validate=True):
     parameter_kind(name)
     positive, minimum = _RANGE[name]
     v = float(value)
-    if name in _NONLINEAR and not validate:
-        v = max(v, 0.0)
     if validate and (not math.isfinite(v) or (positive and not v > 0) or (minimum is not None and v < minimum)):
         need = "greater than zero" if positive else f"at least {minimum:g}" if minimum is not None else "finite"
         raise ShimmyInputError(f"{name}: got {v!r} {DIMENSIONS[PARAMETER_KINDS[name]][0]}; expected a value {need}")
-    if name in _NONLINEAR:
-        return model.with_nonlinear(dataclasses.replace(model.nonlinear, **{name: v}))
-    return ShimmyModel(dataclasses.replace(model.gear, **{name: v}), model.nonlinear)
+    return model.with_parameter(name, v, validate=validate)
 
 
 @dataclass(frozen=True)
@@ -229,3 +224,45 @@ def _converter(name, unit):
     si = DIMENSIONS[parameter_kind(name)][0]
     factor = float(Q_(1.0, si).to(unit).magnitude)
     return lambda v: float(v) * factor
+
+
+def critical_speed_end(model, name, last, step):
+    """Where a continued curve runs out of a destabilizing critical speed, or None.
+
+    Parameters
+    ----------
+    model : ShimmyModel
+    name : str
+    last : float
+        The parameter value (SI) of the curve's last point (the gear has a V0 there).
+    step : float
+        The signed step in the parameter the continuation was trying (SI).
+
+    Returns
+    -------
+    str or None
+        ``"no destabilizing critical speed at <name> = <p*> SI"`` with p* bisected to 1e-9
+        relative between ``last`` and the first of ``last + step * (1e-3, 1e-2, 1e-1, 1)``
+        without one; None when all of them have one (the failure has another cause).
+    """
+    from ..linear import linear_shimmy_speed
+
+    def has_v0(p):
+        try:
+            linear_shimmy_speed(with_parameter(model, name, p, validate=False))
+            return True
+        except ShimmyInputError:
+            return False
+
+    if not has_v0(last):
+        return f"no destabilizing critical speed at {name} = {last:.6g} SI"
+    for k in (1e-3, 1e-2, 1e-1, 1.0):
+        b = last + k * step
+        if not has_v0(b):
+            a = last
+            while abs(b - a) > 1e-9 * max(abs(a), 1e-300):
+                c = 0.5 * (a + b)
+                a, b = (c, b) if has_v0(c) else (a, c)
+            return f"no destabilizing critical speed at {name} = {b:.9g} SI (the curve ends where the linear gear's shimmy does)"
+    return None
+
