@@ -5,6 +5,7 @@ import pytest
 
 from shimmylib import ShimmyInputError, ShimmyModel, api, appendix_b, nonlinearities_from
 from shimmylib.exact.grazing import GRAZING, EventChain, branch_end_event, event_curve, event_margins, locate_event
+from shimmylib.exact.simulation import ConvergenceError
 from shimmylib.linear import linear_shimmy_speed
 from shimmylib.maps import with_parameter
 from shimmylib.orbits import continue_branch, grazing_margins, periodic_orbit
@@ -164,7 +165,47 @@ def test_the_onset_of_sticking_on_the_stick_slip_branch_is_located_and_reported(
     assert _extrapolated_zero(speeds, margins) == pytest.approx(ev.speed, rel=1e-7)
 
 
-def test_cli_branch_to_end_reports_the_grazing_and_the_branch_past_it(capsys):
+@pytest.fixture(scope="module")
+def stick_slip_up():
+    """The stick-slip branch below the Fig. 3 grazing, from 0.765 V0 up to its own grazing end."""
+    m = _model("100 lbf*in", "1e-4 rad")
+    V0 = linear_shimmy_speed(m).speed
+    return m, V0, continue_branch(m, 0.765 * V0, 5.0 * V0, speed_range=(0.05 * V0, 9.0 * V0))
+
+
+def test_a_piece_vanishing_at_the_grazing_is_removed_from_the_chain(stick_slip_up):
+    """The stick-slip branch grazes where its second stick (theta frozen) lands on the band edge:
+    the sliding piece from the stick to the band entry shrinks to nothing there (its duration
+    ~ sqrt(V_g - V)) and its end condition is quadratic in it, so the full chain is singular
+    (Newton linear, cond(J) doubling each step, stalled near 1e-9). Without that piece the
+    chain is regular: the same grazing from three points of the branch (1e-12), the full
+    chain's conditions met with the piece at zero duration (to its noise floor), and the
+    reduced chain converging quadratically from the stalled iterate."""
+    m, V0, br = stick_slip_up
+    ev = branch_end_event(m, br)
+    assert ev.exact and ev.kind == GRAZING and ev.term == "torque_link" and "removed" in ev.how
+    assert ev.speed / V0 == pytest.approx(0.78078963, abs=1e-7)  # ours
+    assert br.points[-1].speed < ev.speed
+    for p in br.points[-5:-1:2]:
+        assert locate_event(m, p, "grazing").speed == pytest.approx(ev.speed, rel=1e-12)
+    full = EventChain(m, br.points[-1].speed, br.points[-1], GRAZING)
+    with pytest.raises(ConvergenceError):
+        full.solve()
+    (k,) = full.vanishing(full.z_best)
+    reduced, z = full.without(k, full.z_best)
+    norms = []
+    for _ in range(3):
+        F = reduced.residual(z)
+        norms.append(float(np.max(np.abs(F))))
+        z = z + np.linalg.solve(reduced.jacobian(z, F), -F)
+    assert norms[1] < 1e-3 * norms[0] and float(np.max(np.abs(reduced.residual(z)))) < 1e-13  # quadratic
+    assert reduced.admissible(z) and reduced.cycle(z).speed == pytest.approx(ev.speed, rel=1e-12)
+    nq = full.n - 1
+    z_full = np.insert(z, nq + k, 0.0)
+    assert float(np.max(np.abs(full.residual(z_full)))) < 1e-13
+
+
+def test_cli_branch_to_end_reports_the_grazing_and_the_branch_past_it(capsys, stick_slip_up):
     """``shimmy branch --to-end --json``: the stick-slip branch at 0.765 V0 (Fig. 3 gear, below the
     symmetric branch's grazing) grazes on the way up; the event is located (the same speed as
     branch_end_event from a continuation of its own) and the branch past it is in ``continued``."""
@@ -180,10 +221,9 @@ def test_cli_branch_to_end_reports_the_grazing_and_the_branch_past_it(capsys):
     (ev,) = data["events"]
     assert ev["kind"] == "grazing" and ev["exact"] and ev["term"] == "torque_link"
     assert ev["speed_ratio"] == pytest.approx(0.78078963, abs=1e-7)  # ours
-    m = _model("100 lbf*in", "1e-4 rad")
-    V0 = linear_shimmy_speed(m).speed
+    m, V0, own = stick_slip_up
     last = data["points"][-1]
     assert data["points"][0]["speed_ratio"] < ev["speed_ratio"] and abs(ev["speed_ratio"] - last["speed_ratio"]) < 1e-3
-    again = branch_end_event(m, continue_branch(m, 0.765 * V0, 5.0 * V0, speed_range=(0.05 * V0, 9.0 * V0)))
+    again = branch_end_event(m, own)
     assert ev["speed_m_s"] == pytest.approx(again.speed, rel=1e-12)
     assert data["continued"] and all(c["points"][0]["speed_ratio"] > ev["speed_ratio"] for c in data["continued"])

@@ -36,6 +36,7 @@ V/V0 = 0.7711, below it a stable asymmetric stick-slip cycle continues).
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -59,6 +60,11 @@ GRAZING, STICKING = "grazing", "sticking"
 EVENT_KINDS = (GRAZING, STICKING)
 #: Residual (scaled, max norm) of a solved chain.
 CHAIN_TOL = 1e-12
+#: A piece whose duration falls below this fraction of the period (and 5 % of its value on the
+#: start cycle) while Newton stalls is one that vanishes at the event (:meth:`EventChain.without`);
+#: such a duration goes like sqrt(V - V_event), so the best iterate of a stalled Newton has it
+#: at ~1e-4 (the Fig. 3 stick-slip grazing: 1.3e-4 of the period, from 1.2e-2).
+VANISH_REL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -332,14 +338,18 @@ class EventChain:
                 z_pred = z.copy()
             extra = row
         last = math.inf
+        self.z_best = z.copy()
         for _ in range(max_iter):
             F = self.residual(z)
             E = F if extra is None else np.append(F, extra @ (z - z_pred))
             norm = float(np.max(np.abs(E)))
             if norm <= tol:
+                self.z_best = z
                 return z
             if norm > 1e3 * last and last < 1e-3:
                 break
+            if norm < last:
+                self.z_best = z.copy()
             last = min(last, norm)
             J = self.jacobian(z, F)
             A = J if extra is None else np.vstack([J, extra])
@@ -354,6 +364,37 @@ class EventChain:
             if np.any(z[nq:nq + self.K] < 0) or z[nq + self.K] <= 0:
                 break
         raise ConvergenceError(f"event chain: Newton did not converge to the {self.kind} (residual {last:.3g})")
+
+    def vanishing(self, z, rel=VANISH_REL):
+        """The pieces of z whose duration has shrunk to below ``rel`` of the period and 5 % of its
+        duration on the start cycle (the pieces that vanish at the event), last first."""
+        nq = self.n - 1
+        d, d0 = z[nq:nq + self.K], self.z0[nq:nq + self.K]
+        return [k for k in range(self.K - 2, -1, -1) if k != self.event_index and 0 < d0[k]
+                and abs(d[k]) < rel and abs(d[k]) < 0.05 * d0[k]]
+
+    def without(self, k, z):
+        """The chain with piece k (of vanishing duration at the event) removed, and z without it.
+
+        At the event the piece shrinks to a point: its start (the end of piece k - 1, on surface
+        k - 1) is on its end surface too, so surface k is met there as well and its condition
+        goes with the piece. The piece's end condition is quadratic in its duration near zero
+        (the orbit leaves a surface with zero rate across the next one: a stick at the band edge
+        and the band entry after it), so the full chain is singular at the event (Newton converges
+        only linearly, cond(J) doubling each step, until the Jacobian is noise); the chain
+        without the piece is regular there.
+        """
+        if not 0 <= k < self.K - 1 or k == self.event_index:
+            raise ValueError(f"event chain: piece {k} cannot be removed")
+        new = copy.copy(self)
+        new.modes = self.modes[:k] + self.modes[k + 1:]
+        new.surfaces = self.surfaces[:k] + self.surfaces[k + 1:]
+        new.K = self.K - 1
+        new.event_index = self.event_index - (1 if k < self.event_index else 0)
+        nq = self.n - 1
+        new.z0 = np.delete(self.z0, nq + k)
+        new.dropped = getattr(self, "dropped", ()) + (k,)
+        return new, np.delete(np.asarray(z, dtype=float), nq + k)
 
     def admissible(self, z):
         """Whether z is an orbit of the flow: durations positive, no surface crossed inside a piece."""
@@ -415,18 +456,44 @@ def locate_event(system, cycle, kind, *, half=None):
             z = chain.solve()
         except ConvergenceError as exc:
             why.append(str(exc))
-            continue
-        if chain.admissible(z):
+            z = None
+        if z is not None and chain.admissible(z):
             found = (chain, z)
             break
-        why.append(f"event chain: the {kind} solution is not an orbit of the flow ({chain.why})")
+        if z is not None:
+            why.append(f"event chain: the {kind} solution is not an orbit of the flow ({chain.why})")
+        found = _solve_without_vanishing(chain, z if z is not None else chain.z_best, why)
+        if found is not None:
+            break
     if found is None:
         raise ConvergenceError("; ".join(why))
     chain, z = found
     lc = chain.cycle(z)
+    gone = getattr(chain, "dropped", ())
     return BranchEvent(kind=kind, speed=lc.speed, amplitude=lc.amplitude, omega=lc.omega, term=chain.term,
-                       exact=True, how=f"event chain of {chain.K} pieces ({'half' if chain.half else 'full'} period)",
+                       exact=True, how=(f"event chain of {chain.K} pieces ({'half' if chain.half else 'full'} period)"
+                                        + (f"; {len(gone)} piece(s) vanishing at the event removed" if gone else "")),
                        cycle=lc)
+
+
+def _solve_without_vanishing(chain, z, why):
+    """Newton stalled (or landed on no orbit) with pieces shrinking to nothing: solve the chain
+    without them (:meth:`EventChain.without`), from the best iterate. Returns (chain, z) or None."""
+    gone = chain.vanishing(z)
+    if not gone:
+        return None
+    for k in gone:  # last first: the indices of the earlier pieces stay
+        chain, z = chain.without(k, z)
+    try:
+        z = chain.solve(z)
+    except ConvergenceError as exc:
+        why.append(f"{exc} (without the vanishing piece(s) {', '.join(map(str, gone))})")
+        return None
+    if chain.admissible(z):
+        return chain, z
+    why.append(f"event chain: without the vanishing piece(s) {', '.join(map(str, gone))} the {chain.kind} "
+               f"solution is not an orbit of the flow ({chain.why})")
+    return None
 
 
 def branch_end_event(system, branch):
