@@ -537,17 +537,18 @@ def interior_events(system, branch):
     list of BranchEvent
         In branch order; only the events located exactly (and lying between the two points).
     """
-    from .shooting import periodic_orbit
-
     system = as_system(system)
     out, prev = [], None
     for p in branch.points:
+        # each point is a converged cycle: its events are those of one period of the flow from
+        # its section state (no new solve; a full period for every point, so the sequences compare)
         try:
-            _, info = periodic_orbit(system, p.speed, p, full_output=True)
-        except (ConvergenceError, ShimmyInputError, np.linalg.LinAlgError, FloatingPointError):
+            res = make_flow(system, p.speed).propagate(np.array(p.state, dtype=float), 2 * math.pi / p.omega,
+                                                       record=False)
+        except (ConvergenceError, ShimmyInputError, np.linalg.LinAlgError, FloatingPointError, ValueError):
             prev = None
             continue
-        kinds = [e.kind for e in info.events]
+        kinds = [e.kind for e in res.events]
         if prev is not None and kinds != prev[1]:
             a, b = prev[1], kinds
             n_stick = (a.count(STICK) != b.count(STICK)) or (a.count(REVERSAL) != b.count(REVERSAL))
