@@ -49,12 +49,11 @@ def test_fig3_grazing_speed_equals_the_shooting_margins_extrapolated_to_zero(fig
         assert locate_event(m, p, "grazing").speed == pytest.approx(ev.speed, rel=1e-12)
 
 
-def test_grazing_obeys_the_similarity_law():
+def test_grazing_obeys_the_similarity_law(fig3_down):
     """C_cf and theta_fp scaled together by 5: the same grazing speed, every amplitude x5."""
-    a = _model("100 lbf*in", "1e-4 rad")
+    a, V0, br = fig3_down  # the same branch (100 lbf*in, 1e-4 rad) from 0.9 V0 down
     b = _model("500 lbf*in", "5e-4 rad")
-    V0 = linear_shimmy_speed(a).speed
-    ea = branch_end_event(a, continue_branch(a, 0.9 * V0, 0.3 * V0))
+    ea = branch_end_event(a, br)
     eb = branch_end_event(b, continue_branch(b, 0.9 * V0, 0.3 * V0))
     assert eb.speed == pytest.approx(ea.speed, rel=1e-9)
     assert eb.amplitude == pytest.approx(5 * ea.amplitude, rel=1e-9)

@@ -447,7 +447,7 @@ def test_plot_stability_map_draws_every_curve(fold_in_friction, V0):
     plt.close(fig)
 
 
-def test_harmonic_balance_fold_curve_by_the_cli_and_the_similarity_law(capsys):
+def test_harmonic_balance_fold_curve_by_the_cli_and_the_similarity_law(capsys, monkeypatch):
     """``shimmy map --method harmonic-balance``: the fold curve in Ccf at theta_fp = 1e-4 rad,
     with the Fig. 4 levels as stations. Its point at 100 lbf*in is the harmonic-balance turning
     point of the one-parameter branch, and by the similarity law (friction and freeplay scaled
@@ -455,15 +455,22 @@ def test_harmonic_balance_fold_curve_by_the_cli_and_the_similarity_law(capsys):
     (100 lbf*in, 2e-4 rad) in V/V0, with twice the amplitude."""
     import json
 
+    import shimmylib.maps.assemble
     from shimmylib.harmonic_balance import harmonic_balance_branch
     from shimmylib.maps.harmonic import harmonic_balance_fold_curves
 
+    # the CLI's path with a 4-value grid instead of its 24 (a branch per value: the test's cost)
+    calls = []
+    monkeypatch.setattr(shimmylib.maps.assemble, "harmonic_balance_fold_curves",
+                        lambda *a, **k: calls.append(a) or harmonic_balance_fold_curves(*a, **{**k, "points": 4}))
     status, out, err = _run_cli(capsys, "map", "--vary", "coulomb_friction", "--from", "50 lbf*in", "--to",
                                 "100 lbf*in", "--freeplay", "1e-4 rad", "--method", "harmonic-balance", "--json")
     assert status == 0, err
+    assert len(calls) == 1
     data = json.loads(out)
     folds = [c for c in data["curves"] if c["kind"] == "fold"]
     assert folds and all(50 - 1e-9 <= p["value"] <= 100 + 1e-9 for c in folds for p in c["points"])
+    cli_ends = {round(p["value"], 9): p["speed_ratio"] for c in folds for p in c["points"]}
     gear = ShimmyModel(appendix_b(), nonlinearities_from("100 lbf*in", "1e-4 rad"))
     v0 = linear_shimmy_speed(gear).speed
     curves, ends = harmonic_balance_fold_curves(gear, "coulomb_friction", 50 * LBFIN, 100 * LBFIN,
@@ -477,6 +484,9 @@ def test_harmonic_balance_fold_curve_by_the_cli_and_the_similarity_law(capsys):
     (law,) = harmonic_balance_branch(scaled, 0.2 * v0, 8 * v0).turning_points
     assert at50.speed / v0 == pytest.approx(law.speed / v0, abs=1e-6)
     assert law.amplitude == pytest.approx(2 * at50.amplitude, rel=1e-6)
+    # the CLI's curve at its ends is the same curve
+    assert cli_ends[50.0] == pytest.approx(at50.speed / v0, rel=1e-9)
+    assert cli_ends[100.0] == pytest.approx(at100.speed / v0, rel=1e-9)
     # ours, as docs/harmonic_balance.md records it (HB 1.10952; exact 1.11483, perturbation 1.16567)
     assert at50.speed / v0 == pytest.approx(1.10952, abs=1e-5)
 
