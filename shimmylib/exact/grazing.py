@@ -26,6 +26,10 @@ with a second parameter free it is a curve, continued by pseudo-arclength
 
 A chain solution is admitted only if it is an orbit of the flow: every duration positive and no
 surface crossed inside a piece (:meth:`EventChain.admissible`, the flow's own event search).
+A piece may vanish at the event (a stick landing on the band edge: the sliding piece from it to
+the band entry, of duration ~ sqrt(V_event - V)); its end condition is then quadratic in its
+duration and the chain singular there, so Newton stalls. :func:`locate_event` removes such
+pieces (:meth:`EventChain.without`) and solves the regular chain that is left.
 
 Past an event the cycle of the branch is gone. :func:`continue_past` looks for the cycles that
 exist just beyond it (shooting from the event cycle, and the full scan of
