@@ -346,6 +346,18 @@ def branch_divergence_speed(model, name, p, max_speed, method="perturbation"):
     return _first_fold_shooting(system, v_start, max_speed)
 
 
+def _first_sign_change(grid, vals):
+    """The first interval of ``grid`` where D = V_div - V_max changes sign, as ``(a, b, D(a), D(b),
+    bound)`` (``bound`` "minimum" where D rises with the parameter, else "maximum"); where it never
+    does, the note that says which side of the maximum speed the whole range is on."""
+    for a, b, fa, fb in zip(grid[:-1], grid[1:], vals[:-1], vals[1:]):
+        if fa == 0 or fa * fb < 0:
+            return a, b, fa, fb, ("minimum" if fb > fa else "maximum")
+    if all(v > 0 for v in vals):
+        return "no divergent shimmy up to the maximum speed anywhere in the range"
+    return "divergent shimmy below the maximum speed everywhere in the range"
+
+
 def _branch_design_limit(model, name, max_speed, lo, hi, method, tol):
     """:func:`design_limit` for any named parameter: V_div of :func:`branch_divergence_speed`,
     bracketed on a geometric grid and refined by Brent's method in log p."""
@@ -362,16 +374,10 @@ def _branch_design_limit(model, name, max_speed, lo, hi, method, tol):
         return min(branch_divergence_speed(system, name, p, max_speed, method), 10 * max_speed) - max_speed
 
     grid = np.geomspace(lo, hi, 5)
-    vals = [D(p) for p in grid]
-    for a, b, fa, fb in zip(grid[:-1], grid[1:], vals[:-1], vals[1:]):
-        if fa == 0 or fa * fb < 0:
-            bound = "minimum" if fb > fa else "maximum"
-            break
-    else:
-        safe = all(v > 0 for v in vals)
-        note = ("no divergent shimmy up to the maximum speed anywhere in the range" if safe
-                else "divergent shimmy below the maximum speed everywhere in the range")
-        return DesignLimit(name, "none", float("nan"), float(max_speed), method, note, si_unit)
+    found = _first_sign_change(grid, [D(p) for p in grid])
+    if isinstance(found, str):
+        return DesignLimit(name, "none", float("nan"), float(max_speed), method, found, si_unit)
+    a, b, fa, fb, bound = found
     from scipy.optimize import brentq
 
     # Brent's method in log p: bisection where the secant does not help, so it also closes on a
@@ -416,16 +422,10 @@ def design_limit(model, name, max_speed, value_from, value_to, method="perturbat
 
     on_curves = sorted({q.value for c in curves for q in c.points if lo <= q.value <= hi})
     grid = sorted({lo, hi, *on_curves[:: max(len(on_curves) // 16, 1)], *np.linspace(lo, hi, 9).tolist()})
-    vals = [D(p) for p in grid]
-    for a, b, fa, fb in zip(grid[:-1], grid[1:], vals[:-1], vals[1:]):
-        if fa == 0 or fa * fb < 0:
-            bound = "minimum" if fb > fa else "maximum"
-            break
-    else:
-        safe = all(v > 0 for v in vals)
-        note = ("no divergent shimmy up to the maximum speed anywhere in the range" if safe
-                else "divergent shimmy below the maximum speed everywhere in the range")
-        return DesignLimit(name, "none", float("nan"), float(max_speed), method, note)
+    found = _first_sign_change(grid, [D(p) for p in grid])
+    if isinstance(found, str):
+        return DesignLimit(name, "none", float("nan"), float(max_speed), method, found)
+    a, b, fa, fb, bound = found
     # Illinois iteration on D(p) = 0 in [a, b]
     side = 0
     for _ in range(60):
