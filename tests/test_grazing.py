@@ -226,3 +226,54 @@ def test_cli_branch_to_end_reports_the_grazing_and_the_branch_past_it(capsys, st
     again = branch_end_event(m, own)
     assert ev["speed_m_s"] == pytest.approx(again.speed, rel=1e-12)
     assert data["continued"] and all(c["points"][0]["speed_ratio"] > ev["speed_ratio"] for c in data["continued"])
+
+
+def test_sticking_curve_passes_through_the_one_parameter_onsets_and_the_similarity_law(fig3_down):
+    """The onset of sticking on the stick-slip branch past the Fig. 3 grazing (V/V0 = 0.690783),
+    continued in (V, C_cf) with event_curve(kind="sticking") from a shooting cycle just above it:
+    its point at the gear's own 100 lbf*in and at 99 lbf*in is the sticking onset that
+    interior_events finds on the one-parameter branch (continued from 0.9 V0 down, past its
+    grazing) at that friction (1e-6 in V/V0); the curve in the gear with C_cf and theta_fp both
+    doubled (from the cycle's state doubled) lands at 2 C_cf on the same speed (1e-9), twice the
+    amplitude. (At 90 lbf*in the one-parameter stick-slip branch ends at a second grazing,
+    V/V0 = 0.6255, above the curve's 0.6143, and is not continued past it: no comparison there.)"""
+    import dataclasses
+
+    from shimmylib.exact.grazing import STICKING, interior_events
+
+    m, V0, br = fig3_down
+    lbf_in = 0.1129848290276167
+    (past,) = br.continued
+    (ev,) = [e for e in interior_events(m, past) if e.kind == STICKING]
+    above = min((p for p in past.points if p.speed > ev.speed), key=lambda p: p.speed)
+    stations = [99 * lbf_in, 100 * lbf_in]
+    pts, why = event_curve(m, "coulomb_friction", 60 * lbf_in, 150 * lbf_in, above, STICKING, stations=stations)
+    assert why
+    values = [p.value for p in pts]
+    assert values == sorted(values)
+
+    def at(points, s):
+        found = [q for q in points if abs(q.value - s) < 1e-12 * s]
+        assert found, s
+        return found[0]
+
+    p100, p99 = at(pts, 100 * lbf_in), at(pts, 99 * lbf_in)
+    assert p100.speed / V0 == pytest.approx(ev.speed / V0, abs=1e-6)
+    assert p100.speed / V0 == pytest.approx(0.69078348901, abs=1e-9)  # ours (the one-parameter test above)
+    m99 = with_parameter(m, "coulomb_friction", 99 * lbf_in)
+    (ev99,) = [e for b in api.full_branch(m99, 0.9 * V0, 0.3 * V0, past_events=2).continued for e in interior_events(m99, b)
+               if e.kind == STICKING]
+    assert ev99.exact and abs(ev99.speed - ev.speed) > 5e-3 * V0  # another onset, found on its own branch
+    assert p99.speed / V0 == pytest.approx(ev99.speed / V0, abs=1e-6)
+    # where the curve goes (ours): from about 88.24 lbf*in (V/V0 = 0.6003) to 100.65 lbf*in (0.6961),
+    # each end where the cycle's event sequence changes
+    assert values[0] / lbf_in == pytest.approx(88.245, abs=0.01) and values[-1] / lbf_in == pytest.approx(100.652, abs=0.01)
+    # the similarity law: (2 C_cf, 2 theta_fp) leaves the sticking speed unchanged, doubles the amplitude
+    m2 = _model("200 lbf*in", "2e-4 rad")
+    above2 = dataclasses.replace(above, state=tuple(2 * x for x in above.state), amplitude=2 * above.amplitude)
+    pts2, _ = event_curve(m2, "coulomb_friction", 170 * lbf_in, 230 * lbf_in, above2, STICKING,
+                          stations=[2 * s for s in stations])
+    for s, p in ((99 * lbf_in, p99), (100 * lbf_in, p100)):
+        q = at(pts2, 2 * s)
+        assert q.speed == pytest.approx(p.speed, rel=1e-9)
+        assert q.amplitude == pytest.approx(2 * p.amplitude, rel=1e-9)
