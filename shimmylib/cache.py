@@ -347,20 +347,12 @@ def warm_compiled():
 
     Called once before parallel work starts (the test pool, the report's notebook
     processes) so that the workers load the compiled code instead of each compiling it.
-    A no-op where the package has no compiled kernel (or numba is missing). Returns the
-    seconds it took.
+    A no-op where the kernel runs as plain Python (no numba, or NUMBA_DISABLE_JIT). Returns
+    the seconds it took.
     """
-    import importlib
-    import importlib.util
+    from .exact import kernel
 
     t0 = time.perf_counter()
-    try:
-        if importlib.util.find_spec("shimmylib.exact.kernel") is None:
-            return 0.0
-        kernel = importlib.import_module("shimmylib.exact.kernel")
-    except ImportError:
-        return 0.0
-    warm = getattr(kernel, "warm", None)
-    if warm is not None and getattr(kernel, "COMPILED", True):
-        warm()
+    if kernel.COMPILED:
+        kernel.warm()
     return time.perf_counter() - t0
