@@ -48,7 +48,8 @@ import scipy.linalg
 from ..errors import ShimmyInputError
 from ..system.nonlinearities import STUCK, CoulombFriction, FreeplaySpring
 from ..system.system import as_system
-from .kernel import saltate, segment, speed_step
+from . import kernel as _kernel
+from .kernel import drive, saltate, segment, speed_step
 from .tolerances import (
     CONSTANT_TOL,
     DEFECTIVE_COND,
@@ -400,6 +401,211 @@ def _root(F, a, b, sa, ga=None, gb=None, noise=0.0):
     return x
 
 
+#: Event kinds by the integer code of the compiled driver's switching table.
+_KIND_CODES = (REVERSAL, STICK, UNSTICK, EXTREMUM, GRAZE, BAND_EXIT, BAND_ENTRY, ZERO_UP, ZERO_DOWN, "crossing")
+_KIND_INDEX = {k: i for i, k in enumerate(_KIND_CODES)}
+
+
+class _Table:
+    """The modes and switchings of one flow (one speed, with or without the zero of the output)
+    as the arrays of the compiled driver :func:`shimmylib.exact.kernel.drive`, filled on first sight.
+
+    A mode's row holds its closed form (eigenvalues, P, P^-1, q*, sampling grid), its field
+    (A, b), its surfaces (the kernel's per-surface arrays, the normals c) and, per surface, the
+    rule of the outcome of an event there (:func:`shimmylib.exact.kernel._outcome`); a switching
+    (mode, surface, side, outcome) -> (new mode, kind, snapped state, sides after) is filled by
+    :meth:`PiecewiseAffineFlow._switch` the first time the driver meets it. Defective modes and
+    modes without surfaces are rows marked ``py``: the Python segment of :meth:`propagate`.
+    """
+
+    def __init__(self, flow, observe_zero):
+        self.flow = flow
+        self.observe_zero = bool(observe_zero)
+        n = self.n = flow.n
+        self.E = n + 1
+        self.S = 2 * (len(flow.coulomb) + len(flow.freeplay)) + 2
+        gated = [sum(1 for i in flow.coulomb if flow.gate.get(i) == j) for j in flow.freeplay]
+        self.G = max(gated + [1])
+        self.O = max(3, 3 ** self.G)
+        self.ids = {}
+        self.modes = []
+        self.cap = 0
+        self._grow_modes(8)
+        self.n_tr = 0
+        self.tr_cap = 0
+        self.tr_py = []
+        self.tr_id = np.full((self.cap, self.S, 2, self.O), -1, dtype=np.int64)
+        self._grow_tr(16)
+        # the driver's work arrays (one propagation at a time uses them: a flow is not shared by threads)
+        cap = 64
+        self.ev_t = np.empty(cap)
+        self.ev_q = np.empty((cap, n))
+        self.ev_tr = np.empty(cap, dtype=np.int64)
+        self.seg_t = np.empty(cap)
+        self.seg_m = np.empty(cap, dtype=np.int64)
+        self.seg_q = np.empty((cap, n))
+        self.no_seg = (np.empty(0), np.empty(0, dtype=np.int64), np.empty((0, n)))
+        self.q_start = np.empty(n)
+        self.side_cur = np.empty(self.S)
+        self.masks = {}
+
+    def stop_mask(self, stop_on):
+        m = self.masks.get(stop_on)
+        if m is None:
+            m = np.zeros(len(_KIND_CODES), dtype=bool)
+            for kind in stop_on:
+                if kind in _KIND_INDEX:
+                    m[_KIND_INDEX[kind]] = True
+            self.masks[stop_on] = m
+        return m
+
+    def _grow_modes(self, cap):
+        n, E, S, G = self.n, self.E, self.S, SAMPLES_PER_CHUNK + 1
+        spec = [("py", (), bool, True), ("ne", (), np.int64, 0), ("lam", (E,), complex, 0), ("abslam", (E,), float, 0),
+                ("lammax", (), float, 0), ("P", (n, E), complex, 0), ("Pinv", (E, E), complex, 0),
+                ("qs", (n,), float, 0), ("aug", (), bool, False), ("fixed", (n,), bool, False), ("h", (), float, 0),
+                ("grid", (G,), float, 0), ("gexp", (G, E), complex, 0), ("A", (n, n), float, 0), ("b", (n,), float, 0),
+                ("ms", (), np.int64, 0), ("CP", (S, E), complex, 0), ("S0", (S,), float, 0),
+                ("absS0D", (S,), float, 0), ("fixside", (S,), float, 0), ("track", (S,), bool, False),
+                ("C", (S, n), float, 0), ("stuck", (), bool, False), ("rule", (S,), np.int64, 0),
+                ("rtau", (S, n), float, 0), ("rtau0", (S,), float, 0), ("rlevel", (S,), float, 0),
+                ("rs", (S,), float, 0), ("rgate", (S, self.G), np.int64, -1), ("runit", (S,), np.int64, -1),
+                ("hassv", (), bool, False), ("Ap", (n, n), float, 0), ("bp", (n,), float, 0),
+                ("hasdc", (S,), bool, False), ("dcq", (S, n), float, 0)]
+        for name, shape, dtype, fill in spec:
+            new = np.zeros((cap,) + shape, dtype=dtype)
+            if fill:
+                new.fill(fill)
+            if self.cap:
+                new[: self.cap] = getattr(self, "m_" + name)
+            setattr(self, "m_" + name, new)
+        if self.cap:
+            tid = np.full((cap, self.S, 2, self.O), -1, dtype=np.int64)
+            tid[: self.cap] = self.tr_id
+            self.tr_id = tid
+        self.cap = cap
+        self.mode_args = tuple(getattr(self, "m_" + name) for name, *_ in spec)
+
+    def _grow_tr(self, cap):
+        for name, shape, dtype, fill in (("target", (), np.int64, 0), ("kind", (), np.int64, 0),
+                                         ("snap", (), np.int64, -1), ("side", (self.S,), float, np.nan)):
+            new = np.zeros((cap,) + shape, dtype=dtype)
+            if fill:
+                new.fill(fill)
+            if self.tr_cap:
+                new[: self.tr_cap] = getattr(self, "tr_" + name)
+            setattr(self, "tr_" + name, new)
+        self.tr_cap = cap
+
+    def tr_args(self):
+        return self.tr_id, self.tr_target, self.tr_kind, self.tr_snap, self.tr_side
+
+    def id_of(self, md):
+        """The row of a mode (added on first sight)."""
+        i = self.ids.get(md.key)
+        if i is None:
+            i = self._add(md)
+        return i
+
+    def _add(self, md):
+        flow = self.flow
+        i = len(self.modes)
+        if i >= self.cap:
+            self._grow_modes(2 * self.cap)
+        self.modes.append(md)
+        self.ids[md.key] = i
+        wt = md.watch(self.observe_zero)
+        if md.defective or not wt.surfaces or len(wt.surfaces) > self.S:
+            return i  # a Python segment
+        if wt.CP is None:
+            wt.prepare(md)
+        ne = len(md.lam)
+        ms = len(wt.surfaces)
+        self.m_py[i] = False
+        self.m_ne[i] = ne
+        self.m_lam[i, :ne] = md.lam
+        self.m_abslam[i, :ne] = md.abslam
+        self.m_lammax[i] = md.lam_max
+        self.m_P[i, :, :ne] = md.P
+        self.m_Pinv[i, :ne, : md.Pinv.shape[1]] = md.Pinv
+        self.m_qs[i] = md.qs
+        self.m_aug[i] = md.augmented
+        self.m_fixed[i] = md.fixed_mask
+        self.m_h[i] = md.h
+        self.m_grid[i] = md.grid
+        self.m_gexp[i, :, :ne] = md.grid_exp
+        self.m_A[i] = md.A
+        self.m_b[i] = md.b
+        self.m_ms[i] = ms
+        self.m_CP[i, :ms, :ne] = wt.CP
+        self.m_S0[i, :ms] = wt.S0
+        self.m_absS0D[i, :ms] = wt.absS0D
+        self.m_fixside[i, :ms] = wt.fixedside
+        self.m_track[i, :ms] = wt.track
+        self.m_C[i, :ms] = wt.C
+        self.m_stuck[i] = bool(md.stuck)
+        mode = md.key
+        for k, surf in enumerate(wt.surfaces):  # the rule of _switch_side's first matching tag
+            rule = None
+            for tg in surf.tags:
+                if tg[0] == _COULOMB and mode[tg[1]] in (1, -1):
+                    ti = tg[1]
+                    tau, tau0 = flow._static_data(mode, ti)
+                    self.m_rule[i, k] = 1
+                    self.m_rtau[i, k] = tau
+                    self.m_rtau0[i, k] = tau0
+                    self.m_rlevel[i, k] = flow.terms[ti].level
+                    self.m_rs[i, k] = -mode[ti]
+                    rule = 1
+                    break
+                if tg[0] == _EXIT:
+                    rule = 0
+                    break
+            if rule is None and any(tg[0] == _EDGE for tg in surf.tags):
+                j = next(tg[1] for tg in surf.tags if tg[0] == _EDGE)
+                self.m_rule[i, k] = 2
+                states = [flow.terms[ci].state for ci in flow.coulomb if flow.gate.get(ci) == j]
+                self.m_rgate[i, k, : len(states)] = states
+            elif rule is None and any(tg[0] == _PEAK for tg in surf.tags):
+                self.m_rule[i, k] = 3
+                self.m_runit[i, k] = -1 if surf.unit is None else surf.unit
+        return i
+
+    def add_speed_data(self, i):
+        """Fill a mode's speed-derivative data (dA/dV, db/dV, dtau/dV of its exit surfaces)."""
+        md = self.modes[i]
+        Ap, bp, dtau = self.flow.speed_derivative_data(md)
+        self.m_Ap[i] = Ap
+        self.m_bp[i] = bp
+        for k, surf in enumerate(md.watch(self.observe_zero).surfaces):
+            tag = surf.tags[0]
+            if tag[0] == _EXIT:
+                self.m_hasdc[i, k] = True
+                self.m_dcq[i, k] = dtau[tag[1]]
+        self.m_hassv[i] = True
+
+    def add_switch(self, i, k, side, code, q):
+        """Tabulate the switching of an event on surface k of mode row i (from side ``side``, with
+        outcome ``code``) from :meth:`PiecewiseAffineFlow._switch` at the state q of the event."""
+        md = self.modes[i]
+        surf = md.watch(self.observe_zero).surfaces[k]
+        kind, new_mode, term, peak, sides = self.flow._switch(md, q, surf, side)
+        j = self.id_of(self.flow.mode_data(new_mode))
+        t = self.n_tr
+        if t >= self.tr_cap:
+            self._grow_tr(2 * self.tr_cap)
+        self.n_tr += 1
+        self.tr_target[t] = j
+        self.tr_kind[t] = _KIND_INDEX[kind]
+        self.tr_snap[t] = surf.unit if surf.snap and kind in (REVERSAL, STICK, GRAZE, EXTREMUM) else -1
+        if not self.m_py[j]:
+            wt = self.modes[j].watch(self.observe_zero)
+            sd = wt.side_in(sides)
+            self.tr_side[t, : len(sd)] = sd
+        self.tr_py.append((kind, term, peak, sides))
+        self.tr_id[i, k, 1 if side > 0 else 0, code] = t
+
+
 def stuck_field(M, K, b, stuck):
     """The field of a mode with the states of the Coulomb terms ``stuck`` held at 0 (Filippov).
 
@@ -514,14 +720,14 @@ class PiecewiseAffineFlow:
             A_engaged = {e: stack[k] for k, e in enumerate(patterns)}
             eig_engaged = {e: [lams[k], Ps[k], None] for k, e in enumerate(patterns)}  # lam, P, P^-1 (on first use)
             lam_max = float(np.abs(lams).max())
-            tables = (A_engaged, SAMPLE_FRACTION / lam_max, {}, {}, eig_engaged)
+            tables = (A_engaged, SAMPLE_FRACTION / lam_max, {}, {}, eig_engaged, {})
             if len(_SPEED_CACHE) > 64:
                 _SPEED_CACHE.clear()
             _SPEED_CACHE[key] = tables
         #: -M^-1 (K(V) + engaged freeplay springs) = A0 + V dA/dV for each pattern of engaged springs;
         #: the sampling step for event bracketing (see module docstring); the modes built so far
         #: and the static-force data: shared by every flow of this system at this speed
-        self._A_engaged, self.h, self._modes, self._static, self._eig_engaged = tables
+        self._A_engaged, self.h, self._modes, self._static, self._eig_engaged, self._tables = tables
 
     @property
     def K(self):
@@ -677,6 +883,11 @@ class PiecewiseAffineFlow:
 
     def static_force(self, mode, i, q):
         """Static force on Coulomb term i at q (its state held at 0) with the others in ``mode``."""
+        tau, tau0 = self._static_data(mode, i)
+        return float(tau @ q + tau0)
+
+    def _static_data(self, mode, i):
+        """(tau, tau0) of the static force ``T = tau . q + tau0`` of Coulomb term i in ``mode`` (see :func:`stuck_field`)."""
         m = list(mode)
         m[i] = STUCK
         m = tuple(m)
@@ -690,8 +901,7 @@ class PiecewiseAffineFlow:
                 stuck = tuple(k for k in self.coulomb if m[k] == STUCK)
                 st = dict(zip(stuck, stuck_field(self.M, Kt, bt, [self.terms[k] for k in stuck])[2]))
             self._static[m] = st
-        tau, tau0 = st[i]
-        return float(tau @ q + tau0)
+        return st[i]
 
     def initial_mode(self, q):
         """The mode of a state q (Filippov convention where a Coulomb state is 0)."""
@@ -861,10 +1071,20 @@ class PiecewiseAffineFlow:
         stopped = None
         at_rest = False
         sides = None
+        # closed-form flows: the compiled driver over the modes it has tabulated; the segments it
+        # cannot do (a defective mode, a mode without surfaces; every segment of a flow that
+        # overrides _step, the smooth flow) are the Python loop's below
+        tab = self._table(observe_zero) if type(self)._step is PiecewiseAffineFlow._step else None
         while t < t_end:
+            md = self.mode_data(mode)
+            if tab is not None and not tab.m_py[tab.id_of(md)]:
+                mode, q, t, sides, stopped, at_rest = self._drive(tab, md, q, t, t_end, Phi, sv, sides, events,
+                                                                  segments if record else None, stop_on, max_events)
+                if stopped or t >= t_end:
+                    break
+                continue  # a Python segment next
             if record:
                 segments.append((t, mode, q.copy()))
-            md = self.mode_data(mode)
             ev, q_new, Phi = self._step(md, q, t_end - t, observe_zero, sides, Phi)
             if sv is not None:
                 sv = self._speed_step(md, q, sv, t_end - t if ev is None else ev[0])
@@ -887,6 +1107,69 @@ class PiecewiseAffineFlow:
         res = FlowResult(q, t, Phi, f_end, events, segments, mode, stopped, at_rest)
         res.dq_dspeed = sv
         return res
+
+    def _table(self, observe_zero):
+        """The compiled driver's table of this speed (shared by its flows), with or without the zero of the output."""
+        tab = self._tables.get(bool(observe_zero))
+        if tab is None:
+            tab = self._tables[bool(observe_zero)] = _Table(self, observe_zero)
+        return tab
+
+    def _drive(self, tab, md, q, t, t_end, Phi, sv, sides, events, segments, stop_on, max_events):
+        """Propagate with the compiled driver (:func:`shimmylib.exact.kernel.drive`) from mode ``md``
+        until ``t_end``, a stop, or a mode it cannot do; tabulate on the way the switchings and modes
+        it meets first. Returns (mode, q, t, sides, stopped, at_rest)."""
+        i = tab.id_of(md)
+        side_cur = tab.side_cur
+        side_cur.fill(np.nan)
+        if sides:
+            sd = md.watch(tab.observe_zero).side_in(sides)
+            side_cur[: len(sd)] = sd
+        jac = Phi is not None
+        phi = Phi if jac else _NO_PHI
+        want_sv = sv is not None
+        svb = sv if want_sv else _NO_Q
+        stop_mask = tab.stop_mask(tuple(stop_on))
+        ev_t, ev_q, ev_tr = tab.ev_t, tab.ev_q, tab.ev_tr
+        rec = segments is not None
+        seg_t, seg_m, seg_q = (tab.seg_t, tab.seg_m, tab.seg_q) if rec else tab.no_seg
+        q_start = tab.q_start
+        pend = (-1, 0.0, 0)
+        stopped = None
+        at_rest = False
+        last = -1
+        while True:
+            status, i, t, n_ev, n_seg, k, side, code, lt = drive(
+                *tab.mode_args, *tab.tr_args(), i, q, t, t_end, phi, jac, svb, want_sv, side_cur, *pend, stop_mask,
+                len(events), max_events, ev_t, ev_q, ev_tr, rec, seg_t, seg_m, seg_q, q_start)
+            if lt >= 0:
+                last = lt
+            for e in range(n_ev):
+                kind, term, peak, _ = tab.tr_py[ev_tr[e]]
+                events.append(SwitchEvent(float(ev_t[e]), ev_q[e].copy(), kind, term, peak))
+            for e in range(n_seg):
+                segments.append((float(seg_t[e]), tab.modes[seg_m[e]].key, seg_q[e].copy()))
+            pend = (-1, 0.0, 0)
+            if status == _kernel.MISS:
+                tab.add_switch(i, k, side, code, q)
+                pend = (k, side, code)
+            elif status == _kernel.NEED_DSPEED:
+                tab.add_speed_data(i)
+            elif status == _kernel.FULL:
+                pass
+            else:
+                break
+        md = tab.modes[i]
+        if status == _kernel.STOPPED:
+            kind = tab.tr_py[last][0]
+            stopped = kind if kind in stop_on else STOP_MAX_EVENTS
+        elif status == _kernel.DONE_STUCK:
+            if self._rests(md, q_start, q):
+                at_rest = True
+                if STOP_REST in stop_on:
+                    stopped = STOP_REST
+        sides = tab.tr_py[last][3] if last >= 0 else sides
+        return md.key, q, t, sides, stopped, at_rest
 
     # ---- the derivative with respect to the ground speed (variational equations) ----------
     def speed_derivative_data(self, md):

@@ -33,7 +33,7 @@ import numpy as np
 
 from .tolerances import CONSTANT_TOL, EPS, ROOT_NOISE, SIDE_TOL
 
-__all__ = ["COMPILED", "segment", "first_event", "saltate", "speed_step", "interpreted", "warm"]
+__all__ = ["COMPILED", "segment", "first_event", "saltate", "speed_step", "drive", "interpreted", "warm"]
 
 try:  # numba is a dependency; the fallback keeps the package importable without it
     import numba
@@ -433,7 +433,142 @@ def speed_step(lam, P, Pinv, qs, aug, fixed, q0, s0, Ap, bp, t):
     return s
 
 
-_KERNELS = ("_expsum", "_root", "_sign", "first_event", "_coeffs", "segment", "saltate", "_e1", "speed_step")
+#: :func:`drive`'s return status: at ``t_end`` (DONE; DONE_STUCK in a stuck mode, whose start state is in
+#: ``q_start`` for the at-rest test); stopped on an event kind of ``stop_mask`` or at ``max_events``
+#: (STOPPED); the switching of a pending event is not tabulated yet (MISS: ``q`` is the state at the
+#: event, before it); the current mode is not closed-form (PYSEG: a defective mode, or one without
+#: surfaces); the event or segment buffers are full (FULL); the current mode lacks its speed
+#: derivative data (NEED_DSPEED). Every status but DONE and STOPPED is resumed by the caller.
+DONE, DONE_STUCK, STOPPED, MISS, PYSEG, FULL, NEED_DSPEED = range(7)
+
+
+@_jit
+def _outcome(rule, tau, tau0, level, s_new, gate, unit, A, b, c, q):
+    """The discrete outcome of an event on a surface, the one input of its switching besides
+    (mode, surface, side): a Coulomb state through 0 (rule 1) reverses (0) if the static force
+    ``T = tau . q + tau0`` pushes past the level in the new direction, sticks (1) if ``|T| <= level``,
+    else grazes (2); a freeplay edge (rule 2) encodes the signs of the Coulomb states it gates; an
+    extremum of the output (rule 3) the sign of its second derivative (0: +, 1: -, 2: 0)."""
+    if rule == 1:
+        T = np.dot(tau, q) + tau0
+        if s_new * T > level:
+            return 0
+        if abs(T) <= level:
+            return 1
+        return 2
+    if rule == 2:
+        code = 0
+        mult = 1
+        for g in range(gate.shape[0]):
+            j = gate[g]
+            if j < 0:
+                break
+            x = q[j]
+            code += mult * (2 if x > 0 else (0 if x < 0 else 1))
+            mult *= 3
+        return code
+    if rule == 3:
+        f = A @ q + b
+        acc = f[unit] if unit >= 0 else np.dot(c, A @ f)
+        return 0 if acc > 0 else (1 if acc < 0 else 2)
+    return 0
+
+
+@_jit
+def drive(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_h, m_grid, m_gexp,
+          m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck,
+          m_rule, m_rtau, m_rtau0, m_rlevel, m_rs, m_rgate, m_runit,
+          m_hassv, m_Ap, m_bp, m_hasdc, m_dcq,
+          tr_id, tr_target, tr_kind, tr_snap, tr_side,
+          mode, q, t, t_end, Phi, jac, sv, want_sv, side_cur, pend_k, pend_side, pend_code,
+          stop_mask, n_before, max_events, ev_t, ev_q, ev_tr, rec, seg_t, seg_m, seg_q, q_start):
+    """The event-driven loop of the exact flow over the closed-form modes of a table (``m_*``: one row
+    per mode; ``tr_*``: the switchings met so far, ``tr_id[mode, surface, side > 0, outcome]``).
+
+    From ``q`` at time ``t`` in ``mode`` (``side_cur``: the sides after the last event, NaN
+    unknown; ``pend_k >= 0``: first apply that pending event), segment after segment
+    (:func:`segment`), with the speed derivative (:func:`speed_step`, and its jump at each switching)
+    if ``want_sv``; at each event the outcome (:func:`_outcome`), the tabulated switching (the exact
+    surface value of a unit surface, the saltation (:func:`saltate`), the record in ``ev_*``) until
+    ``t_end``, a stop or a status the caller resolves. ``q``, ``Phi``, ``sv``, ``side_cur`` are updated
+    in place. Returns (status, mode, t, events recorded, segments recorded, k, side, outcome, last switching).
+    """
+    n = q.shape[0]
+    n_ev = 0
+    n_seg = 0
+    k = pend_k
+    side = pend_side
+    code = pend_code
+    last = -1
+    while True:
+        if k < 0:
+            if not (t < t_end):
+                return DONE, mode, t, n_ev, n_seg, -1, 0.0, 0, last
+            if m_py[mode]:
+                return PYSEG, mode, t, n_ev, n_seg, -1, 0.0, 0, last
+            if want_sv and not m_hassv[mode]:
+                return NEED_DSPEED, mode, t, n_ev, n_seg, -1, 0.0, 0, last
+            if n_ev >= ev_t.shape[0] or (rec and n_seg >= seg_t.shape[0]):
+                return FULL, mode, t, n_ev, n_seg, -1, 0.0, 0, last
+            if rec:
+                seg_t[n_seg] = t
+                seg_m[n_seg] = mode
+                seg_q[n_seg, :] = q
+                n_seg += 1
+            ne = m_ne[mode]
+            ms = m_ms[mode]
+            q_new = np.empty(n)
+            horizon = t_end - t
+            kk, dt, sd = segment(m_lam[mode, :ne], m_abslam[mode, :ne], m_lammax[mode], m_P[mode, :, :ne],
+                                 m_Pinv[mode, :ne, :], m_qs[mode], m_aug[mode], m_fixed[mode], m_CP[mode, :ms, :ne],
+                                 m_S0[mode, :ms], m_absS0D[mode, :ms], m_fixside[mode, :ms], m_track[mode, :ms],
+                                 side_cur[:ms], m_grid[mode], m_gexp[mode, :, :ne], m_h[mode], q, horizon, Phi, jac,
+                                 True, q_new)
+            if want_sv:
+                sv[:] = speed_step(m_lam[mode, :ne], m_P[mode, :, :ne], m_Pinv[mode, :ne, :], m_qs[mode], m_aug[mode],
+                                   m_fixed[mode], q, sv, m_Ap[mode], m_bp[mode], horizon if kk < 0 else dt)
+            if kk < 0:
+                q_start[:] = q
+                q[:] = q_new
+                return DONE_STUCK if m_stuck[mode] else DONE, mode, t_end, n_ev, n_seg, -1, 0.0, 0, last
+            t += dt
+            q[:] = q_new
+            k = kk
+            side = sd
+            code = _outcome(m_rule[mode, k], m_rtau[mode, k], m_rtau0[mode, k], m_rlevel[mode, k], m_rs[mode, k],
+                            m_rgate[mode, k], m_runit[mode, k], m_A[mode], m_b[mode], m_C[mode, k], q)
+        tid = tr_id[mode, k, 1 if side > 0 else 0, code]
+        if tid < 0:
+            return MISS, mode, t, n_ev, n_seg, k, side, code, last
+        target = tr_target[tid]
+        u = tr_snap[tid]
+        if u >= 0:
+            q[u] = 0.0
+        if target != mode and (jac or want_sv):
+            fm = m_A[mode] @ q + m_b[mode]
+            fp = m_A[target] @ q + m_b[target]
+            c = m_C[mode, k]
+            if jac:
+                saltate(Phi, fm, fp, c)
+            if want_sv:
+                num = np.dot(c, sv)
+                if m_hasdc[mode, k]:
+                    num += np.dot(m_dcq[mode, k], q)
+                sv[:] = sv + (fp - fm) * (num / np.dot(c, fm))
+        ev_t[n_ev] = t
+        ev_q[n_ev, :] = q
+        ev_tr[n_ev] = tid
+        n_ev += 1
+        side_cur[:] = tr_side[tid]
+        mode = target
+        k = -1
+        last = tid
+        if stop_mask[tr_kind[tid]] or n_before + n_ev >= max_events:
+            return STOPPED, mode, t, n_ev, n_seg, -1, 0.0, 0, last
+
+
+_KERNELS = ("_expsum", "_root", "_sign", "first_event", "_coeffs", "segment", "saltate", "_e1", "speed_step",
+            "_outcome", "drive")
 
 
 @contextlib.contextmanager
