@@ -407,19 +407,23 @@ _KIND_INDEX = {k: i for i, k in enumerate(_KIND_CODES)}
 
 
 class _Table:
-    """The modes and switchings of one flow (one speed, with or without the zero of the output)
-    as the arrays of the compiled driver :func:`shimmylib.exact.kernel.drive`, filled on first sight.
+    """The modes and switchings of one system's flows (with or without the zero of the output) as
+    the arrays of the compiled driver :func:`shimmylib.exact.kernel.drive`, filled on first sight.
 
-    A mode's row holds its closed form (eigenvalues, P, P^-1, q*, sampling grid), its field
-    (A, b), its surfaces (the kernel's per-surface arrays, the normals c) and, per surface, the
-    rule of the outcome of an event there (:func:`shimmylib.exact.kernel._outcome`); a switching
-    (mode, surface, side, outcome) -> (new mode, kind, snapped state, sides after) is filled by
-    :meth:`PiecewiseAffineFlow._switch` the first time the driver meets it. Defective modes and
-    modes without surfaces are rows marked ``py``: the Python segment of :meth:`propagate`.
+    A row holds one mode at one speed: its closed form (eigenvalues, P, P^-1, q*, sampling
+    grid), its field (A, b), its surfaces (the kernel's per-surface arrays, the normals c) and,
+    per surface, the rule of the outcome of an event there (:func:`shimmylib.exact.kernel._outcome`);
+    a switching (row, surface, side, outcome) -> (new row, kind, snapped state, sides after) is
+    filled by :meth:`PiecewiseAffineFlow._switch` the first time the driver meets it. Defective
+    modes and modes without surfaces are rows marked ``py``: the Python segment of
+    :meth:`PiecewiseAffineFlow.propagate`. The arrays are allocated once per system (and grown);
+    the rows of each speed are its :class:`_TableView`'s. Not for concurrent threads of one process.
     """
 
+    #: rows after which a new speed starts a new table (the old one lives on with its speeds' flows)
+    MAX_ROWS = 1024
+
     def __init__(self, flow, observe_zero):
-        self.flow = flow
         self.observe_zero = bool(observe_zero)
         n = self.n = flow.n
         self.E = n + 1
@@ -427,37 +431,14 @@ class _Table:
         gated = [sum(1 for i in flow.coulomb if flow.gate.get(i) == j) for j in flow.freeplay]
         self.G = max(gated + [1])
         self.O = max(3, 3 ** self.G)
-        self.ids = {}
         self.modes = []
         self.cap = 0
-        self._grow_modes(8)
+        self._grow_modes(32)
         self.n_tr = 0
         self.tr_cap = 0
         self.tr_py = []
-        self.tr_id = np.full((self.cap, self.S, 2, self.O), -1, dtype=np.int64)
-        self._grow_tr(16)
-        # the driver's work arrays (one propagation at a time uses them: a flow is not shared by threads)
-        cap = 64
-        self.ev_t = np.empty(cap)
-        self.ev_q = np.empty((cap, n))
-        self.ev_tr = np.empty(cap, dtype=np.int64)
-        self.seg_t = np.empty(cap)
-        self.seg_m = np.empty(cap, dtype=np.int64)
-        self.seg_q = np.empty((cap, n))
-        self.no_seg = (np.empty(0), np.empty(0, dtype=np.int64), np.empty((0, n)))
-        self.q_start = np.empty(n)
-        self.side_cur = np.empty(self.S)
+        self._grow_tr(64)
         self.masks = {}
-
-    def stop_mask(self, stop_on):
-        m = self.masks.get(stop_on)
-        if m is None:
-            m = np.zeros(len(_KIND_CODES), dtype=bool)
-            for kind in stop_on:
-                if kind in _KIND_INDEX:
-                    m[_KIND_INDEX[kind]] = True
-            self.masks[stop_on] = m
-        return m
 
     def _grow_modes(self, cap):
         n, E, S, G = self.n, self.E, self.S, SAMPLES_PER_CHUNK + 1
@@ -471,7 +452,8 @@ class _Table:
                 ("rtau", (S, n), float, 0), ("rtau0", (S,), float, 0), ("rlevel", (S,), float, 0),
                 ("rs", (S,), float, 0), ("rgate", (S, self.G), np.int64, -1), ("runit", (S,), np.int64, -1),
                 ("hassv", (), bool, False), ("Ap", (n, n), float, 0), ("bp", (n,), float, 0),
-                ("hasdc", (S,), bool, False), ("dcq", (S, n), float, 0)]
+                ("hasdc", (S,), bool, False), ("dcq", (S, n), float, 0),
+                ("tr_id", (S, 2, self.O), np.int64, -1)]
         for name, shape, dtype, fill in spec:
             new = np.zeros((cap,) + shape, dtype=dtype)
             if fill:
@@ -479,12 +461,9 @@ class _Table:
             if self.cap:
                 new[: self.cap] = getattr(self, "m_" + name)
             setattr(self, "m_" + name, new)
-        if self.cap:
-            tid = np.full((cap, self.S, 2, self.O), -1, dtype=np.int64)
-            tid[: self.cap] = self.tr_id
-            self.tr_id = tid
         self.cap = cap
-        self.mode_args = tuple(getattr(self, "m_" + name) for name, *_ in spec)
+        self.mode_args = tuple(getattr(self, "m_" + name) for name, *_ in spec[:-1])
+        self._args = None
 
     def _grow_tr(self, cap):
         for name, shape, dtype, fill in (("target", (), np.int64, 0), ("kind", (), np.int64, 0),
@@ -496,24 +475,30 @@ class _Table:
                 new[: self.tr_cap] = getattr(self, "tr_" + name)
             setattr(self, "tr_" + name, new)
         self.tr_cap = cap
+        self._args = None
 
-    def tr_args(self):
-        return self.tr_id, self.tr_target, self.tr_kind, self.tr_snap, self.tr_side
+    def args(self):
+        """The table's arguments of the driver (mode rows, then switchings)."""
+        if self._args is None:
+            self._args = self.mode_args + (self.m_tr_id, self.tr_target, self.tr_kind, self.tr_snap, self.tr_side)
+        return self._args
 
-    def id_of(self, md):
-        """The row of a mode (added on first sight)."""
-        i = self.ids.get(md.key)
-        if i is None:
-            i = self._add(md)
-        return i
+    def stop_mask(self, stop_on):
+        m = self.masks.get(stop_on)
+        if m is None:
+            m = np.zeros(len(_KIND_CODES), dtype=bool)
+            for kind in stop_on:
+                if kind in _KIND_INDEX:
+                    m[_KIND_INDEX[kind]] = True
+            self.masks[stop_on] = m
+        return m
 
-    def _add(self, md):
-        flow = self.flow
+    def add(self, md, flow):
+        """A new row for the mode ``md`` of ``flow``."""
         i = len(self.modes)
         if i >= self.cap:
             self._grow_modes(2 * self.cap)
         self.modes.append(md)
-        self.ids[md.key] = i
         wt = md.watch(self.observe_zero)
         if md.defective or not wt.surfaces or len(wt.surfaces) > self.S:
             return i  # a Python segment
@@ -571,39 +556,81 @@ class _Table:
                 self.m_runit[i, k] = -1 if surf.unit is None else surf.unit
         return i
 
+
+#: The driver's table of each (system, observe_zero).
+_SYSTEM_TABLES = {}
+
+
+class _TableView:
+    """The rows of one speed in its system's :class:`_Table` (shared by the flows of that speed), and
+    the driver's work arrays."""
+
+    def __init__(self, flow, observe_zero):
+        key = (flow.system, bool(observe_zero))
+        tab = _SYSTEM_TABLES.get(key)
+        if tab is None or len(tab.modes) > _Table.MAX_ROWS:
+            if len(_SYSTEM_TABLES) > 64:
+                _SYSTEM_TABLES.clear()
+            tab = _SYSTEM_TABLES[key] = _Table(flow, observe_zero)
+        self.tab = tab
+        self.flow = flow
+        self.observe_zero = tab.observe_zero
+        self.ids = {}
+        n, cap = flow.n, 64
+        self.ev_t = np.empty(cap)
+        self.ev_q = np.empty((cap, n))
+        self.ev_tr = np.empty(cap, dtype=np.int64)
+        self.seg = (np.empty(cap), np.empty(cap, dtype=np.int64), np.empty((cap, n)))
+        self.no_seg = (np.empty(0), np.empty(0, dtype=np.int64), np.empty((0, n)))
+        self.q_start = np.empty(n)
+        self.side_cur = np.empty(tab.S)
+
+    def python_segment(self, md):
+        """The mode's segments are the Python loop's (defective, or without surfaces)."""
+        i = self.id_of(md)
+        return self.tab.m_py[i]
+
+    def id_of(self, md):
+        """The row of a mode of this speed (added on first sight)."""
+        i = self.ids.get(md.key)
+        if i is None:
+            i = self.ids[md.key] = self.tab.add(md, self.flow)
+        return i
+
     def add_speed_data(self, i):
-        """Fill a mode's speed-derivative data (dA/dV, db/dV, dtau/dV of its exit surfaces)."""
-        md = self.modes[i]
+        """Fill a row's speed-derivative data (dA/dV, db/dV, dtau/dV of its exit surfaces)."""
+        tab = self.tab
+        md = tab.modes[i]
         Ap, bp, dtau = self.flow.speed_derivative_data(md)
-        self.m_Ap[i] = Ap
-        self.m_bp[i] = bp
+        tab.m_Ap[i] = Ap
+        tab.m_bp[i] = bp
         for k, surf in enumerate(md.watch(self.observe_zero).surfaces):
             tag = surf.tags[0]
             if tag[0] == _EXIT:
-                self.m_hasdc[i, k] = True
-                self.m_dcq[i, k] = dtau[tag[1]]
-        self.m_hassv[i] = True
+                tab.m_hasdc[i, k] = True
+                tab.m_dcq[i, k] = dtau[tag[1]]
+        tab.m_hassv[i] = True
 
     def add_switch(self, i, k, side, code, q):
-        """Tabulate the switching of an event on surface k of mode row i (from side ``side``, with
-        outcome ``code``) from :meth:`PiecewiseAffineFlow._switch` at the state q of the event."""
-        md = self.modes[i]
+        """Tabulate the switching of an event on surface k of row i (from side ``side``, with outcome
+        ``code``) from :meth:`PiecewiseAffineFlow._switch` at the state q of the event."""
+        tab = self.tab
+        md = tab.modes[i]
         surf = md.watch(self.observe_zero).surfaces[k]
         kind, new_mode, term, peak, sides = self.flow._switch(md, q, surf, side)
         j = self.id_of(self.flow.mode_data(new_mode))
-        t = self.n_tr
-        if t >= self.tr_cap:
-            self._grow_tr(2 * self.tr_cap)
-        self.n_tr += 1
-        self.tr_target[t] = j
-        self.tr_kind[t] = _KIND_INDEX[kind]
-        self.tr_snap[t] = surf.unit if surf.snap and kind in (REVERSAL, STICK, GRAZE, EXTREMUM) else -1
-        if not self.m_py[j]:
-            wt = self.modes[j].watch(self.observe_zero)
-            sd = wt.side_in(sides)
-            self.tr_side[t, : len(sd)] = sd
-        self.tr_py.append((kind, term, peak, sides))
-        self.tr_id[i, k, 1 if side > 0 else 0, code] = t
+        t = tab.n_tr
+        if t >= tab.tr_cap:
+            tab._grow_tr(2 * tab.tr_cap)
+        tab.n_tr += 1
+        tab.tr_target[t] = j
+        tab.tr_kind[t] = _KIND_INDEX[kind]
+        tab.tr_snap[t] = surf.unit if surf.snap and kind in (REVERSAL, STICK, GRAZE, EXTREMUM) else -1
+        if not tab.m_py[j]:
+            sd = tab.modes[j].watch(self.observe_zero).side_in(sides)
+            tab.tr_side[t, : len(sd)] = sd
+        tab.tr_py.append((kind, term, peak, sides))
+        tab.m_tr_id[i, k, 1 if side > 0 else 0, code] = t
 
 
 def stuck_field(M, K, b, stuck):
@@ -647,7 +674,7 @@ _SPEED_CACHE = {}
 def clear_caches(systems=True):
     """Forget the mode tables of every speed (the next flow at any speed builds its modes anew)
     and, with ``systems``, what was computed once per system (M^-1, affine parts, surfaces)."""
-    for c in (_SPEED_CACHE,) + ((_STRUCTURE_CACHE, _AFFINE_CACHE, _WATCH_CACHE) if systems else ()):
+    for c in (_SPEED_CACHE,) + ((_STRUCTURE_CACHE, _AFFINE_CACHE, _WATCH_CACHE, _SYSTEM_TABLES) if systems else ()):
         c.clear()
 
 
@@ -1077,7 +1104,7 @@ class PiecewiseAffineFlow:
         tab = self._table(observe_zero) if type(self)._step is PiecewiseAffineFlow._step else None
         while t < t_end:
             md = self.mode_data(mode)
-            if tab is not None and not tab.m_py[tab.id_of(md)]:
+            if tab is not None and not tab.python_segment(md):
                 mode, q, t, sides, stopped, at_rest = self._drive(tab, md, q, t, t_end, Phi, sv, sides, events,
                                                                   segments if record else None, stop_on, max_events)
                 if stopped or t >= t_end:
@@ -1112,7 +1139,7 @@ class PiecewiseAffineFlow:
         """The compiled driver's table of this speed (shared by its flows), with or without the zero of the output."""
         tab = self._tables.get(bool(observe_zero))
         if tab is None:
-            tab = self._tables[bool(observe_zero)] = _Table(self, observe_zero)
+            tab = self._tables[bool(observe_zero)] = _TableView(self, observe_zero)
         return tab
 
     def _drive(self, tab, md, q, t, t_end, Phi, sv, sides, events, segments, stop_on, max_events):
@@ -1120,6 +1147,7 @@ class PiecewiseAffineFlow:
         until ``t_end``, a stop, or a mode it cannot do; tabulate on the way the switchings and modes
         it meets first. Returns (mode, q, t, sides, stopped, at_rest)."""
         i = tab.id_of(md)
+        T = tab.tab
         side_cur = tab.side_cur
         side_cur.fill(np.nan)
         if sides:
@@ -1129,46 +1157,44 @@ class PiecewiseAffineFlow:
         phi = Phi if jac else _NO_PHI
         want_sv = sv is not None
         svb = sv if want_sv else _NO_Q
-        stop_mask = tab.stop_mask(tuple(stop_on))
+        stop_mask = T.stop_mask(tuple(stop_on))
         ev_t, ev_q, ev_tr = tab.ev_t, tab.ev_q, tab.ev_tr
         rec = segments is not None
-        seg_t, seg_m, seg_q = (tab.seg_t, tab.seg_m, tab.seg_q) if rec else tab.no_seg
+        seg_t, seg_m, seg_q = tab.seg if rec else tab.no_seg
         q_start = tab.q_start
-        pend = (-1, 0.0, 0)
+        k, side, code = -1, 0.0, 0
         stopped = None
         at_rest = False
         last = -1
         while True:
             status, i, t, n_ev, n_seg, k, side, code, lt = drive(
-                *tab.mode_args, *tab.tr_args(), i, q, t, t_end, phi, jac, svb, want_sv, side_cur, *pend, stop_mask,
+                *T.args(), i, q, t, t_end, phi, jac, svb, want_sv, side_cur, k, side, code, stop_mask,
                 len(events), max_events, ev_t, ev_q, ev_tr, rec, seg_t, seg_m, seg_q, q_start)
             if lt >= 0:
                 last = lt
-            for e in range(n_ev):
-                kind, term, peak, _ = tab.tr_py[ev_tr[e]]
-                events.append(SwitchEvent(float(ev_t[e]), ev_q[e].copy(), kind, term, peak))
+            if n_ev:
+                tr_py = T.tr_py
+                for e in range(n_ev):
+                    kind, term, peak, _ = tr_py[ev_tr[e]]
+                    events.append(SwitchEvent(float(ev_t[e]), ev_q[e].copy(), kind, term, peak))
             for e in range(n_seg):
-                segments.append((float(seg_t[e]), tab.modes[seg_m[e]].key, seg_q[e].copy()))
-            pend = (-1, 0.0, 0)
+                segments.append((float(seg_t[e]), T.modes[seg_m[e]].key, seg_q[e].copy()))
             if status == _kernel.MISS:
-                tab.add_switch(i, k, side, code, q)
-                pend = (k, side, code)
+                tab.add_switch(i, k, side, code, q)  # then apply it: (k, side, code) pending
             elif status == _kernel.NEED_DSPEED:
                 tab.add_speed_data(i)
-            elif status == _kernel.FULL:
-                pass
-            else:
+            elif status != _kernel.FULL:
                 break
-        md = tab.modes[i]
+        md = T.modes[i]
         if status == _kernel.STOPPED:
-            kind = tab.tr_py[last][0]
+            kind = T.tr_py[last][0]
             stopped = kind if kind in stop_on else STOP_MAX_EVENTS
         elif status == _kernel.DONE_STUCK:
             if self._rests(md, q_start, q):
                 at_rest = True
                 if STOP_REST in stop_on:
                     stopped = STOP_REST
-        sides = tab.tr_py[last][3] if last >= 0 else sides
+        sides = T.tr_py[last][3] if last >= 0 else sides
         return md.key, q, t, sides, stopped, at_rest
 
     # ---- the derivative with respect to the ground speed (variational equations) ----------
