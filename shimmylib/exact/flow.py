@@ -49,7 +49,7 @@ from ..errors import ShimmyInputError
 from ..system.nonlinearities import STUCK, CoulombFriction, FreeplaySpring
 from ..system.system import as_system
 from . import kernel as _kernel
-from .kernel import drive, saltate, segment, speed_step
+from .kernel import drive, fill_row, saltate, segment, speed_step
 from .tolerances import (
     CONSTANT_TOL,
     DEFECTIVE_COND,
@@ -286,10 +286,25 @@ class _Mode:
         n = len(b)
         self.n = n
         self.defective = False
-        # eig: [lam, P, P^-1 or None] of A shared by the modes of one A (filled in here on first use)
-        lam, P = np.linalg.eig(A) if eig is None else eig[:2]
-        la = np.abs(lam)
-        self.augmented = bool(la.min() <= la.max() / SINGULAR_COND)
+        # eig: [lam, P, P^-1 or None] of A shared by the modes of one A (filled in here on first use,
+        # with the mode-independent arrays below as its 6th item)
+        shared = eig[5] if eig is not None and len(eig) > 5 else None
+        if shared is not None:
+            self.augmented = False
+        else:
+            lam, P = np.linalg.eig(A) if eig is None else eig[:2]
+            la = np.abs(lam)
+            self.augmented = bool(la.min() <= la.max() / SINGULAR_COND)
+        if shared is not None:
+            self.qs = -np.linalg.solve(A, b)
+            self.lam, self.P, self.Pinv, self.abslam, self.lam_max, self.abs_max = shared
+            self.Pin = self.Pinv
+            self.defective = False
+            self.fixed = ()
+            self.fixed_mask = np.zeros(n, dtype=bool)
+            self._watch = {}
+            self.h = None
+            return
         if not self.augmented:
             self.qs = -np.linalg.solve(A, b)
             self.lam = lam.astype(complex)
@@ -321,7 +336,8 @@ class _Mode:
                 self.Pin = Pinv[:, :n]
         self.lam = np.ascontiguousarray(self.lam)
         self.abslam = np.abs(self.lam)
-        self.lam_max = float(self.abslam.max()) + 1e-300 if len(self.lam) else 1e-300
+        self.abs_max = float(self.abslam.max()) if len(self.lam) else 0.0
+        self.lam_max = self.abs_max + 1e-300 if len(self.lam) else 1e-300
         #: states held fixed in this mode (zero row of A and b): copied exactly
         self.fixed = np.flatnonzero(np.all(A == 0.0, axis=1) & (b == 0.0)) if self.augmented else ()
         self.fixed_mask = np.zeros(n, dtype=bool)
@@ -329,6 +345,9 @@ class _Mode:
         if not self.defective:
             self.P = np.ascontiguousarray(self.P)
             self.Pinv = np.ascontiguousarray(self.Pinv)
+            if eig is not None and not self.augmented:
+                eig += [None] * (5 - len(eig))
+                eig.append((self.lam, self.P, self.Pinv, self.abslam, self.lam_max, self.abs_max))
         self._watch = {}
         self.h = None
 
@@ -504,31 +523,9 @@ class _Table:
             return i  # a Python segment
         if wt.CP is None:
             wt.prepare(md)
-        ne = len(md.lam)
-        ms = len(wt.surfaces)
-        self.m_py[i] = False
-        self.m_ne[i] = ne
-        self.m_lam[i, :ne] = md.lam
-        self.m_abslam[i, :ne] = md.abslam
-        self.m_lammax[i] = md.lam_max
-        self.m_P[i, :, :ne] = md.P
-        self.m_Pinv[i, :ne, : md.Pinv.shape[1]] = md.Pinv
-        self.m_qs[i] = md.qs
-        self.m_aug[i] = md.augmented
-        self.m_fixed[i] = md.fixed_mask
-        self.m_h[i] = md.h
-        self.m_grid[i] = md.grid
-        self.m_gexp[i, :, :ne] = md.grid_exp
-        self.m_A[i] = md.A
-        self.m_b[i] = md.b
-        self.m_ms[i] = ms
-        self.m_CP[i, :ms, :ne] = wt.CP
-        self.m_S0[i, :ms] = wt.S0
-        self.m_absS0D[i, :ms] = wt.absS0D
-        self.m_fixside[i, :ms] = wt.fixedside
-        self.m_track[i, :ms] = wt.track
-        self.m_C[i, :ms] = wt.C
-        self.m_stuck[i] = bool(md.stuck)
+        fill_row(*self.mode_args[:23], i, md.lam, md.abslam, md.lam_max, md.P, md.Pinv, md.qs, md.augmented,
+                 md.fixed_mask, md.h, md.grid, md.grid_exp, md.A, md.b, wt.CP, wt.S0, wt.absS0D, wt.fixedside,
+                 wt.track, wt.C, bool(md.stuck))
         mode = md.key
         for k, surf in enumerate(wt.surfaces):  # the rule of _switch_side's first matching tag
             rule = None
@@ -669,6 +666,19 @@ _STRUCTURE_CACHE = {}
 #: The mode tables of a flow, by (flow class, system, speed): every flow at one speed (the
 #: half- and full-period problems, a scan, each Newton step and guess) builds each mode once.
 _SPEED_CACHE = {}
+
+
+def warm_driver():
+    """Run the compiled driver once on every path (tabulation, events, saltation, speed derivative,
+    sticking, the segment record) so that numba compiles (or loads) it with the flow's types."""
+    from ..parameters import appendix_b
+    from ..system import appendix_a_system
+
+    system = appendix_a_system(appendix_b(), "100 lbf*in", "1e-4 rad")
+    flow = PiecewiseAffineFlow(system, 3.0)
+    q0 = np.zeros(system.n_states)
+    q0[system.output] = 3e-4
+    flow.propagate(q0, 0.5, jacobian=True, speed_derivative=True, record=True, observe_zero=True)
 
 
 def clear_caches(systems=True):
@@ -821,18 +831,18 @@ class PiecewiseAffineFlow:
             static = dict(zip(stuck, static))
             md = _Mode(mode, A, b, stuck, static)
         md.h = self.h
-        lam_abs = np.abs(md.lam).max() if len(md.lam) else 0.0
+        lam_abs = md.abs_max
         if lam_abs > 0:
             md.h = min(self.h, SAMPLE_FRACTION / lam_abs)
         shared = eig is not None and not md.augmented  # its lam is the pattern's: so are h, the grid, exp(grid lam)
-        if shared and len(eig) > 3:
+        if shared and len(eig) > 3 and eig[3] is not None:
             md.grid, md.grid_exp = eig[3], eig[4]
         else:
             md.grid = md.h * np.arange(SAMPLES_PER_CHUNK + 1)
             if not md.defective:
                 md.grid_exp = np.exp(md.grid[:, None] * md.lam[None, :])
             if shared:
-                eig += [md.grid, md.grid_exp]
+                eig[3:5] = [md.grid, md.grid_exp]
         md._watch = _LazyWatch(self, md)
         return md
 

@@ -567,8 +567,41 @@ def drive(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fix
             return STOPPED, mode, t, n_ev, n_seg, -1, 0.0, 0, last
 
 
+@_jit
+def fill_row(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_h, m_grid, m_gexp,
+             m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck, i,
+             lam, abslam, lam_max, P, Pinv, qs, aug, fixed, h, grid, gexp, A, b, CP, S0, absS0D, fixside, track, C,
+             stuck):
+    """Copy one mode's closed form, field and surfaces into row i of :func:`drive`'s table (no arithmetic)."""
+    ne = lam.shape[0]
+    ms = CP.shape[0]
+    m_py[i] = False
+    m_ne[i] = ne
+    m_lam[i, :ne] = lam
+    m_abslam[i, :ne] = abslam
+    m_lammax[i] = lam_max
+    m_P[i, :, :ne] = P
+    m_Pinv[i, :ne, : Pinv.shape[1]] = Pinv
+    m_qs[i] = qs
+    m_aug[i] = aug
+    m_fixed[i] = fixed
+    m_h[i] = h
+    m_grid[i] = grid
+    m_gexp[i, :, :ne] = gexp
+    m_A[i] = A
+    m_b[i] = b
+    m_ms[i] = ms
+    m_CP[i, :ms, :ne] = CP
+    m_S0[i, :ms] = S0
+    m_absS0D[i, :ms] = absS0D
+    m_fixside[i, :ms] = fixside
+    m_track[i, :ms] = track
+    m_C[i, :ms] = C
+    m_stuck[i] = stuck
+
+
 _KERNELS = ("_expsum", "_root", "_sign", "first_event", "_coeffs", "segment", "saltate", "_e1", "speed_step",
-            "_outcome", "drive")
+            "_outcome", "drive", "fill_row")
 
 
 @contextlib.contextmanager
@@ -613,3 +646,7 @@ def warm():
             0.1, q, 1.0, Phi, True, True, np.empty(n))
     saltate(Phi, q, q + 1.0, q)
     speed_step(lam, P, P.copy(), np.zeros(n), False, np.zeros(n, dtype=np.bool_), q, q, np.eye(n), np.zeros(n), 0.1)
+    # the driver and its table with the types the flow passes them: one period of a stick-slip cycle
+    from . import flow
+
+    flow.warm_driver()

@@ -42,6 +42,7 @@ class ShootingProblem:
         self.out = out = system.output
         self.others = [k for k in range(n) if k != out]
         self._cols = np.arange(n - 1)
+        self._diag = np.array(self.others) * n + self._cols  # flat indices of J[others, cols]
         self._linear = None
 
     def _linear_mode(self):
@@ -56,6 +57,7 @@ class ShootingProblem:
                 "omega_lin": float(abs(lam.imag)),
                 "u": u,
                 "shape": np.abs(u),  # |component| per unit output amplitude on the linear mode
+                "_shape_list": np.abs(u).tolist(),
                 "pivot": pivot,
                 "gain": float(A[out, pivot]),  # q_out' ~ gain * q_pivot on the section
                 "ip": ip,
@@ -64,7 +66,7 @@ class ShootingProblem:
         return self._linear
 
     #: attributes computed from the linear mode on first use (then plain attributes)
-    _LINEAR = ("omega_lin", "u", "shape", "pivot", "gain", "ip", "rest")
+    _LINEAR = ("omega_lin", "u", "shape", "pivot", "gain", "ip", "rest", "_shape_list")
 
     def __getattr__(self, name):
         if name in ShootingProblem._LINEAR:
@@ -112,19 +114,18 @@ class ShootingProblem:
         derivative in ``res.dq_dspeed`` (R's other term, +-q0, does not depend on V).
         """
         q0 = self.state_of(x)
-        if speed_derivative:
-            res = self.flow.propagate(q0, x[-1], jacobian=jacobian, record=False, speed_derivative=True)
-        else:
-            res = self.flow.propagate(q0, x[-1], jacobian=jacobian, record=False)
+        res = self.flow.propagate(q0, x[-1], jacobian=jacobian, record=False, speed_derivative=speed_derivative)
         if jacobian:
             self.last = (np.array(x, dtype=float), res)
-        sign = 1.0 if self.half else -1.0
-        R = res.q + sign * q0
+        if self.half:
+            R = res.q + q0
+        else:
+            R = res.q - q0
         if not jacobian:
             return R, None, res
         J = np.empty((self.n, self.n))
         J[:, :-1] = res.Phi[:, self.others]
-        J[self.others, self._cols] += sign  # + sign I on the other states' columns
+        J.flat[self._diag] += 1.0 if self.half else -1.0  # + sign I on the other states' columns
         J[:, -1] = res.f
         return R, J, res
 
@@ -136,9 +137,9 @@ class ShootingProblem:
 
     def step_scales(self, x):
         """Newton's variable scaling: each unknown's size on the linear mode, and |tau|."""
-        w = abs(x[self.ip])
-        D = np.empty(self.n)
-        for p, j in enumerate(self.others):
-            D[p] = w if j == self.pivot else max(w * self.shape[j] / self.shape[self.pivot], 1e-300)
-        D[-1] = abs(x[-1])
-        return D
+        w = abs(float(x[self.ip]))
+        shape = self._shape_list
+        sp = shape[self.pivot]
+        D = [w if j == self.pivot else max(w * shape[j] / sp, 1e-300) for j in self.others]
+        D.append(abs(float(x[-1])))
+        return np.array(D)

@@ -78,14 +78,15 @@ def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
     x = np.array(x, dtype=float)
     R, J, _ = problem.residual(x)
     c = problem.scales(x[problem.ip])
-    rn = float((np.abs(R) / c).max())
-    r2 = _norm(R / c)  # merit function of the line search
+    v = R / c  # the scaled residual (c > 0: |R|/c = |R/c|)
+    rn = float(np.abs(v).max())
+    r2 = _norm(v)  # merit function of the line search
     for _ in range(max_iter):
         if rn <= tol:
             return x, rn
         D = problem.step_scales(x)
         try:
-            dz = np.linalg.solve((J / c[:, None]) * D[None, :], -R / c)
+            dz = np.linalg.solve((J / c[:, None]) * D, -v)
         except np.linalg.LinAlgError:
             break
         dz *= min(1.0, 0.5 / max(float(np.abs(dz).max()), 1e-300))  # at most 50 % change per step
@@ -95,14 +96,15 @@ def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
             if problem.upward(xn):
                 Rn, Jn, _ = problem.residual(xn)
                 cn = problem.scales(xn[problem.ip])
-                rnn = float((np.abs(Rn) / cn).max())
-                r2n = _norm(Rn / cn)
+                vn = Rn / cn
+                rnn = float(np.abs(vn).max())
+                r2n = _norm(vn)
                 if r2n < r2 or rnn <= tol:
                     break
             step *= 0.5
         else:
             break
-        x, R, J, c, rn, r2 = xn, Rn, Jn, cn, rnn, r2n
+        x, R, J, c, v, rn, r2 = xn, Rn, Jn, cn, vn, rnn, r2n
     if rn <= tol or rn <= STALL_TOL:
         return x, rn  # converged, or stalled at the rounding floor of an ill-conditioned cycle
     raise ConvergenceError(f"periodic_orbit: Newton did not converge (relative residual {rn:.3g}) at V = {problem.speed:g} m/s")
