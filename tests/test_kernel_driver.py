@@ -1,0 +1,210 @@
+"""The compiled event-driven driver (shimmylib.exact.kernel.drive) against the flow's Python loop.
+
+The driver propagates the closed-form flows through tables of modes and switchings filled on
+first sight; the Python loop of ``propagate`` (kept for the segments the kernel cannot do: a
+defective mode, a mode without surfaces, the smooth flow) switches with ``_switch`` /
+``_after_event`` / ``_speed_jump`` on the same segments. A flow class that overrides ``_step``
+(here with the very same method) runs every segment through the Python loop, so the two event
+handlers are held against each other on sliding, sticking, slipping, band crossings, extrema,
+stops and long records; the saltation and the switching rule are mutated to show the checks can
+fail.
+"""
+
+import numpy as np
+import pytest
+
+from shimmylib import ShimmyModel, nonlinearities_from
+from shimmylib.exact import flow as flow_module
+from shimmylib.exact import kernel
+from shimmylib.exact.flow import STOP_MAX_EVENTS, STOP_REST, ZERO_UP, PiecewiseAffineFlow
+from shimmylib.exact.shooting import periodic_orbit
+
+
+class PythonLoopFlow(PiecewiseAffineFlow):
+    """The same flow with every segment in the Python loop of ``propagate`` (``_step`` overridden)."""
+
+    def _step(self, md, q, horizon, observe_zero, sides, Phi):
+        return PiecewiseAffineFlow._step(self, md, q, horizon, observe_zero, sides, Phi)
+
+
+def _stuck_start(m, factor):
+    C = m.nonlinear.coulomb_friction
+    th = factor * C / (m.k1 - m.k3 * m.k4)
+    return [0.0, th, -m.k4 * th]
+
+
+def _close(x, y, rtol=1e-12):
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    assert x.shape == y.shape
+    scale = max(float(np.abs(y).max(initial=0.0)), 1e-300)
+    assert float(np.abs(x - y).max(initial=0.0)) <= rtol * scale, (x, y)
+
+
+def _same(a, b):
+    """Two FlowResults: the same events, segments, end state, Phi, speed derivative, stop (to 1e-12)."""
+    assert [e.kind for e in a.events] == [e.kind for e in b.events]
+    assert [(e.term, e.peak) for e in a.events] == [(e.term, e.peak) for e in b.events]
+    _close([e.time for e in a.events], [e.time for e in b.events])
+    for ea, eb in zip(a.events, b.events):
+        _close(ea.state, eb.state)
+    assert [s[1] for s in a.segments] == [s[1] for s in b.segments]
+    _close([s[0] for s in a.segments], [s[0] for s in b.segments])
+    _close(a.q, b.q)
+    assert a.t == pytest.approx(b.t, rel=1e-14)
+    assert a.mode == b.mode and a.stopped == b.stopped and a.at_rest == b.at_rest
+    for x, y in ((a.Phi, b.Phi), (a.dq_dspeed, b.dq_dspeed)):
+        assert (x is None) == (y is None)
+        if x is not None:
+            _close(x, y)
+
+
+CASES = {"friction": ("100 lbf*in", "0 rad"), "freeplay": ("0 lbf*in", "1e-4 rad"), "both": ("100 lbf*in", "1e-4 rad")}
+
+
+def _model(case):
+    return ShimmyModel(_gear(), nonlinearities_from(*CASES[case]))
+
+
+def _gear():
+    from shimmylib import appendix_b
+
+    return appendix_b()
+
+
+@pytest.mark.parametrize(
+    "case, ratio, q0, T, kinds, options",
+    [
+        ("both", 0.92, [0.01, 5e-4, 0.0], 0.2, {"reversal", "band_entry", "band_exit"}, {}),
+        ("friction", 1.5, [-0.003, 2e-4, 0.0], 0.09, {"reversal", "stick", "unstick"}, {}),
+        ("friction", 0.9, "slips", 0.5, {"unstick"}, {}),
+        ("freeplay", 0.5, [0.01, 5e-4, 0.0], 0.2, {"extremum", "band_entry", "band_exit"}, {}),
+        ("both", 0.92, [0.01, 5e-4, 0.0], 2.0, {"zero_up", "zero_down"}, {"observe_zero": True}),  # > 64 events
+        ("both", 0.92, [0.01, 5e-4, 0.0], 2.0, {"zero_up"}, {"observe_zero": True, "stop_on": (ZERO_UP,)}),
+        ("both", 0.92, [0.01, 5e-4, 0.0], 2.0, {"band_exit"}, {"max_events": 3}),
+    ],
+)
+def test_compiled_driver_equals_the_python_loop(case, ratio, q0, T, kinds, options):
+    m = _model(case)
+    V = ratio * 4.985013  # near the Appendix B gear's V0
+    if q0 == "slips":  # stuck with |T| < C, slips when the relaxing tyre's torque reaches C
+        C = m.nonlinear.coulomb_friction
+        th = 2.0 * C / (m.k1 - m.k3 * m.k4)
+        q0 = [0.0, th, (-m.k1 * th + 0.5 * C) / m.k3]
+    q0 = np.array(q0)
+    kw = dict(jacobian=True, speed_derivative=True, record=True, **options)
+    a = PiecewiseAffineFlow(m, V).propagate(q0, T, **kw)
+    b = PythonLoopFlow(m, V).propagate(q0, T, **kw)
+    assert kinds <= {e.kind for e in a.events}
+    _same(a, b)
+    if "stop_on" in options:
+        assert a.stopped == ZERO_UP and a.t < T
+    if "max_events" in options:
+        assert a.stopped == STOP_MAX_EVENTS and len(a.events) == 3
+    if T == 2.0 and not options.get("stop_on") and "max_events" not in options:
+        assert len(a.events) > 64  # the driver's event buffer was emptied and resumed
+
+
+def test_compiled_driver_at_rest_equals_the_python_loop():
+    m = _model("friction")
+    q0 = np.array(_stuck_start(m, 0.5))
+    for stop_on in ((), (STOP_REST,)):
+        a = PiecewiseAffineFlow(m, 0.9 * 4.985013).propagate(q0, 1.0, jacobian=True, stop_on=stop_on)
+        b = PythonLoopFlow(m, 0.9 * 4.985013).propagate(q0, 1.0, jacobian=True, stop_on=stop_on)
+        assert a.at_rest and a.events == []
+        assert a.stopped == (STOP_REST if stop_on else None)
+        _same(a, b)
+
+
+def test_shooting_with_the_compiled_driver_equals_the_python_loop(monkeypatch):
+    """A whole Newton solve (7 propagations with the Jacobian) and its monodromy matrix."""
+    m = _model("both")
+    V = 0.92 * 4.985013
+    lc_a, info_a = periodic_orbit(m, V, (2.55e-4, 53.3), full_output=True)
+    monkeypatch.setattr("shimmylib.exact.section.PiecewiseAffineFlow", PythonLoopFlow)
+    lc_b, info_b = periodic_orbit(m, V, (2.55e-4, 53.3), full_output=True)
+    assert lc_a.amplitude == pytest.approx(lc_b.amplitude, rel=1e-12)
+    assert lc_a.omega == pytest.approx(lc_b.omega, rel=1e-12)
+    _close(info_a.monodromy, info_b.monodromy, 1e-10)
+
+
+def test_driver_table_growth_and_renewal_keep_the_numbers(monkeypatch):
+    """Flows at many speeds fill one system table past its first allocation; with a tiny row limit
+    every few speeds start a new table: the motion is the same."""
+    m = _model("both")
+    q0 = np.array([0.01, 5e-4, 0.0])
+    ref = [PythonLoopFlow(m, V).propagate(q0, 0.2, jacobian=True) for V in np.linspace(3.0, 6.0, 12)]
+    flow_module.clear_caches()
+    for limit in (flow_module._Table.MAX_ROWS, 3):
+        monkeypatch.setattr(flow_module._Table, "MAX_ROWS", limit)
+        flow_module.clear_caches(systems=False)
+        tables = []
+        for V, b in zip(np.linspace(3.0, 6.0, 12), ref):
+            f = PiecewiseAffineFlow(m, V)
+            _same(f.propagate(q0, 0.2, jacobian=True), b)
+            tables.append(f._table(False).tab)
+        if limit == 3:
+            assert len({id(t) for t in tables}) >= 4  # renewed every speed or two
+        else:
+            assert len({id(t) for t in tables}) == 1 and len(tables[0].modes) > 32  # grown past its first allocation
+
+
+def _fd_transition(flow, q0, T):
+    FD = np.zeros((3, 3))
+    sc = np.array([1e-2, 1e-4, 1e-4])
+    for j in range(3):
+        d = np.zeros(3)
+        d[j] = 1e-7 * sc[j]
+        FD[:, j] = (flow.propagate(q0 + d, T).q - flow.propagate(q0 - d, T).q) / (2 * d[j])
+    return FD
+
+
+def _fd_error(Phi, FD):
+    return float((np.abs(FD - Phi).max(axis=0) / np.maximum(np.abs(Phi).max(axis=0), 1e-300)).max())
+
+
+def test_a_wrong_saltation_sign_in_the_driver_is_caught(monkeypatch):
+    """Mutation: the driver's saltation with the wrong sign (run interpreted, so the mutated source
+    is what runs): the monodromy no longer matches finite differences, nor the Python loop."""
+    m = _model("both")
+    flow = PiecewiseAffineFlow(m, 0.92 * 4.985013)
+    q0 = np.array([0.01, 5e-4, 0.0])
+    FD = _fd_transition(flow, q0, 0.2)
+    good = flow.propagate(q0, 0.2, jacobian=True).Phi
+    assert _fd_error(good, FD) < 1e-6
+
+    right = getattr(kernel.saltate, "py_func", kernel.saltate)
+
+    def wrong(Phi, fm, fp, c):
+        right(Phi, fp, fm, c)  # (f- - f+) instead of (f+ - f-)
+
+    with kernel.interpreted():
+        monkeypatch.setattr(kernel, "saltate", wrong)
+        flow_module.clear_caches(systems=False)
+        bad = PiecewiseAffineFlow(m, 0.92 * 4.985013).propagate(q0, 0.2, jacobian=True).Phi
+        monkeypatch.undo()
+    assert _fd_error(bad, FD) > 1e-3
+    with pytest.raises(AssertionError):
+        _close(bad, good)
+
+
+def test_a_wrong_switching_rule_in_the_driver_is_caught(monkeypatch):
+    """Mutation: the driver's Coulomb outcome rule ignoring the static force (every reversal, stick
+    and graze of one surface and side alike): the events differ from the Python loop's."""
+    m = _model("friction")
+    q0 = np.array([0.0, 5e-4, 0.0])  # below V0: reversals on one surface, then a stick there, at rest
+    V = 0.9 * 4.985013
+    ref = PythonLoopFlow(m, V).propagate(q0, 2.0)
+    assert ref.at_rest and ref.events[-1].kind == "stick" and [e.kind for e in ref.events].count("reversal") > 2
+    right = getattr(kernel._outcome, "py_func", kernel._outcome)
+
+    def wrong(rule, tau, tau0, level, s_new, gate, unit, A, b, c, q):
+        return 0 if rule == 1 else right(rule, tau, tau0, level, s_new, gate, unit, A, b, c, q)  # static force ignored
+
+    with kernel.interpreted():
+        monkeypatch.setattr(kernel, "_outcome", wrong)
+        flow_module.clear_caches()
+        bad = PiecewiseAffineFlow(m, V).propagate(q0, 2.0, max_events=len(ref.events) + 5)  # it chatters
+        monkeypatch.undo()
+    flow_module.clear_caches()
+    assert [e.kind for e in bad.events] != [e.kind for e in ref.events]
+    _same(PiecewiseAffineFlow(m, V).propagate(q0, 2.0), ref)
