@@ -458,6 +458,7 @@ class _Table:
         self.tr_py = []
         self._grow_tr(64)
         self.masks = {}
+        self.switches = {}
 
     def _grow_modes(self, cap):
         n, E, S, G = self.n, self.E, self.S, SAMPLES_PER_CHUNK + 1
@@ -581,6 +582,7 @@ class _TableView:
         self.no_seg = (np.empty(0), np.empty(0, dtype=np.int64), np.empty((0, n)))
         self.q_start = np.empty(n)
         self.side_cur = np.empty(tab.S)
+        self.want_sv = False  # the propagation under way wants the speed derivative (rows get its data when added)
 
     def python_segment(self, md):
         """The mode's segments are the Python loop's (defective, or without surfaces)."""
@@ -592,6 +594,8 @@ class _TableView:
         i = self.ids.get(md.key)
         if i is None:
             i = self.ids[md.key] = self.tab.add(md, self.flow)
+            if self.want_sv and not self.tab.m_py[i]:
+                self.add_speed_data(i)
         return i
 
     def add_speed_data(self, i):
@@ -614,7 +618,14 @@ class _TableView:
         tab = self.tab
         md = tab.modes[i]
         surf = md.watch(self.observe_zero).surfaces[k]
-        kind, new_mode, term, peak, sides = self.flow._switch(md, q, surf, side)
+        # the switching depends on the mode, the surface's tags, the side and the outcome only (not on
+        # the speed): decided once per system by _switch_side (which reads the outcome off q)
+        key = (md.key, tuple(surf.tags), side > 0, code)
+        sw = tab.switches.get(key)
+        if sw is None:
+            sw = tab.switches[key] = self.flow._switch_side(md, q, surf, side)
+        kind, new_mode, term, peak, after = sw
+        sides = self.flow._sides_after(surf, kind, after)
         j = self.id_of(self.flow.mode_data(new_mode))
         t = tab.n_tr
         if t >= tab.tr_cap:
@@ -1112,6 +1123,8 @@ class PiecewiseAffineFlow:
         # cannot do (a defective mode, a mode without surfaces; every segment of a flow that
         # overrides _step, the smooth flow) are the Python loop's below
         tab = self._table(observe_zero) if type(self)._step is PiecewiseAffineFlow._step else None
+        if tab is not None:
+            tab.want_sv = bool(speed_derivative)
         while t < t_end:
             md = self.mode_data(mode)
             if tab is not None and not tab.python_segment(md):
@@ -1156,6 +1169,7 @@ class PiecewiseAffineFlow:
         """Propagate with the compiled driver (:func:`shimmylib.exact.kernel.drive`) from mode ``md``
         until ``t_end``, a stop, or a mode it cannot do; tabulate on the way the switchings and modes
         it meets first. Returns (mode, q, t, sides, stopped, at_rest)."""
+        tab.want_sv = sv is not None
         i = tab.id_of(md)
         T = tab.tab
         side_cur = tab.side_cur
@@ -1275,11 +1289,15 @@ class PiecewiseAffineFlow:
     def _switch(self, md, q, surf, side):
         """(kind, new mode, term name, peak?, {surface key: side after}) at an event on ``surf``."""
         kind, mode, term, peak, after = self._switch_side(md, q, surf, side)
+        return kind, mode, term, peak, self._sides_after(surf, kind, after)
+
+    def _sides_after(self, surf, kind, after):
+        """{surface key: side} after an event of ``kind`` on ``surf`` (the unstuck state's surface too)."""
         sides = {surf.key: after}
         if kind == UNSTICK:
             t = self.terms[surf.tags[0][1]]
             sides[(tuple(self._eye[t.state]), 0.0)] = after
-        return kind, mode, term, peak, sides
+        return sides
 
     def _switch_side(self, md, q, surf, side):
         mode = list(md.key)
