@@ -41,6 +41,10 @@ Also, each against a baseline timed in this process:
   the same shooting solve and branch, so "not slower than before" is measured, not recalled;
 * the compiled kernel against the very same kernel run as plain Python
   (:func:`shimmylib.exact.kernel.interpreted`);
+* the compiled driver (:func:`shimmylib.exact.kernel.drive`: one call propagates the whole
+  half period through the tabulated modes and switchings) against the flow's Python loop on
+  the same segments (events switched in Python, one kernel call per segment): one propagation
+  of the 'both' cycle with its Jacobian, at a speed whose tables are built;
 * issue 9: a perturbation fold curve in (V, C_cf) (target < 2 s) and a 50-point exact fold
   curve (target < 60 s), by the public functions of :mod:`shimmylib.maps`.
 
@@ -218,6 +222,13 @@ def pre_refactor():
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+class _PythonLoopFlow(PiecewiseAffineFlow):
+    """The same flow with every segment in the Python loop of ``propagate`` (``_step`` overridden)."""
+
+    def _step(self, md, q, horizon, observe_zero, sides, Phi):
+        return PiecewiseAffineFlow._step(self, md, q, horizon, observe_zero, sides, Phi)
+
+
 def best_of(f, n=3):
     """(smallest wall time of n calls, the last result)."""
     times = []
@@ -355,6 +366,21 @@ def main():
               f"{t_i * 1e3:.2f} ms ({t_i / t_c:.0f}x; amplitudes differ by {abs(lc_c.amplitude / lc_i.amplitude - 1):.1e})")
     else:
         print("kernel: numba not available or disabled, the kernel runs as plain Python")
+    sec = ShootingProblem(m_both, V_both)
+    _, info_b = periodic_orbit(m_both, V_both, g_both, full_output=True)
+    q_b, tau_b = sec.state_of(info_b.x), info_b.x[-1]
+    driver = PiecewiseAffineFlow(m_both, V_both)
+    loop = _PythonLoopFlow(m_both, V_both)
+    t_d = t_l = math.inf
+    for _ in range(5):  # in turn, the best of each
+        t, r_d = best_of(lambda: driver.propagate(q_b, tau_b, jacobian=True, record=False), 20)
+        t_d = min(t_d, t)
+        t, r_l = best_of(lambda: loop.propagate(q_b, tau_b, jacobian=True, record=False), 20)
+        t_l = min(t_l, t)
+    print(f"compiled driver vs the Python loop, one 'both' half period with its Jacobian ({len(r_d.events)} events): "
+          f"{t_d * 1e6:.0f} us vs {t_l * 1e6:.0f} us ({t_l / t_d:.1f}x; end states differ by "
+          f"{np.abs(r_d.q - r_l.q).max() / np.abs(r_l.q).max():.1e}, Phi by "
+          f"{np.abs(r_d.Phi - r_l.Phi).max() / np.abs(r_l.Phi).max():.1e})")
     # ---- issue 9: fold curves ------------------------------------------------------------------
     from shimmylib.maps import exact_fold_curves, perturbation_fold_curves
 

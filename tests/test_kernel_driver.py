@@ -132,20 +132,21 @@ def test_driver_table_growth_and_renewal_keep_the_numbers(monkeypatch):
     every few speeds start a new table: the motion is the same."""
     m = _model("both")
     q0 = np.array([0.01, 5e-4, 0.0])
-    ref = [PythonLoopFlow(m, V).propagate(q0, 0.2, jacobian=True) for V in np.linspace(3.0, 6.0, 12)]
+    speeds = np.linspace(3.0, 6.0, 40)
+    ref = [PythonLoopFlow(m, V).propagate(q0, 0.2, jacobian=True) for V in speeds]
     flow_module.clear_caches()
     for limit in (flow_module._Table.MAX_ROWS, 3):
         monkeypatch.setattr(flow_module._Table, "MAX_ROWS", limit)
         flow_module.clear_caches(systems=False)
         tables = []
-        for V, b in zip(np.linspace(3.0, 6.0, 12), ref):
+        for V, b in zip(speeds, ref):
             f = PiecewiseAffineFlow(m, V)
             _same(f.propagate(q0, 0.2, jacobian=True), b)
             tables.append(f._table(False).tab)
         if limit == 3:
             assert len({id(t) for t in tables}) >= 4  # renewed every speed or two
         else:
-            assert len({id(t) for t in tables}) == 1 and len(tables[0].modes) > 32  # grown past its first allocation
+            assert len({id(t) for t in tables}) == 1 and tables[0].cap > 128  # grown past its first allocation
 
 
 def _fd_transition(flow, q0, T):

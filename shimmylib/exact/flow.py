@@ -452,11 +452,11 @@ class _Table:
         self.O = max(3, 3 ** self.G)
         self.modes = []
         self.cap = 0
-        self._grow_modes(32)
+        self._grow_modes(128)
         self.n_tr = 0
         self.tr_cap = 0
         self.tr_py = []
-        self._grow_tr(64)
+        self._grow_tr(256)
         self.masks = {}
         self.switches = {}
 
