@@ -1198,9 +1198,12 @@ class PiecewiseAffineFlow:
                 last = lt
             if n_ev:
                 tr_py = T.tr_py
-                for e in range(n_ev):
-                    kind, term, peak, _ = tr_py[ev_tr[e]]
-                    events.append(SwitchEvent(float(ev_t[e]), ev_q[e].copy(), kind, term, peak))
+                new = object.__new__
+                for tt, qq, tr in zip(ev_t[:n_ev].tolist(), ev_q[:n_ev].copy(), ev_tr[:n_ev].tolist()):
+                    kind, term, peak, _ = tr_py[tr]
+                    ev = new(SwitchEvent)  # a frozen dataclass: its fields set directly (what __init__ does, faster)
+                    ev.__dict__.update(time=tt, state=qq, kind=kind, term=term, peak=peak)
+                    events.append(ev)
             for e in range(n_seg):
                 segments.append((float(seg_t[e]), T.modes[seg_m[e]].key, seg_q[e].copy()))
             if status == _kernel.MISS:
