@@ -567,7 +567,7 @@ class _TableView:
         key = (flow.system, bool(observe_zero))
         tab = _SYSTEM_TABLES.get(key)
         if tab is None or len(tab.modes) > _Table.MAX_ROWS:
-            if len(_SYSTEM_TABLES) > 64:
+            if len(_SYSTEM_TABLES) > 16:
                 _SYSTEM_TABLES.clear()
             tab = _SYSTEM_TABLES[key] = _Table(flow, observe_zero)
         self.tab = tab
