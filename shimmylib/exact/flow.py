@@ -49,7 +49,7 @@ from ..errors import ShimmyInputError
 from ..system.nonlinearities import STUCK, CoulombFriction, FreeplaySpring
 from ..system.system import as_system
 from . import kernel as _kernel
-from .kernel import drive, fill_row, saltate, segment, speed_step
+from .kernel import drive, fill_row, saltate, segment, segment_row, speed_step, speed_step_row
 from .tolerances import (
     CONSTANT_TOL,
     DEFECTIVE_COND,
@@ -583,6 +583,7 @@ class _TableView:
         self.q_start = np.empty(n)
         self.side_cur = np.empty(tab.S)
         self.want_sv = False  # the propagation under way wants the speed derivative (rows get its data when added)
+        self.side_in_buf = np.empty(tab.S)
 
     def python_segment(self, md):
         """The mode's segments are the Python loop's (defective, or without surfaces)."""
@@ -689,7 +690,10 @@ def warm_driver():
     flow = PiecewiseAffineFlow(system, 3.0)
     q0 = np.zeros(system.n_states)
     q0[system.output] = 3e-4
-    flow.propagate(q0, 0.5, jacobian=True, speed_derivative=True, record=True, observe_zero=True)
+    res = flow.propagate(q0, 0.5, jacobian=True, speed_derivative=True, record=True, observe_zero=True)
+    md = flow.mode_data(res.mode)
+    flow.next_event(md, res.q, 0.1, False)
+    flow._speed_step(md, res.q, np.zeros(system.n_states), 0.01)
 
 
 def clear_caches(systems=True):
@@ -1014,14 +1018,23 @@ class PiecewiseAffineFlow:
             return self._next_event_expm(md, q0, horizon, wt.surfaces, sides)
         if not wt.surfaces:
             return None
-        k, t, side = self._kernel_segment(md, wt, q0, horizon, sides, None, False)
+        k, t, side = self._kernel_segment(md, observe_zero, q0, horizon, sides, None, False)
         return None if k < 0 else (t, wt.surfaces[k], side)
 
-    def _kernel_segment(self, md, wt, q0, horizon, sides, Phi, advance, q_out=None):
+    def _kernel_segment(self, md, observe_zero, q0, horizon, sides, Phi, advance, q_out=None):
         """The kernel on one segment: (k, dt, side); the state (and Phi) advanced if ``advance``."""
+        wt = md.watch(observe_zero)
         if wt.CP is None:
             wt.prepare(md)
         side_in = wt.side_in(sides)
+        view = self._table(observe_zero)
+        i = view.id_of(md)
+        tab = view.tab
+        if not tab.m_py[i]:  # through the table row: the driver's compiled specialization of the segment
+            buf = view.side_in_buf
+            buf[: len(side_in)] = side_in
+            return segment_row(*tab.mode_args[:23], i, buf, q0, horizon, _NO_PHI if Phi is None else Phi,
+                               Phi is not None, advance, _NO_Q if q_out is None else q_out)
         return segment(md.lam, md.abslam, md.lam_max, md.P, md.Pinv, md.qs, md.augmented, md.fixed_mask,
                        wt.CP, wt.S0, wt.absS0D, wt.fixedside, wt.track, side_in, md.grid, md.grid_exp, md.h,
                        q0, horizon, _NO_PHI if Phi is None else Phi, Phi is not None, advance,
@@ -1088,7 +1101,7 @@ class PiecewiseAffineFlow:
         if not wt.surfaces:
             return None, md.state(q, horizon), (None if Phi is None else md.transition(horizon) @ Phi)
         q_new = np.empty(self.n)
-        k, dt, side = self._kernel_segment(md, wt, q, horizon, sides, Phi, True, q_new)
+        k, dt, side = self._kernel_segment(md, observe_zero, q, horizon, sides, Phi, True, q_new)
         return (None if k < 0 else (dt, wt.surfaces[k], side)), q_new, Phi
 
     def _rests(self, md, q_start, q_end):
@@ -1250,6 +1263,14 @@ class PiecewiseAffineFlow:
         n = self.n
         Ap, bp, _ = self.speed_derivative_data(md)
         if not md.defective:
+            view = self._table(False)
+            i = view.id_of(md)
+            tab = view.tab
+            if not tab.m_py[i]:  # through the table row: the driver's compiled specialization
+                if not tab.m_hassv[i]:
+                    view.add_speed_data(i)
+                return speed_step_row(tab.m_ne, tab.m_lam, tab.m_P, tab.m_Pinv, tab.m_qs, tab.m_aug, tab.m_fixed,
+                                      tab.m_Ap, tab.m_bp, i, q0, sv, dt)
             return speed_step(md.lam, md.P, md.Pinv, md.qs, md.augmented, md.fixed_mask, q0, sv, Ap, bp, dt)
         B = np.zeros((2 * n + 1, 2 * n + 1))
         B[:n, :n] = md.A

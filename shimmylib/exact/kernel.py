@@ -494,6 +494,7 @@ def drive(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fix
     in place. Returns (status, mode, t, events recorded, segments recorded, k, side, outcome, last switching).
     """
     n = q.shape[0]
+    advance = n >= 0  # True, as a computed bool: segment's one specialization with segment_row's (not a literal)
     n_ev = 0
     n_seg = 0
     k = pend_k
@@ -513,7 +514,8 @@ def drive(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fix
             if rec:
                 seg_t[n_seg] = t
                 seg_m[n_seg] = mode
-                seg_q[n_seg, :] = q
+                for r in range(n):
+                    seg_q[n_seg, r] = q[r]
                 n_seg += 1
             ne = m_ne[mode]
             ms = m_ms[mode]
@@ -523,16 +525,20 @@ def drive(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fix
                                  m_Pinv[mode, :ne, :], m_qs[mode], m_aug[mode], m_fixed[mode], m_CP[mode, :ms, :ne],
                                  m_S0[mode, :ms], m_absS0D[mode, :ms], m_fixside[mode, :ms], m_track[mode, :ms],
                                  side_cur[:ms], m_grid[mode], m_gexp[mode, :, :ne], m_h[mode], q, horizon, Phi, jac,
-                                 True, q_new)
+                                 advance, q_new)
             if want_sv:
-                sv[:] = speed_step(m_lam[mode, :ne], m_P[mode, :, :ne], m_Pinv[mode, :ne, :], m_qs[mode], m_aug[mode],
+                s_new = speed_step(m_lam[mode, :ne], m_P[mode, :, :ne], m_Pinv[mode, :ne, :], m_qs[mode], m_aug[mode],
                                    m_fixed[mode], q, sv, m_Ap[mode], m_bp[mode], horizon if kk < 0 else dt)
+                for r in range(n):
+                    sv[r] = s_new[r]
             if kk < 0:
-                q_start[:] = q
-                q[:] = q_new
+                for r in range(n):
+                    q_start[r] = q[r]
+                    q[r] = q_new[r]
                 return DONE_STUCK if m_stuck[mode] else DONE, mode, t_end, n_ev, n_seg, -1, 0.0, 0, last
             t += dt
-            q[:] = q_new
+            for r in range(n):
+                q[r] = q_new[r]
             k = kk
             side = sd
             code = _outcome(m_rule[mode, k], m_rtau[mode, k], m_rtau0[mode, k], m_rlevel[mode, k], m_rs[mode, k],
@@ -554,12 +560,16 @@ def drive(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fix
                 num = np.dot(c, sv)
                 if m_hasdc[mode, k]:
                     num += np.dot(m_dcq[mode, k], q)
-                sv[:] = sv + (fp - fm) * (num / np.dot(c, fm))
+                s_new = sv + (fp - fm) * (num / np.dot(c, fm))
+                for r in range(n):
+                    sv[r] = s_new[r]
         ev_t[n_ev] = t
-        ev_q[n_ev, :] = q
+        for r in range(n):
+            ev_q[n_ev, r] = q[r]
         ev_tr[n_ev] = tid
         n_ev += 1
-        side_cur[:] = tr_side[tid]
+        for r in range(side_cur.shape[0]):
+            side_cur[r] = tr_side[tid, r]
         mode = target
         k = -1
         last = tid
@@ -568,40 +578,73 @@ def drive(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fix
 
 
 @_jit
+def segment_row(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_h, m_grid, m_gexp,
+                m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck, i, side_in, q0, horizon,
+                Phi, jacobian, advance, q_out):
+    """:func:`segment` on the mode in row i of :func:`drive`'s table (the driver's own types: one
+    compiled specialization of the segment arithmetic serves both)."""
+    ne = m_ne[i]
+    ms = m_ms[i]
+    return segment(m_lam[i, :ne], m_abslam[i, :ne], m_lammax[i], m_P[i, :, :ne], m_Pinv[i, :ne, :], m_qs[i], m_aug[i],
+                   m_fixed[i], m_CP[i, :ms, :ne], m_S0[i, :ms], m_absS0D[i, :ms], m_fixside[i, :ms], m_track[i, :ms],
+                   side_in[:ms], m_grid[i], m_gexp[i, :, :ne], m_h[i], q0, horizon, Phi, jacobian, advance, q_out)
+
+
+@_jit
+def speed_step_row(m_ne, m_lam, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_Ap, m_bp, i, q0, s0, t):
+    """:func:`speed_step` on the mode in row i of :func:`drive`'s table."""
+    ne = m_ne[i]
+    return speed_step(m_lam[i, :ne], m_P[i, :, :ne], m_Pinv[i, :ne, :], m_qs[i], m_aug[i], m_fixed[i], q0, s0, m_Ap[i],
+                      m_bp[i], t)
+
+
+@_jit
 def fill_row(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_h, m_grid, m_gexp,
              m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck, i,
              lam, abslam, lam_max, P, Pinv, qs, aug, fixed, h, grid, gexp, A, b, CP, S0, absS0D, fixside, track, C,
              stuck):
-    """Copy one mode's closed form, field and surfaces into row i of :func:`drive`'s table (no arithmetic)."""
+    """Copy one mode's closed form, field and surfaces into row i of :func:`drive`'s table (no arithmetic;
+    plain loops, which numba compiles much faster than slice assignments)."""
     ne = lam.shape[0]
     ms = CP.shape[0]
+    n = qs.shape[0]
     m_py[i] = False
     m_ne[i] = ne
-    m_lam[i, :ne] = lam
-    m_abslam[i, :ne] = abslam
     m_lammax[i] = lam_max
-    m_P[i, :, :ne] = P
-    m_Pinv[i, :ne, : Pinv.shape[1]] = Pinv
-    m_qs[i] = qs
     m_aug[i] = aug
-    m_fixed[i] = fixed
     m_h[i] = h
-    m_grid[i] = grid
-    m_gexp[i, :, :ne] = gexp
-    m_A[i] = A
-    m_b[i] = b
     m_ms[i] = ms
-    m_CP[i, :ms, :ne] = CP
-    m_S0[i, :ms] = S0
-    m_absS0D[i, :ms] = absS0D
-    m_fixside[i, :ms] = fixside
-    m_track[i, :ms] = track
-    m_C[i, :ms] = C
     m_stuck[i] = stuck
+    for j in range(ne):
+        m_lam[i, j] = lam[j]
+        m_abslam[i, j] = abslam[j]
+        for r in range(Pinv.shape[1]):
+            m_Pinv[i, j, r] = Pinv[j, r]
+        for g in range(grid.shape[0]):
+            m_gexp[i, g, j] = gexp[g, j]
+    for r in range(n):
+        m_qs[i, r] = qs[r]
+        m_fixed[i, r] = fixed[r]
+        m_b[i, r] = b[r]
+        for j in range(ne):
+            m_P[i, r, j] = P[r, j]
+        for j in range(n):
+            m_A[i, r, j] = A[r, j]
+    for g in range(grid.shape[0]):
+        m_grid[i, g] = grid[g]
+    for k in range(ms):
+        m_S0[i, k] = S0[k]
+        m_absS0D[i, k] = absS0D[k]
+        m_fixside[i, k] = fixside[k]
+        m_track[i, k] = track[k]
+        for j in range(ne):
+            m_CP[i, k, j] = CP[k, j]
+        for r in range(n):
+            m_C[i, k, r] = C[k, r]
 
 
 _KERNELS = ("_expsum", "_root", "_sign", "first_event", "_coeffs", "segment", "saltate", "_e1", "speed_step",
-            "_outcome", "drive", "fill_row")
+            "_outcome", "drive", "fill_row", "segment_row", "speed_step_row")
 
 
 @contextlib.contextmanager
@@ -634,18 +677,8 @@ def warm():
     the cache (about 0.4 s each) instead of each compiling the same code.
     """
     n = 2
-    lam = np.array([-1.0 + 1.0j, -1.0 - 1.0j])
-    P = np.eye(n, dtype=np.complex128)
     q = np.array([1.0, 0.0])
-    grid = 0.1 * np.arange(3.0)
-    grid_exp = np.exp(grid[:, None] * lam[None, :])
-    CP = np.ascontiguousarray(P[:1])
-    Phi = np.eye(n)
-    segment(lam, np.abs(lam), 1.5, P, P.copy(), np.zeros(n), False, np.zeros(n, dtype=np.bool_), CP,
-            np.zeros(1), np.ones(1), np.zeros(1), np.ones(1, dtype=np.bool_), np.full(1, np.nan), grid, grid_exp,
-            0.1, q, 1.0, Phi, True, True, np.empty(n))
-    saltate(Phi, q, q + 1.0, q)
-    speed_step(lam, P, P.copy(), np.zeros(n), False, np.zeros(n, dtype=np.bool_), q, q, np.eye(n), np.zeros(n), 0.1)
+    saltate(np.eye(n), q, q + 1.0, q)
     # the driver and its table with the types the flow passes them: one period of a stick-slip cycle
     from . import flow
 
