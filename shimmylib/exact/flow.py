@@ -198,20 +198,21 @@ class _Watch:
         self.track_list = [bool(s.track) for s in surfaces]
         self.fixed_list = [-float(s.tags[0][2]) if s.tags[0][0] == _EXIT else 0.0 for s in surfaces]
         self.keys = [s.key for s in surfaces]
+        # what does not depend on the mode's eigendecomposition (shared by the clones)
+        self.fixedside = np.array(self.fixed_list, dtype=float)
+        self.track = np.array(self.track_list, dtype=bool)
+        self._index = {key: k for k, key in enumerate(self.keys)}
+        self.unknown = np.full(m, np.nan)  # the kernel only reads it
         self.CP = None
         for s in surfaces:  # a unit surface q_k = 0 of a Coulomb state or the output's rate: set exactly to 0 on it
             s.snap = s.unit is not None and s.d == 0.0 and any(tg[0] in (_COULOMB, _PEAK) for tg in s.tags)
 
     def prepare(self, md):
-        """The per-mode arrays of the kernel: C P, C q* - D, |C q* - D| + |D|, fixed sides, tracking."""
+        """The per-mode arrays of the kernel: C P, C q* - D, |C q* - D| + |D|."""
         self.CP = np.ascontiguousarray(self.C @ md.P, dtype=complex)
         S0 = self.C @ md.qs - self.D
         self.S0 = np.ascontiguousarray(S0, dtype=float)
         self.absS0D = np.abs(S0) + np.abs(self.D)
-        self.fixedside = np.array(self.fixed_list, dtype=float)
-        self.track = np.array(self.track_list, dtype=bool)
-        self._index = {key: k for k, key in enumerate(self.keys)}
-        self.unknown = np.full(len(self.keys), np.nan)
 
     def side_in(self, sides):
         """The kernel's side_in: the side after the last event of each surface in ``sides`` (NaN: unknown)."""
@@ -229,7 +230,7 @@ class _Watch:
     def clone(self):
         """The same surfaces, without the per-mode products."""
         w = object.__new__(_Watch)
-        for f in ("surfaces", "C", "D", "track_list", "fixed_list", "keys"):
+        for f in ("surfaces", "C", "D", "track_list", "fixed_list", "keys", "fixedside", "track", "_index", "unknown"):
             setattr(w, f, getattr(self, f))
         w.CP = None
         return w
@@ -254,7 +255,7 @@ class _LazyWatch(dict):
     def _fingerprint(self, observe_zero):
         """Every number the surfaces and their extremum tracking are computed from."""
         flow, md = self.flow, self.md
-        rows = sorted({flow.out} | {flow.terms[i].state for i in flow.coulomb + flow.freeplay})
+        rows = flow._watch_rows
         parts = [md.A[rows].tobytes(), md.b[rows].tobytes(), float(np.abs(md.b).max())]
         for i in sorted(md.static):
             tau, tau0 = md.static[i]
@@ -291,8 +292,13 @@ class _Mode:
         shared = eig[5] if eig is not None and len(eig) > 5 else None
         if shared is not None:
             self.augmented = False
+        elif eig is None:  # a stuck mode: singular (its pinned rows are 0), so augmented; the eigenvalues decide
+            la = np.abs(np.linalg.eigvals(A))
+            self.augmented = bool(la.min() <= la.max() / SINGULAR_COND)
+            if not self.augmented:
+                lam, P = np.linalg.eig(A)
         else:
-            lam, P = np.linalg.eig(A) if eig is None else eig[:2]
+            lam, P = eig[:2]
             la = np.abs(lam)
             self.augmented = bool(la.min() <= la.max() / SINGULAR_COND)
         if shared is not None:
@@ -729,7 +735,9 @@ def _structure(system):
         eye.setflags(write=False)
         st = {"M": M, "Minv": Minv, "freeplay": freeplay, "coulomb": coulomb, "A0": A0, "eye": eye,
               "gate": {i: names[terms[i].gated_by] for i in coulomb if terms[i].gated_by is not None},
-              "dA_dV": np.ascontiguousarray(-(Minv @ system.stiffness_derivative()))}
+              "dA_dV": np.ascontiguousarray(-(Minv @ system.stiffness_derivative())),
+              # the rows of A and b the watch sets are made of (the output, the terms' states)
+              "watch_rows": sorted({system.output} | {terms[i].state for i in coulomb + freeplay})}
         if len(_STRUCTURE_CACHE) > 256:
             _STRUCTURE_CACHE.clear()
         _STRUCTURE_CACHE[system] = st
@@ -763,6 +771,7 @@ class PiecewiseAffineFlow:
         #: dA/dV of every mode without a stuck term: -M^-1 K1
         self._dA_dV = st["dA_dV"]
         self._eye = st["eye"]
+        self._watch_rows = st["watch_rows"]
         key = (type(self), system, self.speed)
         tables = _SPEED_CACHE.get(key)
         if tables is None:
