@@ -6,17 +6,19 @@ edges, Eq. 99 gating) are those of :class:`~shimmylib.exact.flow.PiecewiseAffine
 each mode the field is its affine part plus the smooth terms,
 ``q' = A_m q + b_m + M^-1 F_s(q)`` (with a Coulomb term stuck, the smooth force enters the
 pinned equations the same way). Between switchings the motion and its variational
-equations ``Phi' = J(q) Phi`` are integrated together by DOP853 (``scipy.integrate``) at a
-tight tolerance, the switchings located by its event functions; saltation matrices are
-applied at each switching as in the exact flow. The result has the same type
+equations ``Phi' = J(q) Phi`` are integrated together by DOP853 at a tight tolerance, the
+switchings located on its dense output (the compiled port of ``scipy.integrate.solve_ivp``'s
+DOP853 and event location, :mod:`shimmylib.exact.smooth_kernel`, fed with the mode's field
+and its switching functions as arrays); saltation matrices are applied at each switching
+as in the exact flow. The result has the same type
 (:class:`~shimmylib.exact.flow.FlowResult`), so shooting, Floquet multipliers and
 continuation run unchanged on it.
 """
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
-from ..system.nonlinearities import STUCK
+from ..system.nonlinearities import STUCK, QuadraticDamper
+from . import smooth_kernel
 from .flow import _EXIT, _PEAK, PiecewiseAffineFlow
 from .tolerances import SMOOTH_ATOL, SMOOTH_RTOL
 
@@ -38,29 +40,34 @@ class SmoothFlow(PiecewiseAffineFlow):
     def __init__(self, system, speed, rtol=SMOOTH_RTOL, atol=SMOOTH_ATOL):
         super().__init__(system, speed, _smooth_ok=True)
         self.smooth = [t for t in self.terms if not t.piecewise_affine]
+        for t in self.smooth:
+            if not isinstance(t, QuadraticDamper):  # the compiled field knows the orifice damper only
+                raise NotImplementedError(f"SmoothFlow: no compiled field for the term {t.name!r} ({t.kind})")
+        #: the dampers as the kernel's arrays: row, state, coefficient of each
+        self._dampers = (np.array([t.row for t in self.smooth], dtype=np.int64),
+                         np.array([t.state for t in self.smooth], dtype=np.int64),
+                         np.array([float(t.coefficient) for t in self.smooth], dtype=np.float64))
+        none = np.zeros((0, self.n))
+        self._no_events = (np.zeros(0, dtype=np.int64), none, np.zeros(0), none, np.zeros(0), self.out, none,
+                           np.zeros(0), np.zeros(0))
+        #: the kernel's counts of its last integration: function evaluations, accepted and rejected steps
+        self.stats = np.zeros(3, dtype=np.int64)
         self.Minv = np.linalg.inv(self.M)
         self.rtol = rtol
         self.atol = atol
-        self._aug = {}
         #: a smooth term acts on the output's rate: its extremum is the zero of the full field
         self._smooth_in_out = any(abs(self.Minv[self.out, t.row]) > 0 for t in self.smooth)
 
     # ---- the smooth part --------------------------------------------------------------
     def smooth_force(self, q):
-        F = np.zeros(self.n)
-        for t in self.smooth:
-            F = F + t.force(q)
+        """F(q), the sum of the smooth terms' forces (the compiled :func:`smooth_kernel.smooth_force`)."""
+        F = np.empty(self.n)
+        smooth_kernel.smooth_force(np.ascontiguousarray(q, dtype=float), *self._dampers, F)
         return F
-
-    def smooth_jacobian(self, q):
-        J = np.zeros((self.n, self.n))
-        for t in self.smooth:
-            J[t.row] += t.jacobian_row(q)
-        return J
 
     def _stuck_operator(self, md):
         """(P, R): the smooth force F enters the stuck field as P F and the friction forces as R F."""
-        op = self._aug.get(md.key)
+        op = getattr(md, "smooth_stuck", None)
         if op is None:
             n = self.n
             stuck = list(md.stuck)
@@ -73,24 +80,23 @@ class SmoothFlow(PiecewiseAffineFlow):
             X = np.linalg.inv(aug)
             P = np.zeros((n, n))
             P[free] = X[: len(free)]
-            op = (P, X[len(free):])
-            self._aug[md.key] = op
+            op = md.smooth_stuck = (P, X[len(free):])
         return op
 
-    def field(self, mode, q):
-        md = self.mode_data(mode)
-        F = self.smooth_force(q)
-        if md.stuck:
-            P, _ = self._stuck_operator(md)
-            return md.A @ q + md.b + P @ F
-        return md.A @ q + md.b + self.Minv @ F
+    def _field_arrays(self, md):
+        """(A, b, P) of the mode's field ``A q + b + P F(q)`` (P = M^-1, or the stuck operator)."""
+        arr = getattr(md, "smooth_field", None)
+        if arr is None:
+            P = self._stuck_operator(md)[0] if md.stuck else self.Minv
+            arr = md.smooth_field = tuple(np.ascontiguousarray(x, dtype=float) for x in (md.A, md.b, P))
+        return arr
 
-    def jacobian(self, md, q):
-        Js = self.smooth_jacobian(q)
-        if md.stuck:
-            P, _ = self._stuck_operator(md)
-            return md.A + P @ Js
-        return md.A + self.Minv @ Js
+    def field(self, mode, q):
+        """The field ``q' = A_m q + b_m + P F(q)`` of the mode at q (the compiled :func:`smooth_kernel.field`)."""
+        out = np.empty(self.n)
+        smooth_kernel.field(np.ascontiguousarray(q, dtype=float), *self._field_arrays(self.mode_data(mode)),
+                            *self._dampers, out)
+        return out
 
     def static_force(self, mode, i, q):
         T = super().static_force(mode, i, q)
@@ -102,76 +108,78 @@ class SmoothFlow(PiecewiseAffineFlow):
         return T - float(R[k] @ self.smooth_force(q))  # T = -lambda, lambda gains R F
 
     # ---- one segment ------------------------------------------------------------------
-    def _segment(self, md, q0, horizon, observe_zero, sides, jacobian):
-        """Integrate the mode from q0 up to its first event or the horizon."""
+    def _event_table(self, md, observe_zero):
+        """The switching functions of the mode as the kernel's arrays (see :mod:`smooth_kernel`).
+
+        A surface ``c . q - d``; a stuck term's exit ``static_force - level`` (:meth:`static_force`:
+        ``T = (tau . q + tau0) - R_i . F(q)``); the extremum of the output angle, where the smooth
+        force acts on its rate (or the surface is not a single state), the output's row of the
+        full field :meth:`field`.
+        """
+        tables = md.__dict__.setdefault("smooth_events", {})
+        tab = tables.get(observe_zero)
+        if tab is None:
+            n = self.n
+            surfaces = md.watch(observe_zero).surfaces
+            m = len(surfaces)
+            etype = np.full(m, smooth_kernel.SURFACE, dtype=np.int64)
+            EC, ER, SC = np.zeros((m, n)), np.zeros((m, n)), np.zeros((m, n))
+            Ec0, Ed, SD, fixed = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
+            index = {}
+            for k, s in enumerate(surfaces):
+                tag = s.tags[0]
+                SC[k], SD[k] = s.c, s.d
+                index[s.key] = k
+                if tag[0] == _EXIT:
+                    i = tag[1]
+                    etype[k] = smooth_kernel.EXIT
+                    EC[k], Ec0[k] = md.static[i]
+                    ER[k] = self._stuck_operator(md)[1][list(md.stuck).index(i)]
+                    Ed[k] = self.terms[i].level * tag[2]
+                    fixed[k] = -float(tag[2])
+                elif any(tg[0] == _PEAK for tg in s.tags) and (s.unit is None or self._smooth_in_out):
+                    etype[k] = smooth_kernel.RATE
+                else:
+                    EC[k], Ed[k] = s.c, s.d
+            tab = tables[observe_zero] = (surfaces, index, (etype, EC, Ec0, ER, Ed, self.out, SC, SD, fixed),
+                                          np.full(m, np.nan))
+        return tab
+
+    def _integrate(self, md, q0, horizon, jacobian, observe_zero=False, sides=None, events=True):
+        """The kernel from q0 over [0, horizon]: (status, surface or None, t, its side, final x)."""
         n = self.n
-        wt = md.watch(observe_zero)
-        f0 = self.field(md.key, q0)
-        scale = np.maximum(np.abs(q0), 1e-300)
-        events = []
-        for s in wt.surfaces:
-            tag = s.tags[0]
-            if tag[0] == _EXIT:
-                i = tag[1]
-                level = self.terms[i].level * tag[2]
-
-                def g(_t, x, i=i, level=level):
-                    return self.static_force(md.key, i, x[:n]) - level
-
-                side = -float(tag[2])
-            else:
-                if any(tg[0] == _PEAK for tg in s.tags) and (s.unit is None or self._smooth_in_out):
-                    def g(_t, x):
-                        return float(self.field(md.key, x[:n])[self.out])
-                else:
-                    def g(_t, x, c=s.c, d=s.d):
-                        return float(c @ x[:n]) - d
-                g0 = g(0.0, q0)
-                size = float(np.abs(s.c) @ np.abs(q0) + abs(s.d)) + 1e-300
-                if sides and s.key in sides:
-                    side = sides[s.key]
-                elif abs(g0) > 1e-12 * size:
-                    side = 1.0 if g0 > 0 else -1.0
-                else:
-                    gp = float(s.c @ f0)
-                    side = 1.0 if gp > 0 else (-1.0 if gp < 0 else 0.0)
-                if side == 0.0:
-                    continue
-            g.terminal = True
-            g.direction = -side
-            events.append((g, s, side))
-
-        if jacobian:
-            def rhs(_t, x):
-                q = x[:n]
-                Phi = x[n:].reshape(n, n)
-                return np.concatenate([self.field(md.key, q), (self.jacobian(md, q) @ Phi).ravel()])
-
-            x0 = np.concatenate([q0, np.eye(n).ravel()])
-            atol = np.concatenate([self.atol * scale.max() * np.ones(n), self.atol * np.ones(n * n)])
-        else:
-            def rhs(_t, x):
-                return self.field(md.key, x)
-
-            x0 = q0
-            atol = self.atol * scale.max()
-        sol = solve_ivp(rhs, (0.0, horizon), x0, method="DOP853", rtol=self.rtol, atol=atol,
-                        events=[e[0] for e in events] or None, dense_output=False)
-        hit = None
+        q0 = np.ascontiguousarray(q0, dtype=float)
         if events:
-            for k, (g, s, side) in enumerate(events):
-                te = sol.t_events[k]
-                if len(te):
-                    j = 0
-                    while j < len(te) and te[j] <= 1e-14 * max(horizon, 1e-300):
-                        j += 1
-                    if j < len(te) and (hit is None or te[j] < hit[0]):
-                        hit = (float(te[j]), s, side, sol.y_events[k][j])
-        if hit is None:
-            x = sol.y[:, -1]
-            return None, x[:n], (x[n:].reshape(n, n) if jacobian else None)
-        t, s, side, x = hit
-        return (t, s, side), x[:n].copy(), (x[n:].reshape(n, n) if jacobian else None)
+            surfaces, index, ev, side_in = self._event_table(md, observe_zero)
+            if sides:
+                side_in = side_in.copy()
+                for key, sd in sides.items():
+                    k = index.get(key)
+                    if k is not None:
+                        side_in[k] = sd
+        else:
+            surfaces, ev, side_in = (), self._no_events, self._no_events[2]
+        x = np.empty(n + n * n if jacobian else n)
+        atol = self.atol * max(float(np.abs(q0).max()), 1e-300)
+        status, k, t, side = smooth_kernel.integrate(*self._field_arrays(md), *self._dampers, q0, bool(jacobian),
+                                                     float(horizon), float(self.rtol), atol, float(self.atol),
+                                                     *ev, side_in, smooth_kernel.POWERS, x, self.stats)
+        if status == smooth_kernel.SIGN_ERROR:  # as scipy's brentq in solve_ivp
+            raise ValueError("f(a) and f(b) must have different signs")
+        if status == smooth_kernel.NO_CONVERGENCE:
+            raise RuntimeError(f"Failed to converge after 100 iterations, value is {t}")
+        return status, (surfaces[k] if status == smooth_kernel.EVENT else None), t, side, x
+
+    def _segment(self, md, q0, horizon, observe_zero, sides, jacobian):
+        """Integrate the mode from q0 up to its first event or the horizon: ((t, surface, side) or
+        None, q, the segment's Phi or None). An event at t <= 1e-14 horizon is not one (the state is
+        the kernel's there)."""
+        n = self.n
+        status, s, t, side, x = self._integrate(md, q0, horizon, jacobian, observe_zero, sides)
+        Phi = x[n:].reshape(n, n) if jacobian else None
+        if s is None or t <= 1e-14 * max(horizon, 1e-300):
+            return None, x[:n], Phi
+        return (t, s, side), x[:n].copy(), Phi
 
     def _step(self, md, q, horizon, observe_zero, sides, Phi):
         """One segment of the driver :meth:`PiecewiseAffineFlow.propagate`, by DOP853."""
@@ -193,13 +201,11 @@ class SmoothFlow(PiecewiseAffineFlow):
         return ev is None
 
     def state_in_mode(self, mode, q0, t):
-        """The state a time t after q0 in the mode (integrated)."""
+        """The state a time t after q0 in the mode (integrated, no events)."""
         if t <= 0:
             return np.array(q0, dtype=float)
-        md = self.mode_data(mode)
-        sol = solve_ivp(lambda _t, x: self.field(mode, x), (0.0, t), np.asarray(q0, dtype=float), method="DOP853",
-                        rtol=self.rtol, atol=self.atol * max(np.abs(q0).max(), 1e-300))
-        return sol.y[:, -1]
+        return self._integrate(self.mode_data(mode), q0, t, False, events=False)[4]
 
     def transition(self, mode, t):
         raise NotImplementedError("SmoothFlow: the transition matrix comes with propagate(..., jacobian=True)")
+
