@@ -107,42 +107,64 @@ def smooth_force(q, drow, dstate, dcoef, F):
         F[drow[k]] += -dcoef[k] * x * abs(x)
 
 
+# The products below are numpy's: a sum of several nonzero products goes through the same BLAS
+# call as numpy's (np.dot with an output, no allocation), so that it is summed in the same
+# order; a product with a single nonzero term (P F and P dF/dq with one damper) is that term,
+# in any order, and is written out.
+
+
 @_jit
-def _field(q, A, b, P, drow, dstate, dcoef):
-    """``A q + b + P F(q)``."""
-    F = np.empty(b.shape[0])
+def _field_into(q, A, b, P, drow, dstate, dcoef, F, Aq, PF, out):
+    """``(A q + b) + P F(q)`` into ``out`` (F, Aq, PF: work arrays)."""
+    n = b.shape[0]
     smooth_force(q, drow, dstate, dcoef, F)
-    return np.dot(A, q) + b + np.dot(P, F)
+    np.dot(A, q, Aq)
+    if drow.shape[0] == 1:
+        r = drow[0]
+        for i in range(n):
+            PF[i] = P[i, r] * F[r]
+    else:
+        np.dot(P, F, PF)
+    for i in range(n):
+        out[i] = (Aq[i] + b[i]) + PF[i]
 
 
 @_jit
 def field(q, A, b, P, drow, dstate, dcoef, out):
     """The mode's field ``q' = A q + b + P F(q)`` into ``out`` (:meth:`SmoothFlow.field`)."""
-    out[:] = _field(q, A, b, P, drow, dstate, dcoef)
+    n = b.shape[0]
+    _field_into(q, A, b, P, drow, dstate, dcoef, np.empty(n), np.empty(n), np.empty(n), out)
 
 
 @_jit
-def _rhs(x, jac, A, b, P, drow, dstate, dcoef, out):
-    """The integrated field at x = (q, Phi) into ``out``: ``A q + b + P F(q)``, ``J(q) Phi``,
+def _rhs(x, jac, A, b, P, drow, dstate, dcoef, F, Aq, PF, Js, J, out):
+    """The integrated field at x = (q, Phi) into ``out``: the field, and ``J(q) Phi`` with
     ``J = A + P dF/dq`` (``dF_row/dq_state = -2 c |q_state|``, QuadraticDamper.jacobian_row)."""
     n = b.shape[0]
     if not jac:
-        out[:] = _field(x, A, b, P, drow, dstate, dcoef)
+        _field_into(x, A, b, P, drow, dstate, dcoef, F, Aq, PF, out)
         return
     q = x[:n]
-    out[:n] = _field(q, A, b, P, drow, dstate, dcoef)
-    Js = np.zeros((n, n))
-    for k in range(drow.shape[0]):
-        Js[drow[k], dstate[k]] += -2.0 * dcoef[k] * abs(q[dstate[k]])
-    J = A + np.dot(P, Js)
-    Phi = np.empty((n, n))
-    for i in range(n):
-        for j in range(n):
-            Phi[i, j] = x[n + i * n + j]
-    JPhi = np.dot(J, Phi)
-    for i in range(n):
-        for j in range(n):
-            out[n + i * n + j] = JPhi[i, j]
+    _field_into(q, A, b, P, drow, dstate, dcoef, F, Aq, PF, out[:n])
+    if drow.shape[0] == 1:
+        r = drow[0]
+        c = dstate[0]
+        g = 0.0 + -2.0 * dcoef[0] * abs(q[c])
+        for i in range(n):
+            for j in range(n):
+                J[i, j] = A[i, j]
+            J[i, c] = A[i, c] + P[i, r] * g
+    else:
+        for i in range(n):
+            for j in range(n):
+                Js[i, j] = 0.0
+        for k in range(drow.shape[0]):
+            Js[drow[k], dstate[k]] += -2.0 * dcoef[k] * abs(q[dstate[k]])
+        np.dot(P, Js, J)
+        for i in range(n):
+            for j in range(n):
+                J[i, j] = A[i, j] + J[i, j]
+    np.dot(J, x[n:].reshape((n, n)), out[n:].reshape((n, n)))
 
 
 #: Event kinds: a surface ``c . q - d``; a stuck term's exit ``((tau . q + tau0) - R . F(q)) - level``;
@@ -151,47 +173,53 @@ SURFACE, EXIT, RATE = 0, 1, 2
 
 
 @_jit
-def _event(k, x, etype, EC, Ec0, ER, Ed, out_row, A, b, P, drow, dstate, dcoef):
+def _event(k, x, etype, EC, Ec0, ER, Ed, out_row, A, b, P, drow, dstate, dcoef, F, Aq, PF, fq):
     """The switching function k at the state x (its first n entries)."""
     n = b.shape[0]
     q = x[:n]
     if etype[k] == SURFACE:
         return np.dot(EC[k], q) - Ed[k]
     if etype[k] == EXIT:
-        F = np.empty(n)
         smooth_force(q, drow, dstate, dcoef, F)
         return ((np.dot(EC[k], q) + Ec0[k]) - np.dot(ER[k], F)) - Ed[k]
-    return _field(q, A, b, P, drow, dstate, dcoef)[out_row]
+    _field_into(q, A, b, P, drow, dstate, dcoef, F, Aq, PF, fq)
+    return fq[out_row]
 
 
 @_jit
-def _dense(t_old, h, y_old, Fd, t):
-    """Dop853DenseOutput._call_impl at t."""
+def _dense(t_old, h, y_old, Fd, t, m, y):
+    """Dop853DenseOutput._call_impl at t: its first m entries into y."""
     x = (t - t_old) / h
-    y = np.zeros_like(y_old)
+    for i in range(m):
+        y[i] = 0.0
     for r in range(_NP):
-        y += Fd[_NP - 1 - r]
+        for i in range(m):
+            y[i] += Fd[_NP - 1 - r, i]
         if r % 2 == 0:
-            y *= x
+            for i in range(m):
+                y[i] *= x
         else:
-            y *= 1 - x
-    y += y_old
-    return y
+            for i in range(m):
+                y[i] *= 1 - x
+    for i in range(m):
+        y[i] += y_old[i]
 
 
 @_jit
-def _brentq(k, t_old, t, hd, y_old, Fd, etype, EC, Ec0, ER, Ed, out_row, A, b, P, drow, dstate, dcoef):
+def _brentq(k, t_old, t, hd, y_old, Fd, etype, EC, Ec0, ER, Ed, out_row, A, b, P, drow, dstate, dcoef,
+            F, Aq, PF, fq, qe):
     """scipy.optimize.brentq (brentq.c) of g_k on the dense output over [t_old, t]: (root, status)."""
+    n = b.shape[0]
     xpre = t_old
     xcur = t
     xblk = 0.0
     fblk = 0.0
     spre = 0.0
     scur = 0.0
-    fpre = _event(k, _dense(t_old, hd, y_old, Fd, xpre), etype, EC, Ec0, ER, Ed, out_row, A, b, P, drow, dstate,
-                  dcoef)
-    fcur = _event(k, _dense(t_old, hd, y_old, Fd, xcur), etype, EC, Ec0, ER, Ed, out_row, A, b, P, drow, dstate,
-                  dcoef)
+    _dense(t_old, hd, y_old, Fd, xpre, n, qe)
+    fpre = _event(k, qe, etype, EC, Ec0, ER, Ed, out_row, A, b, P, drow, dstate, dcoef, F, Aq, PF, fq)
+    _dense(t_old, hd, y_old, Fd, xcur, n, qe)
+    fcur = _event(k, qe, etype, EC, Ec0, ER, Ed, out_row, A, b, P, drow, dstate, dcoef, F, Aq, PF, fq)
     if fpre * fcur > 0:
         return 0.0, SIGN_ERROR
     if fpre == 0:
@@ -236,8 +264,8 @@ def _brentq(k, t_old, t, hd, y_old, Fd, etype, EC, Ec0, ER, Ed, out_row, A, b, P
             xcur += scur
         else:
             xcur += delta if sbis > 0 else -delta
-        fcur = _event(k, _dense(t_old, hd, y_old, Fd, xcur), etype, EC, Ec0, ER, Ed, out_row, A, b, P, drow,
-                      dstate, dcoef)
+        _dense(t_old, hd, y_old, Fd, xcur, n, qe)
+        fcur = _event(k, qe, etype, EC, Ec0, ER, Ed, out_row, A, b, P, drow, dstate, dcoef, F, Aq, PF, fq)
     return xcur, NO_CONVERGENCE
 
 
@@ -295,8 +323,27 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
     nfev = 0
     naccept = 0
     nreject = 0
+    # work arrays
+    F = np.empty(n)
+    Aq = np.empty(n)
+    PF = np.empty(n)
+    fq = np.empty(n)
+    qe = np.empty(n)
+    Js = np.empty((n, n))
+    J = np.empty((n, n))
     atol = np.empty(N)
     y = np.empty(N)
+    y_new = np.empty(N)
+    y_old = np.empty(N)
+    ytmp = np.empty(N)
+    dy = np.empty(N)
+    scale = np.empty(N)
+    e5 = np.empty(N)
+    e3 = np.empty(N)
+    K = np.empty((_NX, N))
+    Fd = np.empty((_NP, N))
+    f = np.empty(N)
+    f_new = np.empty(N)
     y[:n] = q0
     atol[:n] = atol_q
     if jac:
@@ -304,18 +351,16 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
             for j in range(n):
                 y[n + i * n + j] = 1.0 if i == j else 0.0
         atol[n:] = atol_phi
-    K = np.empty((_NX, N))
-    f = np.empty(N)
-    f_new = np.empty(N)
 
     # smooth.py's sides of the event functions (solve_ivp's direction = -side), their values at the start
     direction = np.zeros(m)
     g = np.empty(m)
     g_new = np.empty(m)
     if m > 0:
-        f0 = _field(q0, A, b, P, drow, dstate, dcoef)
+        f0 = np.empty(n)
+        _field_into(q0, A, b, P, drow, dstate, dcoef, F, Aq, PF, f0)
         for k in range(m):
-            g[k] = _event(k, y, etype, EC, Ec0, ER, Ed, out_row, A, b, P, drow, dstate, dcoef)
+            g[k] = _event(k, y, etype, EC, Ec0, ER, Ed, out_row, A, b, P, drow, dstate, dcoef, F, Aq, PF, fq)
             if fixed[k] != 0.0:
                 side = fixed[k]
             elif not math.isnan(side_in[k]):
@@ -332,24 +377,32 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
     # RungeKutta.__init__: f0 and the initial step (common.select_initial_step, direction +1)
     t = 0.0
     t_bound = horizon
-    _rhs(y, jac, A, b, P, drow, dstate, dcoef, f)
+    _rhs(y, jac, A, b, P, drow, dstate, dcoef, F, Aq, PF, Js, J, f)
     nfev += 1
     interval_length = abs(t_bound - t)
     if interval_length == 0.0:
         h_abs = 0.0
     else:
-        scale = atol + np.abs(y) * rtol
-        d0 = _rms(y / scale)
-        d1 = _rms(f / scale)
+        for i in range(N):
+            scale[i] = atol[i] + abs(y[i]) * rtol
+        for i in range(N):
+            dy[i] = y[i] / scale[i]
+        d0 = _rms(dy)
+        for i in range(N):
+            dy[i] = f[i] / scale[i]
+        d1 = _rms(dy)
         if d0 < 1e-5 or d1 < 1e-5:
             h0 = 1e-6
         else:
             h0 = 0.01 * d0 / d1
         h0 = min(h0, interval_length)
-        y1 = y + h0 * 1.0 * f
-        _rhs(y1, jac, A, b, P, drow, dstate, dcoef, f_new)
+        for i in range(N):
+            ytmp[i] = y[i] + h0 * 1.0 * f[i]
+        _rhs(ytmp, jac, A, b, P, drow, dstate, dcoef, F, Aq, PF, Js, J, f_new)
         nfev += 1
-        d2 = _rms((f_new - f) / scale) / h0
+        for i in range(N):
+            dy[i] = (f_new[i] - f[i]) / scale[i]
+        d2 = _rms(dy) / h0
         if d1 <= 1e-15 and d2 <= 1e-15:
             h1 = max(1e-6, h0 * 1e-3)
         else:
@@ -369,7 +422,6 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
         rejected = False
         h = 0.0
         t_new = t
-        y_new = y
         while not accepted:
             if h_abs < min_step:
                 out[:] = y
@@ -384,23 +436,31 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
             # rk_step
             K[0] = f
             for s in range(1, _NS):
-                dy = np.dot(K[:s].T, _A[s, :s]) * h
-                _rhs(y + dy, jac, A, b, P, drow, dstate, dcoef, K[s])
-            y_new = y + h * np.dot(K[:_NS].T, _B)
-            _rhs(y_new, jac, A, b, P, drow, dstate, dcoef, f_new)
+                np.dot(K[:s].T, _A[s, :s], dy)
+                for i in range(N):
+                    ytmp[i] = y[i] + dy[i] * h
+                _rhs(ytmp, jac, A, b, P, drow, dstate, dcoef, F, Aq, PF, Js, J, K[s])
+            np.dot(K[:_NS].T, _B, dy)
+            for i in range(N):
+                y_new[i] = y[i] + h * dy[i]
+            _rhs(y_new, jac, A, b, P, drow, dstate, dcoef, F, Aq, PF, Js, J, f_new)
             nfev += _NS
             K[_NS] = f_new
             # DOP853._estimate_error_norm
-            scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
-            err5 = np.dot(K[:_NS + 1].T, _E5) / scale
-            err3 = np.dot(K[:_NS + 1].T, _E3) / scale
-            e5 = math.sqrt(np.dot(err5, err5)) ** two
-            e3 = math.sqrt(np.dot(err3, err3)) ** two
-            if e5 == 0 and e3 == 0:
+            for i in range(N):
+                scale[i] = atol[i] + max(abs(y[i]), abs(y_new[i])) * rtol
+            np.dot(K[:_NS + 1].T, _E5, e5)
+            np.dot(K[:_NS + 1].T, _E3, e3)
+            for i in range(N):
+                e5[i] = e5[i] / scale[i]
+                e3[i] = e3[i] / scale[i]
+            n5 = math.sqrt(np.dot(e5, e5)) ** two
+            n3 = math.sqrt(np.dot(e3, e3)) ** two
+            if n5 == 0 and n3 == 0:
                 error_norm = 0.0
             else:
-                denom = e5 + 0.01 * e3
-                error_norm = abs(h) * e5 / math.sqrt(denom * N)
+                denom = n5 + 0.01 * n3
+                error_norm = abs(h) * n5 / math.sqrt(denom * N)
             if error_norm < 1:
                 if error_norm == 0:
                     factor = _MAX_FACTOR
@@ -416,9 +476,9 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
                 nreject += 1
         naccept += 1
         t_old = t
-        y_old = y
+        y_old[:] = y
         t = t_new
-        y = y_new
+        y[:] = y_new
         f[:] = f_new  # f_old stays in K[0]
         finished = t - t_bound >= 0
 
@@ -426,7 +486,8 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
         if m > 0:
             active = False
             for k in range(m):
-                g_new[k] = _event(k, y, etype, EC, Ec0, ER, Ed, out_row, A, b, P, drow, dstate, dcoef)
+                g_new[k] = _event(k, y, etype, EC, Ec0, ER, Ed, out_row, A, b, P, drow, dstate, dcoef, F, Aq, PF,
+                                  fq)
                 up = g[k] <= 0 and g_new[k] >= 0
                 down = g[k] >= 0 and g_new[k] <= 0
                 if (up and direction[k] > 0) or (down and direction[k] < 0):
@@ -434,16 +495,20 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
             if active:
                 # DOP853._dense_output_impl
                 for s in range(_NS + 1, _NX):
-                    dy = np.dot(K[:s].T, _A[s, :s]) * h
-                    _rhs(y_old + dy, jac, A, b, P, drow, dstate, dcoef, K[s])
+                    np.dot(K[:s].T, _A[s, :s], dy)
+                    for i in range(N):
+                        ytmp[i] = y_old[i] + dy[i] * h
+                    _rhs(ytmp, jac, A, b, P, drow, dstate, dcoef, F, Aq, PF, Js, J, K[s])
                     nfev += 1
-                Fd = np.empty((_NP, N))
-                f_old = K[0]
-                delta_y = y - y_old
-                Fd[0] = delta_y
-                Fd[1] = h * f_old - delta_y
-                Fd[2] = 2 * delta_y - h * (f + f_old)
-                Fd[3:] = h * np.dot(_D, K)
+                for i in range(N):
+                    delta_y = y[i] - y_old[i]
+                    Fd[0, i] = delta_y
+                    Fd[1, i] = h * K[0, i] - delta_y
+                    Fd[2, i] = 2 * delta_y - h * (f[i] + K[0, i])
+                np.dot(_D, K, Fd[3:])
+                for r in range(3, _NP):
+                    for i in range(N):
+                        Fd[r, i] = h * Fd[r, i]
                 hd = t - t_old
                 best = -1
                 t_best = 0.0
@@ -452,7 +517,7 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
                     down = g[k] >= 0 and g_new[k] <= 0
                     if (up and direction[k] > 0) or (down and direction[k] < 0):
                         root, st = _brentq(k, t_old, t, hd, y_old, Fd, etype, EC, Ec0, ER, Ed, out_row, A, b, P,
-                                           drow, dstate, dcoef)
+                                           drow, dstate, dcoef, F, Aq, PF, fq, qe)
                         if st != OK:
                             out[:] = y
                             stats[0], stats[1], stats[2] = nfev, naccept, nreject
@@ -460,10 +525,11 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
                         if best < 0 or root < t_best:  # argsort (stable for so few): the first of equals
                             best = k
                             t_best = root
-                out[:] = _dense(t_old, hd, y_old, Fd, t_best)
+                _dense(t_old, hd, y_old, Fd, t_best, N, out)
                 stats[0], stats[1], stats[2] = nfev, naccept, nreject
                 return EVENT, best, t_best, -direction[best]
-            g[:] = g_new
+            for k in range(m):
+                g[k] = g_new[k]
         if finished:
             out[:] = y
             stats[0], stats[1], stats[2] = nfev, naccept, nreject
