@@ -163,7 +163,8 @@ class SmoothFlow(PiecewiseAffineFlow):
         atol = self.atol * max(float(np.abs(q0).max()), 1e-300)
         status, k, t, side = smooth_kernel.integrate(*self._field_arrays(md), *self._dampers, q0, bool(jacobian),
                                                      float(horizon), float(self.rtol), atol, float(self.atol),
-                                                     *ev, side_in, smooth_kernel.POWERS, x, self.stats)
+                                                     *ev, side_in, smooth_kernel.TABLEAU, smooth_kernel.POWERS, x,
+                                                     self.stats)
         if status == smooth_kernel.SIGN_ERROR:  # as scipy's brentq in solve_ivp
             raise ValueError("f(a) and f(b) must have different signs")
         if status == smooth_kernel.NO_CONVERGENCE:

@@ -16,7 +16,7 @@ What is ported, step by step, from scipy (``scipy/integrate/_ivp``: ``rk.py``, `
 ``ivp.py``; ``scipy/optimize/Zeros/brentq.c``):
 
 * the Butcher tableau, error estimators and dense-output coefficients: scipy's own
-  arrays (``scipy.integrate._ivp.dop853_coefficients``, imported, not copied);
+  (``scipy.integrate._ivp.dop853_coefficients``, read at import, :data:`TABLEAU`);
 * the initial step (``select_initial_step``, Hairer, Norsett & Wanner II.4), the
   stage evaluations (``rk_step``), the error norm of ``DOP853._estimate_error_norm``
   (the 5th- and 3rd-order estimators combined), the step-size control of
@@ -39,10 +39,16 @@ exit), a side handed over from the event just passed, or the side of its value a
 start (its rate ``c . q'`` there when the value is at rounding level), the rule of
 :meth:`SmoothFlow._segment`; a function with no side is not watched.
 
-The results agree with scipy's to rounding (the sums run in another order than numpy's
-BLAS); ``tests/test_smooth_kernel.py`` compares the two. Compiled once per machine
-(``cache=True``), one specialisation per function; without numba (not importable, or
-``NUMBA_DISABLE_JIT=1``) the same functions run as plain Python (:data:`COMPILED`).
+Bitwise scipy's: at the flow's tolerance (rtol 1e-11) the error estimate of the Phi entries
+is near the rounding of the stage sums, so a sum taken in another order changes the step
+sequence and the result at the integration error (1e-11 in q, 1e-8 in Phi over a cycle).
+Every sum of several products is therefore numpy's own BLAS call (``np.dot`` with the same
+operand layouts; numba calls the same OpenBLAS kernels), every ``x ** y`` libm's ``pow``
+(as numpy's scalar power; :data:`POWERS`), and the rest is the same elementwise arithmetic
+in the same order. ``tests/test_damper_kernel.py`` compares the two. Compiled once per
+machine (``cache=True``, about 9 s of CPU; loading: 0.5 s), one specialisation per
+function; without numba (not importable, or ``NUMBA_DISABLE_JIT=1``) the same functions
+run as plain Python (:data:`COMPILED`).
 """
 
 from __future__ import annotations
@@ -53,7 +59,7 @@ import os
 import numpy as np
 from scipy.integrate._ivp import dop853_coefficients as _dop
 
-__all__ = ["COMPILED", "integrate", "field", "smooth_force", "warm", "POWERS", "OK", "EVENT", "STEP_TOO_SMALL",
+__all__ = ["COMPILED", "integrate", "field", "smooth_force", "warm", "TABLEAU", "POWERS", "OK", "EVENT", "STEP_TOO_SMALL",
            "SIGN_ERROR", "NO_CONVERGENCE", "SURFACE", "EXIT", "RATE"]
 
 try:  # numba is a dependency; the fallback keeps the package importable without it
@@ -78,12 +84,10 @@ OK, EVENT, STEP_TOO_SMALL, SIGN_ERROR, NO_CONVERGENCE = 0, 1, -1, -2, -3
 _NS = _dop.N_STAGES  # 12 stages
 _NX = _dop.N_STAGES_EXTENDED  # 16 with the dense output's three extra stages
 _NP = _dop.INTERPOLATOR_POWER  # 7
-_A = np.ascontiguousarray(_dop.A, dtype=np.float64)
-_B = np.ascontiguousarray(_dop.B, dtype=np.float64)
-_C = np.ascontiguousarray(_dop.C, dtype=np.float64)
-_E3 = np.ascontiguousarray(_dop.E3, dtype=np.float64)
-_E5 = np.ascontiguousarray(_dop.E5, dtype=np.float64)
-_D = np.ascontiguousarray(_dop.D, dtype=np.float64)
+#: (A, B, E5, E3, D): the stage, weight, error-estimator and dense-output coefficients (the field
+#: is autonomous: the nodes C are not needed), passed to :func:`integrate` (writable copies: one
+#: specialisation of each product, whatever array it multiplies).
+TABLEAU = tuple(np.array(x, dtype=np.float64, order="C") for x in (_dop.A, _dop.B, _dop.E5, _dop.E3, _dop.D))
 # rk.py
 _SAFETY = 0.9
 _MIN_FACTOR = 0.2
@@ -277,7 +281,7 @@ def _rms(v):
 
 @_jit
 def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol_phi,
-              etype, EC, Ec0, ER, Ed, out_row, SC, SD, fixed, side_in, powers, out, stats):
+              etype, EC, Ec0, ER, Ed, out_row, SC, SD, fixed, side_in, tableau, powers, out, stats):
     """DOP853 from (q0, I) over [0, horizon] in one mode, to its first event (solve_ivp's).
 
     Parameters
@@ -301,6 +305,8 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
         rounding level, and the rate ``c . q'(0)`` that gives the side then.
     fixed, side_in : numpy.ndarray
         The fixed side of each event (0: none) and the side handed over (NaN: none).
+    tableau : tuple of numpy.ndarray
+        :data:`TABLEAU`.
     powers : numpy.ndarray
         (2, -1/8, 1/8): the exponents of scipy's ``norm(x)**2``, the step-size factor and the initial
         step, given at run time so that the compiled ``pow`` is libm's, as numpy's (``x**2`` is
@@ -320,6 +326,7 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
     N = n + n * n if jac else n
     m = etype.shape[0]
     two, error_exponent, initial_exponent = powers[0], powers[1], powers[2]
+    rkA, rkB, rkE5, rkE3, rkD = tableau
     nfev = 0
     naccept = 0
     nreject = 0
@@ -436,11 +443,11 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
             # rk_step
             K[0] = f
             for s in range(1, _NS):
-                np.dot(K[:s].T, _A[s, :s], dy)
+                np.dot(K[:s].T, rkA[s, :s], dy)
                 for i in range(N):
                     ytmp[i] = y[i] + dy[i] * h
                 _rhs(ytmp, jac, A, b, P, drow, dstate, dcoef, F, Aq, PF, Js, J, K[s])
-            np.dot(K[:_NS].T, _B, dy)
+            np.dot(K[:_NS].T, rkB, dy)
             for i in range(N):
                 y_new[i] = y[i] + h * dy[i]
             _rhs(y_new, jac, A, b, P, drow, dstate, dcoef, F, Aq, PF, Js, J, f_new)
@@ -449,8 +456,8 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
             # DOP853._estimate_error_norm
             for i in range(N):
                 scale[i] = atol[i] + max(abs(y[i]), abs(y_new[i])) * rtol
-            np.dot(K[:_NS + 1].T, _E5, e5)
-            np.dot(K[:_NS + 1].T, _E3, e3)
+            np.dot(K[:_NS + 1].T, rkE5, e5)
+            np.dot(K[:_NS + 1].T, rkE3, e3)
             for i in range(N):
                 e5[i] = e5[i] / scale[i]
                 e3[i] = e3[i] / scale[i]
@@ -495,7 +502,7 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
             if active:
                 # DOP853._dense_output_impl
                 for s in range(_NS + 1, _NX):
-                    np.dot(K[:s].T, _A[s, :s], dy)
+                    np.dot(K[:s].T, rkA[s, :s], dy)
                     for i in range(N):
                         ytmp[i] = y_old[i] + dy[i] * h
                     _rhs(ytmp, jac, A, b, P, drow, dstate, dcoef, F, Aq, PF, Js, J, K[s])
@@ -505,7 +512,7 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
                     Fd[0, i] = delta_y
                     Fd[1, i] = h * K[0, i] - delta_y
                     Fd[2, i] = 2 * delta_y - h * (f[i] + K[0, i])
-                np.dot(_D, K, Fd[3:])
+                np.dot(rkD, K, Fd[3:])
                 for r in range(3, _NP):
                     for i in range(N):
                         Fd[r, i] = h * Fd[r, i]
@@ -556,7 +563,7 @@ def warm():
     EC = np.array([[1.0, 0.0]])
     out = np.empty(n + n * n)
     integrate(A, b, P, drow, dstate, dcoef, q0, True, 1.0, 1e-6, 1e-9, 1e-9, np.zeros(1, dtype=np.int64), EC,
-              np.zeros(1), np.zeros((1, n)), np.zeros(1), 0, EC, np.zeros(1), np.zeros(1), np.full(1, np.nan), POWERS,
+              np.zeros(1), np.zeros((1, n)), np.zeros(1), 0, EC, np.zeros(1), np.zeros(1), np.full(1, np.nan), TABLEAU, POWERS,
               out, np.zeros(3, dtype=np.int64))
     field(q0, A, b, P, drow, dstate, dcoef, out[:n])
     smooth_force(q0, drow, dstate, dcoef, out[:n])
