@@ -2,8 +2,9 @@
 coefficient with no divergent shimmy (no fold of the small stable cycles) up to V/V0 = 2 on the
 Fig. 3 gear (C_cf = 100 lbf*in, theta_fp = 1e-4 rad), by perturbation and by shooting.
 
-Run: ``.venv/bin/python docs/damper_example.py`` (7 min CPU; 30 min wall on the loaded 2-core
-machine); writes docs/damper.png and prints the numbers quoted in the README. With two numbers
+Run: ``.venv/bin/python docs/damper_example.py`` (about 2 min on the loaded 2-core machine with
+the compiled DOP853 of the smooth flow; 7 min CPU with scipy's solve_ivp before, the same numbers
+bitwise); writes docs/damper.png and prints the numbers quoted in the README. With two numbers
 (the perturbation and exact answers of an earlier run) it only draws the figure.
 """
 
