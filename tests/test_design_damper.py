@@ -13,6 +13,10 @@ from shimmylib.exact import continue_branch
 from shimmylib.exact import limit_cycles as exact_cycles
 from shimmylib.units import Q_
 
+#: One xdist worker for the module: the perturbation answer (the module fixture, ~8 s) is computed
+#: once, not once per worker that gets one of its tests.
+pytestmark = pytest.mark.xdist_group("design_damper")
+
 V0 = 4.985013233598139
 #: 1 lbf*in*s**2/rad**2 in SI (N*m*s**2/rad**2).
 UNIT = Q_("1 lbf*in*s**2/rad**2").to("N*m*s**2/rad**2").m
