@@ -665,7 +665,8 @@ def stuck_field(M, K, b, stuck):
     for k, t in enumerate(stuck):
         aug[t.row, len(free) + k] = -1.0
     X = np.linalg.solve(aug, np.column_stack([Kp, b]))
-    X[np.abs(X) <= PARALLEL_TOL * np.abs(X).max(axis=0, keepdims=True)] = 0.0  # rounding of the solve
+    aX = np.abs(X)
+    X[aX <= PARALLEL_TOL * aX.max(axis=0, keepdims=True)] = 0.0  # rounding of the solve
     A = np.zeros((n, n))
     bs = np.zeros(n)
     A[free] = -X[: len(free), :n]

@@ -41,6 +41,7 @@ class ShootingProblem:
         self.n = n
         self.out = out = system.output
         self.others = [k for k in range(n) if k != out]
+        self._others = np.array(self.others)  # as an index array (no list conversion per residual)
         self._cols = np.arange(n - 1)
         self._diag = np.array(self.others) * n + self._cols  # flat indices of J[others, cols]
         self._linear = None
@@ -77,7 +78,7 @@ class ShootingProblem:
     # ---- unknowns ----------------------------------------------------------------------
     def state_of(self, x):
         q0 = np.zeros(self.n)
-        q0[self.others] = x[:-1]
+        q0[self._others] = x[:-1]
         return q0
 
     def x_of(self, q0, tau):
@@ -124,7 +125,7 @@ class ShootingProblem:
         if not jacobian:
             return R, None, res
         J = np.empty((self.n, self.n))
-        J[:, :-1] = res.Phi[:, self.others]
+        J[:, :-1] = res.Phi.take(self._others, axis=1)
         J.flat[self._diag] += 1.0 if self.half else -1.0  # + sign I on the other states' columns
         J[:, -1] = res.f
         return R, J, res
