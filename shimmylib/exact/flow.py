@@ -465,6 +465,7 @@ class _Table:
         self._grow_tr(256)
         self.masks = {}
         self.switches = {}
+        self.rules = {}
 
     def _grow_modes(self, cap):
         n, E, S, G = self.n, self.E, self.S, SAMPLES_PER_CHUNK + 1
@@ -534,31 +535,47 @@ class _Table:
                  md.fixed_mask, md.h, md.grid, md.grid_exp, md.A, md.b, wt.CP, wt.S0, wt.absS0D, wt.fixedside,
                  wt.track, wt.C, bool(md.stuck))
         mode = md.key
-        for k, surf in enumerate(wt.surfaces):  # the rule of _switch_side's first matching tag
-            rule = None
-            for tg in surf.tags:
-                if tg[0] == _COULOMB and mode[tg[1]] in (1, -1):
-                    ti = tg[1]
-                    tau, tau0 = flow._static_data(mode, ti)
-                    self.m_rule[i, k] = 1
-                    self.m_rtau[i, k] = tau
-                    self.m_rtau0[i, k] = tau0
-                    self.m_rlevel[i, k] = flow.terms[ti].level
-                    self.m_rs[i, k] = -mode[ti]
-                    rule = 1
-                    break
-                if tg[0] == _EXIT:
-                    rule = 0
-                    break
-            if rule is None and any(tg[0] == _EDGE for tg in surf.tags):
-                j = next(tg[1] for tg in surf.tags if tg[0] == _EDGE)
+        for k, rule, arg in self._rules(md, wt, flow):
+            if rule == 1:
+                tau, tau0 = flow._static_data(mode, arg)  # the static force: of this speed
+                self.m_rule[i, k] = 1
+                self.m_rtau[i, k] = tau
+                self.m_rtau0[i, k] = tau0
+                self.m_rlevel[i, k] = flow.terms[arg].level
+                self.m_rs[i, k] = -mode[arg]
+            elif rule == 2:
                 self.m_rule[i, k] = 2
-                states = [flow.terms[ci].state for ci in flow.coulomb if flow.gate.get(ci) == j]
-                self.m_rgate[i, k, : len(states)] = states
-            elif rule is None and any(tg[0] == _PEAK for tg in surf.tags):
+                self.m_rgate[i, k, : len(arg)] = arg
+            else:
                 self.m_rule[i, k] = 3
-                self.m_runit[i, k] = -1 if surf.unit is None else surf.unit
+                self.m_runit[i, k] = arg
         return i
+
+    def _rules(self, md, wt, flow):
+        """The outcome rules of a mode's surfaces, [(surface, rule, argument)], rule 0 left out: decided
+        once per system by the mode and its surfaces' tags (the rule of _switch_side's first matching tag)."""
+        key = (md.key, tuple(tuple(surf.tags) for surf in wt.surfaces), tuple(surf.unit for surf in wt.surfaces))
+        rules = self.rules.get(key)
+        if rules is None:
+            mode = md.key
+            rules = []
+            for k, surf in enumerate(wt.surfaces):
+                rule = None
+                for tg in surf.tags:
+                    if tg[0] == _COULOMB and mode[tg[1]] in (1, -1):
+                        rules.append((k, 1, tg[1]))  # a reversal or a stick: by the static force of term tg[1]
+                        rule = 1
+                        break
+                    if tg[0] == _EXIT:
+                        rule = 0
+                        break
+                if rule is None and any(tg[0] == _EDGE for tg in surf.tags):
+                    j = next(tg[1] for tg in surf.tags if tg[0] == _EDGE)
+                    rules.append((k, 2, [flow.terms[ci].state for ci in flow.coulomb if flow.gate.get(ci) == j]))
+                elif rule is None and any(tg[0] == _PEAK for tg in surf.tags):
+                    rules.append((k, 3, -1 if surf.unit is None else surf.unit))
+            self.rules[key] = rules
+        return rules
 
 
 #: The driver's table of each (system, observe_zero).
