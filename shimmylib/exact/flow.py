@@ -762,6 +762,34 @@ def _structure(system):
     return st
 
 
+def _pattern_eigs(patterns, lams, Ps, h):
+    """Each pattern's eigen data ``[lam, P, P^-1, grid, exp(grid lam), shared]`` (see :class:`_Mode`), in
+    batched calls over the stack of patterns (the same values as one pattern at a time); a pattern whose
+    A is singular (augmented) or whose P^-1 fails gets ``[lam, P, None]``, its mode's own path."""
+    out = {e: [lams[k], Ps[k], None] for k, e in enumerate(patterns)}
+    L = lams.astype(complex)
+    AL = np.abs(L)
+    amax = AL.max(axis=1)
+    ok = [k for k in range(len(patterns)) if not AL[k].min() <= amax[k] / SINGULAR_COND]
+    if not ok:
+        return out
+    try:
+        Pinv = np.linalg.inv(Ps[ok].astype(complex))
+    except np.linalg.LinAlgError:
+        return out
+    Pc = Ps[ok].astype(complex)
+    hs = [min(h, SAMPLE_FRACTION / float(amax[k])) if float(amax[k]) > 0 else h for k in ok]
+    steps = np.arange(SAMPLES_PER_CHUNK + 1)
+    grids = [hk * steps for hk in hs]
+    gexp = np.exp(np.array(grids)[:, :, None] * L[ok][:, None, :])
+    for j, k in enumerate(ok):
+        lam = L[k]
+        abs_max = float(AL[k].max())
+        shared = (lam, Pc[j], Pinv[j], AL[k], abs_max + 1e-300, abs_max)
+        out[patterns[k]] = [lams[k], Ps[k], Pinv[j], grids[j], gexp[j], shared]
+    return out
+
+
 class PiecewiseAffineFlow:
     """The exact flow of a piecewise-affine :class:`~shimmylib.system.ShimmySystem` at one speed.
 
@@ -797,9 +825,10 @@ class PiecewiseAffineFlow:
             stack = np.array([st["A0"][e] for e in patterns]) + self.speed * self._dA_dV
             lams, Ps = np.linalg.eig(stack)  # every pattern's eigendecomposition in one call
             A_engaged = {e: stack[k] for k, e in enumerate(patterns)}
-            eig_engaged = {e: [lams[k], Ps[k], None] for k, e in enumerate(patterns)}  # lam, P, P^-1 (on first use)
             lam_max = float(np.abs(lams).max())
-            tables = (A_engaged, SAMPLE_FRACTION / lam_max, {}, {}, eig_engaged, {})
+            h = SAMPLE_FRACTION / lam_max
+            eig_engaged = _pattern_eigs(patterns, lams, Ps, h)
+            tables = (A_engaged, h, {}, {}, eig_engaged, {})
             if len(_SPEED_CACHE) > 64:
                 _SPEED_CACHE.clear()
             _SPEED_CACHE[key] = tables
