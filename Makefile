@@ -8,6 +8,11 @@ STAMP  := $(VENV)/.installed
 CACHE  := $(CURDIR)/.cache
 # test workers (pytest-xdist); `make test JOBS=1` runs serially
 JOBS   ?= 2
+# Python's bytecode cache stays on in every target, whatever the calling environment says:
+# with PYTHONDONTWRITEBYTECODE set (and pip's --no-compile) each process (a test worker, a
+# notebook kernel, a pool worker) would compile every module it imports from source again,
+# about 1-2 s each; with it, the first import writes the .pyc and the others read it
+unexport PYTHONDONTWRITEBYTECODE
 # a timestamp and the seconds since the target started, before each part
 T0     := $(shell date +%s)
 STAMPED = @echo "[$$(date +%T), +$$(( $$(date +%s) - $(T0) )) s] $(1)"
