@@ -25,6 +25,8 @@ $(STAMP): pyproject.toml
 	$(call STAMPED,install ...)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -e '.[test]'
+	$(call STAMPED,compiling the numba code into its cache (shimmylib.cache.warm_compiled) ...)
+	$(BIN)/python -c "from shimmylib.cache import warm_compiled; warm_compiled()"
 	touch $(STAMP)
 	$(call STAMPED,install done)
 

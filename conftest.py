@@ -14,9 +14,11 @@ no worker idles at the tail:
   this run (a temporary directory, removed at the end): every number they check is
   computed in this run, each once. The unit tests run without the cache (a test that
   mutates a function must see the effect);
-* the compiled exact-flow kernel, where there is one, is compiled (or loaded from numba's
-  cache) once by the controller, in a thread beside the workers' start and collection, so
-  that the workers load it instead of each compiling it.
+* the compiled code (the exact flow's kernel, the paper integrator's loop; ``make install``
+  compiles it once into numba's cache) is compiled or loaded once by the controller, in a
+  thread beside the workers' start and collection; each worker waits for that thread to
+  finish before its first test, so that it loads the compiled code instead of compiling it
+  again itself (two or three compilations at once, on 2 cores).
 
 At the end a summary gives the time of each part (unit tests, each notebook).
 """
@@ -31,6 +33,10 @@ import pytest
 
 #: The environment variable through which the controller hands the run's cache to its workers.
 RUN_CACHE_ENV = "SHIMMY_TEST_RUN_CACHE"
+#: ... and the file that its warming thread creates when the compiled code is in numba's cache.
+WARM_FLAG_ENV = "SHIMMY_TEST_WARM_FLAG"
+#: A worker waits at most this long (s) for the controller's warming thread.
+WARM_WAIT = 600.0
 
 #: Notebook groups, in the order queued (longest first); a notebook not named runs alone, after these.
 NOTEBOOK_GROUPS = (
@@ -83,15 +89,46 @@ def pytest_configure(config):
 
     from shimmylib.cache import warm_compiled
 
+    flag = Path(tempfile.mkdtemp(prefix="shimmy-warm-")) / "done"
+    os.environ[WARM_FLAG_ENV] = str(flag)  # inherited by the workers
+    config._shimmy_warm_flag = flag
+
+    def warm():
+        try:
+            warm_compiled()
+        finally:  # a failure to compile is not the workers' to wait for (they compile, or fail, themselves)
+            flag.touch()
+
     # beside the workers' start and collection (several seconds), which call no kernel
-    config._shimmy_warm = threading.Thread(target=warm_compiled, name="shimmy-warm-compiled")
+    config._shimmy_warm = threading.Thread(target=warm, name="shimmy-warm-compiled")
     config._shimmy_warm.start()
+
+
+def _wait_for_warm(config):
+    """Before the first test of this process: the controller's warming thread has finished."""
+    if getattr(config, "_shimmy_warm_waited", False):
+        return
+    config._shimmy_warm_waited = True
+    warm = getattr(config, "_shimmy_warm", None)
+    if warm is not None:  # the controller runs tests itself (no xdist)
+        warm.join()
+        return
+    flag = os.environ.get(WARM_FLAG_ENV)
+    if not flag:
+        return
+    t0 = time.monotonic()
+    while not os.path.exists(flag) and time.monotonic() - t0 < WARM_WAIT:
+        time.sleep(0.05)
 
 
 def pytest_unconfigure(config):
     warm = getattr(config, "_shimmy_warm", None)
     if warm is not None:
         warm.join()
+    flag = getattr(config, "_shimmy_warm_flag", None)
+    if flag is not None:
+        shutil.rmtree(flag.parent, ignore_errors=True)
+        os.environ.pop(WARM_FLAG_ENV, None)
     path = getattr(config, "_shimmy_run_cache", None)
     if path:
         shutil.rmtree(path, ignore_errors=True)
@@ -110,7 +147,9 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_setup(item):
-    """A notebook's kernel (started in the setup of its first cell) gets the run's cache."""
+    """A notebook's kernel (started in the setup of its first cell) gets the run's cache; the
+    first test of a process waits for the compiled code (:func:`_wait_for_warm`)."""
+    _wait_for_warm(item.config)
     path = os.environ.get(RUN_CACHE_ENV)
     if not (_is_notebook(item) and path):
         yield
