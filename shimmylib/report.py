@@ -43,7 +43,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 from . import claims as _claims
@@ -103,7 +103,17 @@ def _failed_cell(executed_path, exc):
 
 
 def _ipc_kernel_manager(directory):
-    """A kernel manager class whose kernels talk over IPC sockets in ``directory`` (not TCP)."""
+    """A kernel manager class whose kernels talk over IPC sockets in ``directory`` (not TCP, so no
+    "Kernel is running over TCP" warning) and that sends no interrupt when it shuts a kernel down.
+
+    jupyter_client's ``shutdown_kernel`` first interrupts the kernel (SIGINT to its process
+    group), then asks it to shut down over the control channel. The report's kernels are idle
+    by then (every cell has replied); a SIGINT that lands while the kernel still handles a
+    message is printed by ipykernel as ``[IPKernelApp] ERROR | KeyboardInterrupt caught in
+    kernel.`` on the report's output. So the interrupt is skipped while shutting down (a
+    kernel that does not exit within jupyter_client's wait is still killed); interrupts at
+    any other time (none in the report) are sent as before.
+    """
     from jupyter_client import AsyncKernelManager
 
     class IPCKernelManager(AsyncKernelManager):
@@ -111,6 +121,11 @@ def _ipc_kernel_manager(directory):
             kwargs.setdefault("transport", "ipc")
             kwargs.setdefault("ip", str(Path(directory) / "kernel"))
             super().__init__(**kwargs)
+
+        async def _async_interrupt_kernel(self):
+            if self.shutting_down:
+                return
+            await super()._async_interrupt_kernel()
 
     return IPCKernelManager
 
@@ -325,8 +340,10 @@ def _timing_text(t):
     if not isinstance(t, dict):
         return f"{t:.1f} s"
     hits, misses = t.get("hits", 0), t.get("misses", 0)
+    span = f" (+{t['started']:.0f} s to +{t['finished']:.0f} s)" if "started" in t else ""
     if t.get("notebook_cached"):
-        return f"{t.get('copy_seconds', 0.0):.1f} s, the whole notebook from the cache (its run took {t['seconds']:.1f} s)"
+        return (f"{t.get('copy_seconds', 0.0):.1f} s, the whole notebook from the cache (its run took "
+                f"{t['seconds']:.1f} s){span}")
     if hits + misses == 0:
         cache = "nothing to cache"
     elif misses == 0:
@@ -335,7 +352,7 @@ def _timing_text(t):
         cache = f"computed ({misses} results; none in the cache)"
     else:
         cache = f"{hits} of {hits + misses} results from the cache, {misses} computed"
-    return f"{t['seconds']:.1f} s, {cache}"
+    return f"{t['seconds']:.1f} s, {cache}{span}"
 
 
 def _index_html(build, notebooks, rows, not_compared, missing, errata, timings):
@@ -509,6 +526,13 @@ def _execute(source, build, params, kernel_name, timeout, html_export, cache_dir
     return t
 
 
+def _execute_timed(*args):
+    """:func:`_execute`, with the wall-clock times (epoch s) at which it started and finished."""
+    start = time.time()
+    t = _execute(*args)
+    return dict(t, wall=(start, time.time()))
+
+
 def _run_and_export(source, build, params, kernel_name, timeout, html_export, cache_dir):
     from . import cache
 
@@ -570,7 +594,8 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
     kernel_name : str, optional
         Jupyter kernel (default: the notebook's own, ``python3``).
     progress : bool
-        Show progress on stderr: a bar on a terminal, one line per notebook otherwise.
+        Show progress on stderr when it is a terminal (a tqdm bar; nothing when piped), and
+        the result (the verdict counts, each notebook's time) as two lines at the end.
     timeout : float
         Seconds allowed for one cell.
     html_export : bool
@@ -620,6 +645,7 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
     # longest first by the previous run's times; without them (a cold run), COLD_ORDER
     order = sorted(notebooks, key=lambda nb: (-previous.get(nb.name, 0.0), _cold_rank(nb)))
     bar = _progress_bar(len(notebooks), progress)
+    ticking = _tick(bar)
     try:
         tasks = {}
         for nb in notebooks:
@@ -629,9 +655,12 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
             (build / nb.stem).mkdir()
             tasks[nb] = (nb, build, params, kernel_name, timeout, html_export, cache_dir)
 
+        wall0 = time.time()
+
         def done(nb, t):
+            start, end = t.pop("wall", (wall0, wall0))
+            t["started"], t["finished"] = start - wall0, end - wall0  # s after the report started
             timings[nb.name] = t
-            _progress(f"{nb.name}: {_timing_text(t)}", progress and bar is None)
             if bar is not None:
                 bar.set_postfix_str(nb.stem, refresh=False)
                 bar.update(1)
@@ -643,8 +672,7 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
             env = {k: os.environ.get(k) for k in ("SHIMMY_CACHE_DIR", "SHIMMY_CACHE_LOG")}
             try:
                 for nb in order:
-                    _progress(f"{nb.name} ...", progress and bar is None)
-                    done(nb, _execute(*tasks[nb]))
+                    done(nb, _execute_timed(*tasks[nb]))
             finally:
                 for k, v in env.items():
                     if v is None:
@@ -652,12 +680,13 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
                     else:
                         os.environ[k] = v
         else:
-            _progress(f"running {len(notebooks)} notebooks, {jobs} at a time ...", progress and bar is None)
             with ProcessPoolExecutor(max_workers=jobs) as pool:
-                futures = {pool.submit(_execute, *tasks[nb]): nb for nb in order}
+                futures = {pool.submit(_execute_timed, *tasks[nb]): nb for nb in order}
                 pending = set(futures)
                 while pending:
-                    finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                    # each notebook as it finishes (FIRST_EXCEPTION alone would wait for all of them
+                    # unless one failed, and report progress only at the end)
+                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                     for f in finished:
                         if f.exception() is not None:
                             for p_ in pending:
@@ -678,6 +707,7 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
         raise
     finally:
         if bar is not None:
+            ticking.set()
             bar.close()
     seconds = time.perf_counter() - t_start
     counts = _claims.summary(rows)
@@ -687,15 +717,33 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
         + (f"; {len(missing)} claim(s) not evaluated" if missing else ""),
         progress,
     )
+    _progress("notebooks: " + ", ".join(
+        f"{nb.stem.split('_')[0]} {timings[nb.name]['seconds']:.1f} s"
+        + (" (cached)" if timings[nb.name].get("notebook_cached") else "") for nb in notebooks), progress)
     return {"output_dir": output_dir, "scorecard": rows, "counts": counts, "not_evaluated": missing, "seconds": seconds,
             "screenshot": screenshot, "timings": timings}
 
 
 def _progress_bar(total, enabled):
-    """A tqdm bar on stderr when it is a terminal (None otherwise: plain lines, or quiet)."""
+    """A tqdm bar on stderr when it is a terminal (None otherwise: no progress is shown)."""
     from .progress import bar
 
     return bar(total, "report", enabled=enabled, unit="notebook")
+
+
+def _tick(bar, interval=1.0):
+    """Redraw ``bar`` every ``interval`` s (its elapsed time moves between notebooks) until the
+    returned event is set; nothing without a bar."""
+    import threading
+
+    stop = threading.Event()
+    if bar is not None:
+        def run():
+            while not stop.wait(interval):
+                bar.refresh()
+
+        threading.Thread(target=run, name="report-progress", daemon=True).start()
+    return stop
 
 
 def main(argv=None):
