@@ -127,23 +127,24 @@ def test_a_rerun_computes_only_the_missing_samples(tmp_path, monkeypatch):
         sweep.run_sweep(_spec(samples=5, ratios=(1.2,)), out, client=None)
 
 
-def test_a_worker_killed_mid_run_loses_no_sample(tmp_path):
+def test_a_worker_killed_mid_run_loses_no_sample(cluster, tmp_path):
+    # on the module's two-worker cluster (its nanny replaces the killed worker for the tests after)
     spec = _spec(samples=6)
     out = tmp_path / "k.csv"
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                  silence_logs=50) as c, distributed.Client(c) as client:
-        pids = list(client.run(os.getpid).values())
-        result = {}
-        t = threading.Thread(target=lambda: result.update(s=sweep.run_sweep(spec, out, client=client, delay=0.3)))
-        t.start()
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and (not out.is_file() or len(out.read_text().splitlines()) < 2):
-            time.sleep(0.05)
-        time.sleep(0.2)  # the next samples are running on both workers
-        os.kill(pids[0], signal.SIGKILL)
-        t.join(120)
-        assert not t.is_alive()
-        assert pids[0] not in client.run(os.getpid).values()  # the worker really died (and was replaced)
+    _, client = cluster
+    pids = list(client.run(os.getpid).values())
+    assert len(pids) == 2
+    result = {}
+    t = threading.Thread(target=lambda: result.update(s=sweep.run_sweep(spec, out, client=client, delay=0.3)))
+    t.start()
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and (not out.is_file() or len(out.read_text().splitlines()) < 2):
+        time.sleep(0.05)
+    time.sleep(0.2)  # the next samples are running on both workers
+    os.kill(pids[0], signal.SIGKILL)
+    t.join(120)
+    assert not t.is_alive()
+    assert pids[0] not in client.run(os.getpid).values()  # the worker really died (and was replaced)
     rows = _rows(out)
     assert sorted(int(r["sample"]) for r in rows) == list(range(6))  # each sample once
     assert all(r["error"] == "" for r in rows) and result["s"]["completed"] == 6
