@@ -39,6 +39,7 @@ __all__ = [
     "critical",
     "limit_cycles",
     "branch",
+    "continued_cycle",
     "release_grows",
     "trial_amplitude",
     "paper_procedure_frequency",
@@ -267,6 +268,23 @@ def limit_cycles(model, speed, method):
     except ShimmyInputError:  # any other exception is a failure and propagates
         guesses = []
     return shooting_cycles(model, speed, guesses=guesses)
+
+
+@cached
+def continued_cycle(model, speed, seed):
+    """The exact cycle of ``model`` at ``speed`` (m/s) continued from ``seed`` (a LimitCycle of a
+    nearby gear or speed): :func:`shimmylib.orbits.periodic_orbit` from its state, by Newton
+    shooting (no section-map scan), or None where Newton does not converge."""
+    import numpy as np
+
+    from .errors import ShimmyInputError
+    from .exact.simulation import ConvergenceError
+    from .orbits import periodic_orbit
+
+    try:
+        return periodic_orbit(model, speed, seed)
+    except (ConvergenceError, ShimmyInputError, np.linalg.LinAlgError, FloatingPointError):
+        return None
 
 
 @cached

@@ -99,19 +99,42 @@ def value_tolerance(claim, study, rules, procedure=None):
     return study.extra[key]
 
 
+def _near_point(study, claim, method, speed_ratio=None, procedure=None, seed=None):
+    """:func:`_point` at a neighbouring speed ratio or gear (parts (ii) and (iii) of the allowed
+    error). An exact cycle there is the claim's own cycle ``seed`` continued by Newton shooting
+    (:func:`shimmylib.cache.continued_cycle`: the section-map scans of a full
+    :func:`~shimmylib.orbits.limit_cycles` would find the same cycle again, at 100 times the
+    cost), where it converges to a cycle of the seed's stability; else, and for everything
+    else, :func:`_point`."""
+    if seed is not None:
+        from .. import cache
+
+        r = claim.speed_ratio if speed_ratio is None else speed_ratio
+        cycle = cache.continued_cycle(study.model, study.speed(r), seed)
+        if cycle is not None and cycle.stable == seed.stable:
+            return _quantity(cycle, claim.quantity)
+    return _point(study, claim, method, speed_ratio, procedure)
+
+
 def _value_tolerance(claim, study, rules, procedure):
     method = claim.compare
     x0 = _point(study, claim, method, procedure=procedure)
     if x0 is None:
         raise ValueError(f"claim {claim.id}: no {method} value")
+    seed = None  # the claim's exact cycle, continued to the neighbours (real gears only, not stand-in solvers)
+    if (method == "exact" and procedure is None and claim.quantity != "turning_point" and study.model is not None
+            and not study.solvers):
+        seed = study.cycle(claim.speed_ratio, "exact", claim.cycle)
     printed = _rules.half_unit(claim.paper_value)
     speed = 0.0
     if claim.quantity != "turning_point":
         h = rules.ratio_half_unit
-        speed = max(abs(_point(study, claim, method, claim.speed_ratio + s * h, procedure) - x0) for s in (-1, 1))
+        speed = max(abs(_near_point(study, claim, method, claim.speed_ratio + s * h, procedure, seed) - x0)
+                    for s in (-1, 1))
     b2_method = "perturbation" if claim.quantity == "turning_point" else method
     base = x0 if b2_method == method else _point(study, claim, b2_method)
-    b2 = sum(abs(_point(study.variant(name, dh), claim, b2_method, procedure=procedure) - base)
+    b2 = sum(abs(_near_point(study.variant(name, dh), claim, b2_method, procedure=procedure,
+                             seed=seed if b2_method == method else None) - base)
              for name, dh in half_units().items())
     parts = f"printed {printed:.3g} + speed-ratio rounding {speed:.3g} + Table B2 rounding {b2:.3g}"
     return printed + speed + b2, parts
