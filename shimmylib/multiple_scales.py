@@ -110,7 +110,7 @@ def _switching_angles(u, amplitude, surfaces):
         if radius == 0.0 or abs(d) > radius:
             continue
         phi = np.angle(cu)
-        half = np.arccos(np.clip(d / radius, -1.0, 1.0))
+        half = np.arccos(min(max(d / radius, -1.0), 1.0))  # the clip of a scalar (np.clip: ~10x slower)
         angles += [(-phi + half) % (2 * np.pi), (-phi - half) % (2 * np.pi)]
     return angles
 
@@ -140,7 +140,15 @@ def fourier_coefficient(force, u, amplitude, surfaces=(), n=1):
     -------
     numpy.ndarray (complex), shape (n_states,)
     """
-    breaks = np.unique(np.r_[0.0, _switching_angles(u, amplitude, surfaces), 2 * np.pi])
+    q0, kernel = _quadrature(u, amplitude, surfaces, n)
+    return kernel @ force(q0) / (2 * np.pi)
+
+
+def _quadrature(u, amplitude, surfaces, n=1):
+    """The nodes q0(psi) (shape (N, n_states)) and the weights w e^{-i n psi} of
+    :func:`fourier_coefficient`'s split Gauss-Legendre rule (shared by the terms with the same
+    switching surfaces)."""
+    breaks = np.unique(np.array([0.0, *_switching_angles(u, amplitude, surfaces), 2 * np.pi]))
     a, b = breaks[:-1], breaks[1:]
     keep = b - a > ARC_MIN
     a, b = a[keep], b[keep]
@@ -149,8 +157,7 @@ def fourier_coefficient(force, u, amplitude, surfaces=(), n=1):
     weights = (half[:, None] * _GAUSS_WEIGHTS[None, :]).ravel()
     psi = psi.ravel()
     q0 = 2.0 * amplitude * np.real(np.outer(np.exp(1j * psi), u))
-    F = force(q0)
-    return (weights * np.exp(-1j * n * psi)) @ F / (2 * np.pi)
+    return q0, weights * np.exp(-1j * n * psi)
 
 
 @dataclass(frozen=True)
@@ -219,11 +226,16 @@ class MultipleScales:
         if key is not None and key in self._memo:
             return self._memo[key]
         u, v = self.eigenvectors
-        total = sum(
-            complex(v @ fourier_coefficient(t.force, u, amplitude, t.surfaces))
-            for t in self.terms
-            if t.coefficient in coefficients
-        )
+        rules = {}  # the quadrature of each set of switching surfaces (every term of a system carries the same)
+
+        def coefficient(t):
+            rule = rules.get(id(t.surfaces))
+            if rule is None:
+                rule = rules[id(t.surfaces)] = _quadrature(u, amplitude, t.surfaces)
+            q0, kernel = rule
+            return kernel @ t.force(q0) / (2 * np.pi)  # fourier_coefficient(t.force, u, amplitude, t.surfaces)
+
+        total = sum(complex(v @ coefficient(t)) for t in self.terms if t.coefficient in coefficients)
         value = -total / self.alpha
         if key is not None and len(self._memo) < 200_000:
             self._memo[key] = value
