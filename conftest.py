@@ -47,8 +47,9 @@ NOTEBOOK_GROUPS = (
 
 #: Unit test modules queued first (the slowest; measured on the 2-core machine), in this order.
 SLOW_MODULES = (
-    "test_maps", "test_state_space", "test_sweep", "test_design", "test_harmonic_balance", "test_cli",
-    "test_orbits", "test_report", "test_multiple_scales", "test_api", "test_mutations", "test_packaging",
+    "test_design_damper", "test_state_space", "test_design", "test_maps", "test_budget", "test_sweep",
+    "test_report_output", "test_harmonic_balance", "test_cli", "test_orbits", "test_report", "test_multiple_scales",
+    "test_api", "test_mutations", "test_packaging",
 )
 
 
