@@ -110,9 +110,9 @@ def _ipc_kernel_manager(directory):
     group), then asks it to shut down over the control channel. The report's kernels are idle
     by then (every cell has replied); a SIGINT that lands while the kernel still handles a
     message is printed by ipykernel as ``[IPKernelApp] ERROR | KeyboardInterrupt caught in
-    kernel.`` on the report's output. So the interrupt is skipped while shutting down (a
-    kernel that does not exit within jupyter_client's wait is still killed); interrupts at
-    any other time (none in the report) are sent as before.
+    kernel.`` on the report's output. So the interrupt is skipped while shutting down (the
+    report kills its kernels at once, :func:`_run_notebook`); interrupts at any other time
+    (none in the report) are sent as before.
     """
     from jupyter_client import AsyncKernelManager
 
@@ -146,6 +146,10 @@ def _run_notebook(source, executed, params, kernel_name, timeout):
             cwd=str(source.parent),
             execution_timeout=timeout,
             kernel_manager_class=_ipc_kernel_manager(sockets),
+            # every cell has replied (and its outputs are in) when the kernel is shut down: it is
+            # killed at once (SIGKILL to its process group) rather than asked to exit, which took
+            # 0.6-1.4 s per kernel, and more than jupyter_client's 2.5 s (then a SIGTERM) under load
+            shutdown_kernel="immediate",
         )
     except PapermillExecutionError as exc:
         index, first = _failed_cell(executed, exc)
