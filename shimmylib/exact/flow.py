@@ -48,7 +48,8 @@ import scipy.linalg
 from ..errors import ShimmyInputError
 from ..system.nonlinearities import STUCK, CoulombFriction, FreeplaySpring
 from ..system.system import as_system
-from .kernel import saltate, segment, speed_step
+from . import kernel as _kernel
+from .kernel import drive, fill_row, saltate, segment, segment_row, speed_step, speed_step_row
 from .tolerances import (
     CONSTANT_TOL,
     DEFECTIVE_COND,
@@ -285,10 +286,25 @@ class _Mode:
         n = len(b)
         self.n = n
         self.defective = False
-        # eig: [lam, P, P^-1 or None] of A shared by the modes of one A (filled in here on first use)
-        lam, P = np.linalg.eig(A) if eig is None else eig[:2]
-        la = np.abs(lam)
-        self.augmented = bool(la.min() <= la.max() / SINGULAR_COND)
+        # eig: [lam, P, P^-1 or None] of A shared by the modes of one A (filled in here on first use,
+        # with the mode-independent arrays below as its 6th item)
+        shared = eig[5] if eig is not None and len(eig) > 5 else None
+        if shared is not None:
+            self.augmented = False
+        else:
+            lam, P = np.linalg.eig(A) if eig is None else eig[:2]
+            la = np.abs(lam)
+            self.augmented = bool(la.min() <= la.max() / SINGULAR_COND)
+        if shared is not None:
+            self.qs = -np.linalg.solve(A, b)
+            self.lam, self.P, self.Pinv, self.abslam, self.lam_max, self.abs_max = shared
+            self.Pin = self.Pinv
+            self.defective = False
+            self.fixed = ()
+            self.fixed_mask = np.zeros(n, dtype=bool)
+            self._watch = {}
+            self.h = None
+            return
         if not self.augmented:
             self.qs = -np.linalg.solve(A, b)
             self.lam = lam.astype(complex)
@@ -320,7 +336,8 @@ class _Mode:
                 self.Pin = Pinv[:, :n]
         self.lam = np.ascontiguousarray(self.lam)
         self.abslam = np.abs(self.lam)
-        self.lam_max = float(self.abslam.max()) + 1e-300 if len(self.lam) else 1e-300
+        self.abs_max = float(self.abslam.max()) if len(self.lam) else 0.0
+        self.lam_max = self.abs_max + 1e-300 if len(self.lam) else 1e-300
         #: states held fixed in this mode (zero row of A and b): copied exactly
         self.fixed = np.flatnonzero(np.all(A == 0.0, axis=1) & (b == 0.0)) if self.augmented else ()
         self.fixed_mask = np.zeros(n, dtype=bool)
@@ -328,6 +345,9 @@ class _Mode:
         if not self.defective:
             self.P = np.ascontiguousarray(self.P)
             self.Pinv = np.ascontiguousarray(self.Pinv)
+            if eig is not None and not self.augmented:
+                eig += [None] * (5 - len(eig))
+                eig.append((self.lam, self.P, self.Pinv, self.abslam, self.lam_max, self.abs_max))
         self._watch = {}
         self.h = None
 
@@ -400,6 +420,228 @@ def _root(F, a, b, sa, ga=None, gb=None, noise=0.0):
     return x
 
 
+#: Event kinds by the integer code of the compiled driver's switching table.
+_KIND_CODES = (REVERSAL, STICK, UNSTICK, EXTREMUM, GRAZE, BAND_EXIT, BAND_ENTRY, ZERO_UP, ZERO_DOWN, "crossing")
+_KIND_INDEX = {k: i for i, k in enumerate(_KIND_CODES)}
+
+
+class _Table:
+    """The modes and switchings of one system's flows (with or without the zero of the output) as
+    the arrays of the compiled driver :func:`shimmylib.exact.kernel.drive`, filled on first sight.
+
+    A row holds one mode at one speed: its closed form (eigenvalues, P, P^-1, q*, sampling
+    grid), its field (A, b), its surfaces (the kernel's per-surface arrays, the normals c) and,
+    per surface, the rule of the outcome of an event there (:func:`shimmylib.exact.kernel._outcome`);
+    a switching (row, surface, side, outcome) -> (new row, kind, snapped state, sides after) is
+    filled by :meth:`PiecewiseAffineFlow._switch` the first time the driver meets it. Defective
+    modes and modes without surfaces are rows marked ``py``: the Python segment of
+    :meth:`PiecewiseAffineFlow.propagate`. The arrays are allocated once per system (and grown);
+    the rows of each speed are its :class:`_TableView`'s. Not for concurrent threads of one process.
+    """
+
+    #: rows after which a new speed starts a new table (the old one lives on with its speeds' flows)
+    MAX_ROWS = 1024
+
+    def __init__(self, flow, observe_zero):
+        self.observe_zero = bool(observe_zero)
+        n = self.n = flow.n
+        self.E = n + 1
+        self.S = 2 * (len(flow.coulomb) + len(flow.freeplay)) + 2
+        gated = [sum(1 for i in flow.coulomb if flow.gate.get(i) == j) for j in flow.freeplay]
+        self.G = max(gated + [1])
+        self.O = max(3, 3 ** self.G)
+        self.modes = []
+        self.cap = 0
+        self._grow_modes(128)
+        self.n_tr = 0
+        self.tr_cap = 0
+        self.tr_py = []
+        self._grow_tr(256)
+        self.masks = {}
+        self.switches = {}
+
+    def _grow_modes(self, cap):
+        n, E, S, G = self.n, self.E, self.S, SAMPLES_PER_CHUNK + 1
+        spec = [("py", (), bool, True), ("ne", (), np.int64, 0), ("lam", (E,), complex, 0), ("abslam", (E,), float, 0),
+                ("lammax", (), float, 0), ("P", (n, E), complex, 0), ("Pinv", (E, E), complex, 0),
+                ("qs", (n,), float, 0), ("aug", (), bool, False), ("fixed", (n,), bool, False), ("h", (), float, 0),
+                ("grid", (G,), float, 0), ("gexp", (G, E), complex, 0), ("A", (n, n), float, 0), ("b", (n,), float, 0),
+                ("ms", (), np.int64, 0), ("CP", (S, E), complex, 0), ("S0", (S,), float, 0),
+                ("absS0D", (S,), float, 0), ("fixside", (S,), float, 0), ("track", (S,), bool, False),
+                ("C", (S, n), float, 0), ("stuck", (), bool, False), ("rule", (S,), np.int64, 0),
+                ("rtau", (S, n), float, 0), ("rtau0", (S,), float, 0), ("rlevel", (S,), float, 0),
+                ("rs", (S,), float, 0), ("rgate", (S, self.G), np.int64, -1), ("runit", (S,), np.int64, -1),
+                ("hassv", (), bool, False), ("Ap", (n, n), float, 0), ("bp", (n,), float, 0),
+                ("hasdc", (S,), bool, False), ("dcq", (S, n), float, 0),
+                ("tr_id", (S, 2, self.O), np.int64, -1)]
+        for name, shape, dtype, fill in spec:
+            new = np.zeros((cap,) + shape, dtype=dtype)
+            if fill:
+                new.fill(fill)
+            if self.cap:
+                new[: self.cap] = getattr(self, "m_" + name)
+            setattr(self, "m_" + name, new)
+        self.cap = cap
+        self.mode_args = tuple(getattr(self, "m_" + name) for name, *_ in spec[:-1])
+        self._args = None
+
+    def _grow_tr(self, cap):
+        for name, shape, dtype, fill in (("target", (), np.int64, 0), ("kind", (), np.int64, 0),
+                                         ("snap", (), np.int64, -1), ("side", (self.S,), float, np.nan)):
+            new = np.zeros((cap,) + shape, dtype=dtype)
+            if fill:
+                new.fill(fill)
+            if self.tr_cap:
+                new[: self.tr_cap] = getattr(self, "tr_" + name)
+            setattr(self, "tr_" + name, new)
+        self.tr_cap = cap
+        self._args = None
+
+    def args(self):
+        """The table's arguments of the driver (mode rows, then switchings)."""
+        if self._args is None:
+            self._args = self.mode_args + (self.m_tr_id, self.tr_target, self.tr_kind, self.tr_snap, self.tr_side)
+        return self._args
+
+    def stop_mask(self, stop_on):
+        m = self.masks.get(stop_on)
+        if m is None:
+            m = np.zeros(len(_KIND_CODES), dtype=bool)
+            for kind in stop_on:
+                if kind in _KIND_INDEX:
+                    m[_KIND_INDEX[kind]] = True
+            self.masks[stop_on] = m
+        return m
+
+    def add(self, md, flow):
+        """A new row for the mode ``md`` of ``flow``."""
+        i = len(self.modes)
+        if i >= self.cap:
+            self._grow_modes(2 * self.cap)
+        self.modes.append(md)
+        wt = md.watch(self.observe_zero)
+        if md.defective or not wt.surfaces or len(wt.surfaces) > self.S:
+            return i  # a Python segment
+        if wt.CP is None:
+            wt.prepare(md)
+        fill_row(*self.mode_args[:23], i, md.lam, md.abslam, md.lam_max, md.P, md.Pinv, md.qs, md.augmented,
+                 md.fixed_mask, md.h, md.grid, md.grid_exp, md.A, md.b, wt.CP, wt.S0, wt.absS0D, wt.fixedside,
+                 wt.track, wt.C, bool(md.stuck))
+        mode = md.key
+        for k, surf in enumerate(wt.surfaces):  # the rule of _switch_side's first matching tag
+            rule = None
+            for tg in surf.tags:
+                if tg[0] == _COULOMB and mode[tg[1]] in (1, -1):
+                    ti = tg[1]
+                    tau, tau0 = flow._static_data(mode, ti)
+                    self.m_rule[i, k] = 1
+                    self.m_rtau[i, k] = tau
+                    self.m_rtau0[i, k] = tau0
+                    self.m_rlevel[i, k] = flow.terms[ti].level
+                    self.m_rs[i, k] = -mode[ti]
+                    rule = 1
+                    break
+                if tg[0] == _EXIT:
+                    rule = 0
+                    break
+            if rule is None and any(tg[0] == _EDGE for tg in surf.tags):
+                j = next(tg[1] for tg in surf.tags if tg[0] == _EDGE)
+                self.m_rule[i, k] = 2
+                states = [flow.terms[ci].state for ci in flow.coulomb if flow.gate.get(ci) == j]
+                self.m_rgate[i, k, : len(states)] = states
+            elif rule is None and any(tg[0] == _PEAK for tg in surf.tags):
+                self.m_rule[i, k] = 3
+                self.m_runit[i, k] = -1 if surf.unit is None else surf.unit
+        return i
+
+
+#: The driver's table of each (system, observe_zero).
+_SYSTEM_TABLES = {}
+
+
+class _TableView:
+    """The rows of one speed in its system's :class:`_Table` (shared by the flows of that speed), and
+    the driver's work arrays."""
+
+    def __init__(self, flow, observe_zero):
+        key = (flow.system, bool(observe_zero))
+        tab = _SYSTEM_TABLES.get(key)
+        if tab is None or len(tab.modes) > _Table.MAX_ROWS:
+            if len(_SYSTEM_TABLES) > 16:
+                _SYSTEM_TABLES.clear()
+            tab = _SYSTEM_TABLES[key] = _Table(flow, observe_zero)
+        self.tab = tab
+        self.flow = flow
+        self.observe_zero = tab.observe_zero
+        self.ids = {}
+        n, cap = flow.n, 64
+        self.ev_t = np.empty(cap)
+        self.ev_q = np.empty((cap, n))
+        self.ev_tr = np.empty(cap, dtype=np.int64)
+        self.seg = (np.empty(cap), np.empty(cap, dtype=np.int64), np.empty((cap, n)))
+        self.no_seg = (np.empty(0), np.empty(0, dtype=np.int64), np.empty((0, n)))
+        self.q_start = np.empty(n)
+        self.side_cur = np.empty(tab.S)
+        self.want_sv = False  # the propagation under way wants the speed derivative (rows get its data when added)
+        self.side_in_buf = np.empty(tab.S)
+
+    def python_segment(self, md):
+        """The mode's segments are the Python loop's (defective, or without surfaces)."""
+        i = self.id_of(md)
+        return self.tab.m_py[i]
+
+    def id_of(self, md):
+        """The row of a mode of this speed (added on first sight)."""
+        i = self.ids.get(md.key)
+        if i is None:
+            i = self.ids[md.key] = self.tab.add(md, self.flow)
+            if self.want_sv and not self.tab.m_py[i]:
+                self.add_speed_data(i)
+        return i
+
+    def add_speed_data(self, i):
+        """Fill a row's speed-derivative data (dA/dV, db/dV, dtau/dV of its exit surfaces)."""
+        tab = self.tab
+        md = tab.modes[i]
+        Ap, bp, dtau = self.flow.speed_derivative_data(md)
+        tab.m_Ap[i] = Ap
+        tab.m_bp[i] = bp
+        for k, surf in enumerate(md.watch(self.observe_zero).surfaces):
+            tag = surf.tags[0]
+            if tag[0] == _EXIT:
+                tab.m_hasdc[i, k] = True
+                tab.m_dcq[i, k] = dtau[tag[1]]
+        tab.m_hassv[i] = True
+
+    def add_switch(self, i, k, side, code, q):
+        """Tabulate the switching of an event on surface k of row i (from side ``side``, with outcome
+        ``code``) from :meth:`PiecewiseAffineFlow._switch` at the state q of the event."""
+        tab = self.tab
+        md = tab.modes[i]
+        surf = md.watch(self.observe_zero).surfaces[k]
+        # the switching depends on the mode, the surface's tags, the side and the outcome only (not on
+        # the speed): decided once per system by _switch_side (which reads the outcome off q)
+        key = (md.key, tuple(surf.tags), side > 0, code)
+        sw = tab.switches.get(key)
+        if sw is None:
+            sw = tab.switches[key] = self.flow._switch_side(md, q, surf, side)
+        kind, new_mode, term, peak, after = sw
+        sides = self.flow._sides_after(surf, kind, after)
+        j = self.id_of(self.flow.mode_data(new_mode))
+        t = tab.n_tr
+        if t >= tab.tr_cap:
+            tab._grow_tr(2 * tab.tr_cap)
+        tab.n_tr += 1
+        tab.tr_target[t] = j
+        tab.tr_kind[t] = _KIND_INDEX[kind]
+        tab.tr_snap[t] = surf.unit if surf.snap and kind in (REVERSAL, STICK, GRAZE, EXTREMUM) else -1
+        if not tab.m_py[j]:
+            sd = tab.modes[j].watch(self.observe_zero).side_in(sides)
+            tab.tr_side[t, : len(sd)] = sd
+        tab.tr_py.append((kind, term, peak, sides))
+        tab.m_tr_id[i, k, 1 if side > 0 else 0, code] = t
+
+
 def stuck_field(M, K, b, stuck):
     """The field of a mode with the states of the Coulomb terms ``stuck`` held at 0 (Filippov).
 
@@ -438,10 +680,26 @@ _STRUCTURE_CACHE = {}
 _SPEED_CACHE = {}
 
 
+def warm_driver():
+    """Run the compiled driver once on every path (tabulation, events, saltation, speed derivative,
+    sticking, the segment record) so that numba compiles (or loads) it with the flow's types."""
+    from ..parameters import appendix_b
+    from ..system import appendix_a_system
+
+    system = appendix_a_system(appendix_b(), "100 lbf*in", "1e-4 rad")
+    flow = PiecewiseAffineFlow(system, 3.0)
+    q0 = np.zeros(system.n_states)
+    q0[system.output] = 3e-4
+    res = flow.propagate(q0, 0.5, jacobian=True, speed_derivative=True, record=True, observe_zero=True)
+    md = flow.mode_data(res.mode)
+    flow.next_event(md, res.q, 0.1, False)
+    flow._speed_step(md, res.q, np.zeros(system.n_states), 0.01)
+
+
 def clear_caches(systems=True):
     """Forget the mode tables of every speed (the next flow at any speed builds its modes anew)
     and, with ``systems``, what was computed once per system (M^-1, affine parts, surfaces)."""
-    for c in (_SPEED_CACHE,) + ((_STRUCTURE_CACHE, _AFFINE_CACHE, _WATCH_CACHE) if systems else ()):
+    for c in (_SPEED_CACHE,) + ((_STRUCTURE_CACHE, _AFFINE_CACHE, _WATCH_CACHE, _SYSTEM_TABLES) if systems else ()):
         c.clear()
 
 
@@ -514,14 +772,14 @@ class PiecewiseAffineFlow:
             A_engaged = {e: stack[k] for k, e in enumerate(patterns)}
             eig_engaged = {e: [lams[k], Ps[k], None] for k, e in enumerate(patterns)}  # lam, P, P^-1 (on first use)
             lam_max = float(np.abs(lams).max())
-            tables = (A_engaged, SAMPLE_FRACTION / lam_max, {}, {}, eig_engaged)
+            tables = (A_engaged, SAMPLE_FRACTION / lam_max, {}, {}, eig_engaged, {})
             if len(_SPEED_CACHE) > 64:
                 _SPEED_CACHE.clear()
             _SPEED_CACHE[key] = tables
         #: -M^-1 (K(V) + engaged freeplay springs) = A0 + V dA/dV for each pattern of engaged springs;
         #: the sampling step for event bracketing (see module docstring); the modes built so far
         #: and the static-force data: shared by every flow of this system at this speed
-        self._A_engaged, self.h, self._modes, self._static, self._eig_engaged = tables
+        self._A_engaged, self.h, self._modes, self._static, self._eig_engaged, self._tables = tables
 
     @property
     def K(self):
@@ -588,18 +846,18 @@ class PiecewiseAffineFlow:
             static = dict(zip(stuck, static))
             md = _Mode(mode, A, b, stuck, static)
         md.h = self.h
-        lam_abs = np.abs(md.lam).max() if len(md.lam) else 0.0
+        lam_abs = md.abs_max
         if lam_abs > 0:
             md.h = min(self.h, SAMPLE_FRACTION / lam_abs)
         shared = eig is not None and not md.augmented  # its lam is the pattern's: so are h, the grid, exp(grid lam)
-        if shared and len(eig) > 3:
+        if shared and len(eig) > 3 and eig[3] is not None:
             md.grid, md.grid_exp = eig[3], eig[4]
         else:
             md.grid = md.h * np.arange(SAMPLES_PER_CHUNK + 1)
             if not md.defective:
                 md.grid_exp = np.exp(md.grid[:, None] * md.lam[None, :])
             if shared:
-                eig += [md.grid, md.grid_exp]
+                eig[3:5] = [md.grid, md.grid_exp]
         md._watch = _LazyWatch(self, md)
         return md
 
@@ -677,6 +935,11 @@ class PiecewiseAffineFlow:
 
     def static_force(self, mode, i, q):
         """Static force on Coulomb term i at q (its state held at 0) with the others in ``mode``."""
+        tau, tau0 = self._static_data(mode, i)
+        return float(tau @ q + tau0)
+
+    def _static_data(self, mode, i):
+        """(tau, tau0) of the static force ``T = tau . q + tau0`` of Coulomb term i in ``mode`` (see :func:`stuck_field`)."""
         m = list(mode)
         m[i] = STUCK
         m = tuple(m)
@@ -690,8 +953,7 @@ class PiecewiseAffineFlow:
                 stuck = tuple(k for k in self.coulomb if m[k] == STUCK)
                 st = dict(zip(stuck, stuck_field(self.M, Kt, bt, [self.terms[k] for k in stuck])[2]))
             self._static[m] = st
-        tau, tau0 = st[i]
-        return float(tau @ q + tau0)
+        return st[i]
 
     def initial_mode(self, q):
         """The mode of a state q (Filippov convention where a Coulomb state is 0)."""
@@ -756,14 +1018,23 @@ class PiecewiseAffineFlow:
             return self._next_event_expm(md, q0, horizon, wt.surfaces, sides)
         if not wt.surfaces:
             return None
-        k, t, side = self._kernel_segment(md, wt, q0, horizon, sides, None, False)
+        k, t, side = self._kernel_segment(md, observe_zero, q0, horizon, sides, None, False)
         return None if k < 0 else (t, wt.surfaces[k], side)
 
-    def _kernel_segment(self, md, wt, q0, horizon, sides, Phi, advance, q_out=None):
+    def _kernel_segment(self, md, observe_zero, q0, horizon, sides, Phi, advance, q_out=None):
         """The kernel on one segment: (k, dt, side); the state (and Phi) advanced if ``advance``."""
+        wt = md.watch(observe_zero)
         if wt.CP is None:
             wt.prepare(md)
         side_in = wt.side_in(sides)
+        view = self._table(observe_zero)
+        i = view.id_of(md)
+        tab = view.tab
+        if not tab.m_py[i]:  # through the table row: the driver's compiled specialization of the segment
+            buf = view.side_in_buf
+            buf[: len(side_in)] = side_in
+            return segment_row(*tab.mode_args[:23], i, buf, q0, horizon, _NO_PHI if Phi is None else Phi,
+                               Phi is not None, advance, _NO_Q if q_out is None else q_out)
         return segment(md.lam, md.abslam, md.lam_max, md.P, md.Pinv, md.qs, md.augmented, md.fixed_mask,
                        wt.CP, wt.S0, wt.absS0D, wt.fixedside, wt.track, side_in, md.grid, md.grid_exp, md.h,
                        q0, horizon, _NO_PHI if Phi is None else Phi, Phi is not None, advance,
@@ -830,7 +1101,7 @@ class PiecewiseAffineFlow:
         if not wt.surfaces:
             return None, md.state(q, horizon), (None if Phi is None else md.transition(horizon) @ Phi)
         q_new = np.empty(self.n)
-        k, dt, side = self._kernel_segment(md, wt, q, horizon, sides, Phi, True, q_new)
+        k, dt, side = self._kernel_segment(md, observe_zero, q, horizon, sides, Phi, True, q_new)
         return (None if k < 0 else (dt, wt.surfaces[k], side)), q_new, Phi
 
     def _rests(self, md, q_start, q_end):
@@ -861,10 +1132,22 @@ class PiecewiseAffineFlow:
         stopped = None
         at_rest = False
         sides = None
+        # closed-form flows: the compiled driver over the modes it has tabulated; the segments it
+        # cannot do (a defective mode, a mode without surfaces; every segment of a flow that
+        # overrides _step, the smooth flow) are the Python loop's below
+        tab = self._table(observe_zero) if type(self)._step is PiecewiseAffineFlow._step else None
+        if tab is not None:
+            tab.want_sv = bool(speed_derivative)
         while t < t_end:
+            md = self.mode_data(mode)
+            if tab is not None and not tab.python_segment(md):
+                mode, q, t, sides, stopped, at_rest = self._drive(tab, md, q, t, t_end, Phi, sv, sides, events,
+                                                                  segments if record else None, stop_on, max_events)
+                if stopped or t >= t_end:
+                    break
+                continue  # a Python segment next
             if record:
                 segments.append((t, mode, q.copy()))
-            md = self.mode_data(mode)
             ev, q_new, Phi = self._step(md, q, t_end - t, observe_zero, sides, Phi)
             if sv is not None:
                 sv = self._speed_step(md, q, sv, t_end - t if ev is None else ev[0])
@@ -887,6 +1170,72 @@ class PiecewiseAffineFlow:
         res = FlowResult(q, t, Phi, f_end, events, segments, mode, stopped, at_rest)
         res.dq_dspeed = sv
         return res
+
+    def _table(self, observe_zero):
+        """The compiled driver's table of this speed (shared by its flows), with or without the zero of the output."""
+        tab = self._tables.get(bool(observe_zero))
+        if tab is None:
+            tab = self._tables[bool(observe_zero)] = _TableView(self, observe_zero)
+        return tab
+
+    def _drive(self, tab, md, q, t, t_end, Phi, sv, sides, events, segments, stop_on, max_events):
+        """Propagate with the compiled driver (:func:`shimmylib.exact.kernel.drive`) from mode ``md``
+        until ``t_end``, a stop, or a mode it cannot do; tabulate on the way the switchings and modes
+        it meets first. Returns (mode, q, t, sides, stopped, at_rest)."""
+        tab.want_sv = sv is not None
+        i = tab.id_of(md)
+        T = tab.tab
+        side_cur = tab.side_cur
+        side_cur.fill(np.nan)
+        if sides:
+            sd = md.watch(tab.observe_zero).side_in(sides)
+            side_cur[: len(sd)] = sd
+        jac = Phi is not None
+        phi = Phi if jac else _NO_PHI
+        want_sv = sv is not None
+        svb = sv if want_sv else _NO_Q
+        stop_mask = T.stop_mask(tuple(stop_on))
+        ev_t, ev_q, ev_tr = tab.ev_t, tab.ev_q, tab.ev_tr
+        rec = segments is not None
+        seg_t, seg_m, seg_q = tab.seg if rec else tab.no_seg
+        q_start = tab.q_start
+        k, side, code = -1, 0.0, 0
+        stopped = None
+        at_rest = False
+        last = -1
+        while True:
+            status, i, t, n_ev, n_seg, k, side, code, lt = drive(
+                *T.args(), i, q, t, t_end, phi, jac, svb, want_sv, side_cur, k, side, code, stop_mask,
+                len(events), max_events, ev_t, ev_q, ev_tr, rec, seg_t, seg_m, seg_q, q_start)
+            if lt >= 0:
+                last = lt
+            if n_ev:
+                tr_py = T.tr_py
+                new = object.__new__
+                for tt, qq, tr in zip(ev_t[:n_ev].tolist(), ev_q[:n_ev].copy(), ev_tr[:n_ev].tolist()):
+                    kind, term, peak, _ = tr_py[tr]
+                    ev = new(SwitchEvent)  # a frozen dataclass: its fields set directly (what __init__ does, faster)
+                    ev.__dict__.update(time=tt, state=qq, kind=kind, term=term, peak=peak)
+                    events.append(ev)
+            for e in range(n_seg):
+                segments.append((float(seg_t[e]), T.modes[seg_m[e]].key, seg_q[e].copy()))
+            if status == _kernel.MISS:
+                tab.add_switch(i, k, side, code, q)  # then apply it: (k, side, code) pending
+            elif status == _kernel.NEED_DSPEED:
+                tab.add_speed_data(i)
+            elif status != _kernel.FULL:
+                break
+        md = T.modes[i]
+        if status == _kernel.STOPPED:
+            kind = T.tr_py[last][0]
+            stopped = kind if kind in stop_on else STOP_MAX_EVENTS
+        elif status == _kernel.DONE_STUCK:
+            if self._rests(md, q_start, q):
+                at_rest = True
+                if STOP_REST in stop_on:
+                    stopped = STOP_REST
+        sides = T.tr_py[last][3] if last >= 0 else sides
+        return md.key, q, t, sides, stopped, at_rest
 
     # ---- the derivative with respect to the ground speed (variational equations) ----------
     def speed_derivative_data(self, md):
@@ -914,6 +1263,14 @@ class PiecewiseAffineFlow:
         n = self.n
         Ap, bp, _ = self.speed_derivative_data(md)
         if not md.defective:
+            view = self._table(False)
+            i = view.id_of(md)
+            tab = view.tab
+            if not tab.m_py[i]:  # through the table row: the driver's compiled specialization
+                if not tab.m_hassv[i]:
+                    view.add_speed_data(i)
+                return speed_step_row(tab.m_ne, tab.m_lam, tab.m_P, tab.m_Pinv, tab.m_qs, tab.m_aug, tab.m_fixed,
+                                      tab.m_Ap, tab.m_bp, i, q0, sv, dt)
             return speed_step(md.lam, md.P, md.Pinv, md.qs, md.augmented, md.fixed_mask, q0, sv, Ap, bp, dt)
         B = np.zeros((2 * n + 1, 2 * n + 1))
         B[:n, :n] = md.A
@@ -956,11 +1313,15 @@ class PiecewiseAffineFlow:
     def _switch(self, md, q, surf, side):
         """(kind, new mode, term name, peak?, {surface key: side after}) at an event on ``surf``."""
         kind, mode, term, peak, after = self._switch_side(md, q, surf, side)
+        return kind, mode, term, peak, self._sides_after(surf, kind, after)
+
+    def _sides_after(self, surf, kind, after):
+        """{surface key: side} after an event of ``kind`` on ``surf`` (the unstuck state's surface too)."""
         sides = {surf.key: after}
         if kind == UNSTICK:
             t = self.terms[surf.tags[0][1]]
             sides[(tuple(self._eye[t.state]), 0.0)] = after
-        return kind, mode, term, peak, sides
+        return sides
 
     def _switch_side(self, md, q, surf, side):
         mode = list(md.key)

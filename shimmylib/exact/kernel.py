@@ -33,7 +33,7 @@ import numpy as np
 
 from .tolerances import CONSTANT_TOL, EPS, ROOT_NOISE, SIDE_TOL
 
-__all__ = ["COMPILED", "segment", "first_event", "saltate", "speed_step", "interpreted", "warm"]
+__all__ = ["COMPILED", "segment", "first_event", "saltate", "speed_step", "drive", "interpreted", "warm"]
 
 try:  # numba is a dependency; the fallback keeps the package importable without it
     import numba
@@ -433,7 +433,218 @@ def speed_step(lam, P, Pinv, qs, aug, fixed, q0, s0, Ap, bp, t):
     return s
 
 
-_KERNELS = ("_expsum", "_root", "_sign", "first_event", "_coeffs", "segment", "saltate", "_e1", "speed_step")
+#: :func:`drive`'s return status: at ``t_end`` (DONE; DONE_STUCK in a stuck mode, whose start state is in
+#: ``q_start`` for the at-rest test); stopped on an event kind of ``stop_mask`` or at ``max_events``
+#: (STOPPED); the switching of a pending event is not tabulated yet (MISS: ``q`` is the state at the
+#: event, before it); the current mode is not closed-form (PYSEG: a defective mode, or one without
+#: surfaces); the event or segment buffers are full (FULL); the current mode lacks its speed
+#: derivative data (NEED_DSPEED). Every status but DONE and STOPPED is resumed by the caller.
+DONE, DONE_STUCK, STOPPED, MISS, PYSEG, FULL, NEED_DSPEED = range(7)
+
+
+@_jit
+def _outcome(rule, tau, tau0, level, s_new, gate, unit, A, b, c, q):
+    """The discrete outcome of an event on a surface, the one input of its switching besides
+    (mode, surface, side): a Coulomb state through 0 (rule 1) reverses (0) if the static force
+    ``T = tau . q + tau0`` pushes past the level in the new direction, sticks (1) if ``|T| <= level``,
+    else grazes (2); a freeplay edge (rule 2) encodes the signs of the Coulomb states it gates; an
+    extremum of the output (rule 3) the sign of its second derivative (0: +, 1: -, 2: 0)."""
+    if rule == 1:
+        T = np.dot(tau, q) + tau0
+        if s_new * T > level:
+            return 0
+        if abs(T) <= level:
+            return 1
+        return 2
+    if rule == 2:
+        code = 0
+        mult = 1
+        for g in range(gate.shape[0]):
+            j = gate[g]
+            if j < 0:
+                break
+            x = q[j]
+            code += mult * (2 if x > 0 else (0 if x < 0 else 1))
+            mult *= 3
+        return code
+    if rule == 3:
+        f = A @ q + b
+        acc = f[unit] if unit >= 0 else np.dot(c, A @ f)
+        return 0 if acc > 0 else (1 if acc < 0 else 2)
+    return 0
+
+
+@_jit
+def drive(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_h, m_grid, m_gexp,
+          m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck,
+          m_rule, m_rtau, m_rtau0, m_rlevel, m_rs, m_rgate, m_runit,
+          m_hassv, m_Ap, m_bp, m_hasdc, m_dcq,
+          tr_id, tr_target, tr_kind, tr_snap, tr_side,
+          mode, q, t, t_end, Phi, jac, sv, want_sv, side_cur, pend_k, pend_side, pend_code,
+          stop_mask, n_before, max_events, ev_t, ev_q, ev_tr, rec, seg_t, seg_m, seg_q, q_start):
+    """The event-driven loop of the exact flow over the closed-form modes of a table (``m_*``: one row
+    per mode; ``tr_*``: the switchings met so far, ``tr_id[mode, surface, side > 0, outcome]``).
+
+    From ``q`` at time ``t`` in ``mode`` (``side_cur``: the sides after the last event, NaN
+    unknown; ``pend_k >= 0``: first apply that pending event), segment after segment
+    (:func:`segment`), with the speed derivative (:func:`speed_step`, and its jump at each switching)
+    if ``want_sv``; at each event the outcome (:func:`_outcome`), the tabulated switching (the exact
+    surface value of a unit surface, the saltation (:func:`saltate`), the record in ``ev_*``) until
+    ``t_end``, a stop or a status the caller resolves. ``q``, ``Phi``, ``sv``, ``side_cur`` are updated
+    in place. Returns (status, mode, t, events recorded, segments recorded, k, side, outcome, last switching).
+    """
+    n = q.shape[0]
+    advance = n >= 0  # True, as a computed bool: segment's one specialization with segment_row's (not a literal)
+    n_ev = 0
+    n_seg = 0
+    k = pend_k
+    side = pend_side
+    code = pend_code
+    last = -1
+    while True:
+        if k < 0:
+            if not (t < t_end):
+                return DONE, mode, t, n_ev, n_seg, -1, 0.0, 0, last
+            if m_py[mode]:
+                return PYSEG, mode, t, n_ev, n_seg, -1, 0.0, 0, last
+            if want_sv and not m_hassv[mode]:
+                return NEED_DSPEED, mode, t, n_ev, n_seg, -1, 0.0, 0, last
+            if n_ev >= ev_t.shape[0] or (rec and n_seg >= seg_t.shape[0]):
+                return FULL, mode, t, n_ev, n_seg, -1, 0.0, 0, last
+            if rec:
+                seg_t[n_seg] = t
+                seg_m[n_seg] = mode
+                for r in range(n):
+                    seg_q[n_seg, r] = q[r]
+                n_seg += 1
+            ne = m_ne[mode]
+            ms = m_ms[mode]
+            q_new = np.empty(n)
+            horizon = t_end - t
+            kk, dt, sd = segment(m_lam[mode, :ne], m_abslam[mode, :ne], m_lammax[mode], m_P[mode, :, :ne],
+                                 m_Pinv[mode, :ne, :], m_qs[mode], m_aug[mode], m_fixed[mode], m_CP[mode, :ms, :ne],
+                                 m_S0[mode, :ms], m_absS0D[mode, :ms], m_fixside[mode, :ms], m_track[mode, :ms],
+                                 side_cur[:ms], m_grid[mode], m_gexp[mode, :, :ne], m_h[mode], q, horizon, Phi, jac,
+                                 advance, q_new)
+            if want_sv:
+                s_new = speed_step(m_lam[mode, :ne], m_P[mode, :, :ne], m_Pinv[mode, :ne, :], m_qs[mode], m_aug[mode],
+                                   m_fixed[mode], q, sv, m_Ap[mode], m_bp[mode], horizon if kk < 0 else dt)
+                for r in range(n):
+                    sv[r] = s_new[r]
+            if kk < 0:
+                for r in range(n):
+                    q_start[r] = q[r]
+                    q[r] = q_new[r]
+                return DONE_STUCK if m_stuck[mode] else DONE, mode, t_end, n_ev, n_seg, -1, 0.0, 0, last
+            t += dt
+            for r in range(n):
+                q[r] = q_new[r]
+            k = kk
+            side = sd
+            code = _outcome(m_rule[mode, k], m_rtau[mode, k], m_rtau0[mode, k], m_rlevel[mode, k], m_rs[mode, k],
+                            m_rgate[mode, k], m_runit[mode, k], m_A[mode], m_b[mode], m_C[mode, k], q)
+        tid = tr_id[mode, k, 1 if side > 0 else 0, code]
+        if tid < 0:
+            return MISS, mode, t, n_ev, n_seg, k, side, code, last
+        target = tr_target[tid]
+        u = tr_snap[tid]
+        if u >= 0:
+            q[u] = 0.0
+        if target != mode and (jac or want_sv):
+            fm = m_A[mode] @ q + m_b[mode]
+            fp = m_A[target] @ q + m_b[target]
+            c = m_C[mode, k]
+            if jac:
+                saltate(Phi, fm, fp, c)
+            if want_sv:
+                num = np.dot(c, sv)
+                if m_hasdc[mode, k]:
+                    num += np.dot(m_dcq[mode, k], q)
+                s_new = sv + (fp - fm) * (num / np.dot(c, fm))
+                for r in range(n):
+                    sv[r] = s_new[r]
+        ev_t[n_ev] = t
+        for r in range(n):
+            ev_q[n_ev, r] = q[r]
+        ev_tr[n_ev] = tid
+        n_ev += 1
+        for r in range(side_cur.shape[0]):
+            side_cur[r] = tr_side[tid, r]
+        mode = target
+        k = -1
+        last = tid
+        if stop_mask[tr_kind[tid]] or n_before + n_ev >= max_events:
+            return STOPPED, mode, t, n_ev, n_seg, -1, 0.0, 0, last
+
+
+@_jit
+def segment_row(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_h, m_grid, m_gexp,
+                m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck, i, side_in, q0, horizon,
+                Phi, jacobian, advance, q_out):
+    """:func:`segment` on the mode in row i of :func:`drive`'s table (the driver's own types: one
+    compiled specialization of the segment arithmetic serves both)."""
+    ne = m_ne[i]
+    ms = m_ms[i]
+    return segment(m_lam[i, :ne], m_abslam[i, :ne], m_lammax[i], m_P[i, :, :ne], m_Pinv[i, :ne, :], m_qs[i], m_aug[i],
+                   m_fixed[i], m_CP[i, :ms, :ne], m_S0[i, :ms], m_absS0D[i, :ms], m_fixside[i, :ms], m_track[i, :ms],
+                   side_in[:ms], m_grid[i], m_gexp[i, :, :ne], m_h[i], q0, horizon, Phi, jacobian, advance, q_out)
+
+
+@_jit
+def speed_step_row(m_ne, m_lam, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_Ap, m_bp, i, q0, s0, t):
+    """:func:`speed_step` on the mode in row i of :func:`drive`'s table."""
+    ne = m_ne[i]
+    return speed_step(m_lam[i, :ne], m_P[i, :, :ne], m_Pinv[i, :ne, :], m_qs[i], m_aug[i], m_fixed[i], q0, s0, m_Ap[i],
+                      m_bp[i], t)
+
+
+@_jit
+def fill_row(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_h, m_grid, m_gexp,
+             m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck, i,
+             lam, abslam, lam_max, P, Pinv, qs, aug, fixed, h, grid, gexp, A, b, CP, S0, absS0D, fixside, track, C,
+             stuck):
+    """Copy one mode's closed form, field and surfaces into row i of :func:`drive`'s table (no arithmetic;
+    plain loops, which numba compiles much faster than slice assignments)."""
+    ne = lam.shape[0]
+    ms = CP.shape[0]
+    n = qs.shape[0]
+    m_py[i] = False
+    m_ne[i] = ne
+    m_lammax[i] = lam_max
+    m_aug[i] = aug
+    m_h[i] = h
+    m_ms[i] = ms
+    m_stuck[i] = stuck
+    for j in range(ne):
+        m_lam[i, j] = lam[j]
+        m_abslam[i, j] = abslam[j]
+        for r in range(Pinv.shape[1]):
+            m_Pinv[i, j, r] = Pinv[j, r]
+        for g in range(grid.shape[0]):
+            m_gexp[i, g, j] = gexp[g, j]
+    for r in range(n):
+        m_qs[i, r] = qs[r]
+        m_fixed[i, r] = fixed[r]
+        m_b[i, r] = b[r]
+        for j in range(ne):
+            m_P[i, r, j] = P[r, j]
+        for j in range(n):
+            m_A[i, r, j] = A[r, j]
+    for g in range(grid.shape[0]):
+        m_grid[i, g] = grid[g]
+    for k in range(ms):
+        m_S0[i, k] = S0[k]
+        m_absS0D[i, k] = absS0D[k]
+        m_fixside[i, k] = fixside[k]
+        m_track[i, k] = track[k]
+        for j in range(ne):
+            m_CP[i, k, j] = CP[k, j]
+        for r in range(n):
+            m_C[i, k, r] = C[k, r]
+
+
+_KERNELS = ("_expsum", "_root", "_sign", "first_event", "_coeffs", "segment", "saltate", "_e1", "speed_step",
+            "_outcome", "drive", "fill_row", "segment_row", "speed_step_row")
 
 
 @contextlib.contextmanager
@@ -466,15 +677,9 @@ def warm():
     the cache (about 0.4 s each) instead of each compiling the same code.
     """
     n = 2
-    lam = np.array([-1.0 + 1.0j, -1.0 - 1.0j])
-    P = np.eye(n, dtype=np.complex128)
     q = np.array([1.0, 0.0])
-    grid = 0.1 * np.arange(3.0)
-    grid_exp = np.exp(grid[:, None] * lam[None, :])
-    CP = np.ascontiguousarray(P[:1])
-    Phi = np.eye(n)
-    segment(lam, np.abs(lam), 1.5, P, P.copy(), np.zeros(n), False, np.zeros(n, dtype=np.bool_), CP,
-            np.zeros(1), np.ones(1), np.zeros(1), np.ones(1, dtype=np.bool_), np.full(1, np.nan), grid, grid_exp,
-            0.1, q, 1.0, Phi, True, True, np.empty(n))
-    saltate(Phi, q, q + 1.0, q)
-    speed_step(lam, P, P.copy(), np.zeros(n), False, np.zeros(n, dtype=np.bool_), q, q, np.eye(n), np.zeros(n), 0.1)
+    saltate(np.eye(n), q, q + 1.0, q)
+    # the driver and its table with the types the flow passes them: one period of a stick-slip cycle
+    from . import flow
+
+    flow.warm_driver()
