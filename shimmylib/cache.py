@@ -362,17 +362,19 @@ def parallel_map(func, argument_tuples, processes=None):
 
 def warm_compiled():
     """Compile (or load from numba's on-disk cache) the compiled code now: the exact flow's
-    kernel and the paper integrator's step loop (:mod:`shimmylib.exact.paper`).
+    kernel and driver, the damper's DOP853 (:mod:`shimmylib.exact.smooth_kernel`) and the paper
+    integrator's step loop (:mod:`shimmylib.exact.paper`).
 
     Called once before parallel work starts (``make install``, the test pool, the report's
     notebook processes) so that the workers load the compiled code instead of each
     compiling it. A no-op where the kernel runs as plain Python (no numba, or
     NUMBA_DISABLE_JIT). Returns the seconds it took.
     """
-    from .exact import kernel, paper
+    from .exact import kernel, paper, smooth_kernel
 
     t0 = time.perf_counter()
     if kernel.COMPILED:
         kernel.warm()
+        smooth_kernel.warm()
         paper.warm()
     return time.perf_counter() - t0
