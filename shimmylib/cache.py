@@ -39,6 +39,7 @@ __all__ = [
     "critical",
     "limit_cycles",
     "branch",
+    "continued_cycle",
     "release_grows",
     "trial_amplitude",
     "paper_procedure_frequency",
@@ -270,6 +271,23 @@ def limit_cycles(model, speed, method):
 
 
 @cached
+def continued_cycle(model, speed, seed):
+    """The exact cycle of ``model`` at ``speed`` (m/s) continued from ``seed`` (a LimitCycle of a
+    nearby gear or speed): :func:`shimmylib.orbits.periodic_orbit` from its state, by Newton
+    shooting (no section-map scan), or None where Newton does not converge."""
+    import numpy as np
+
+    from .errors import ShimmyInputError
+    from .exact.simulation import ConvergenceError
+    from .orbits import periodic_orbit
+
+    try:
+        return periodic_orbit(model, speed, seed)
+    except (ConvergenceError, ShimmyInputError, np.linalg.LinAlgError, FloatingPointError):
+        return None
+
+
+@cached
 def branch(model, speed_from, speed_to, method):
     """The branch of limit cycles between two speeds (m/s) by ``method``.
 
@@ -343,16 +361,20 @@ def parallel_map(func, argument_tuples, processes=None):
 
 
 def warm_compiled():
-    """Compile (or load from numba's on-disk cache) the exact flow's compiled kernel now.
+    """Compile (or load from numba's on-disk cache) the compiled code now: the exact flow's
+    kernel and driver, the damper's DOP853 (:mod:`shimmylib.exact.smooth_kernel`) and the paper
+    integrator's step loop (:mod:`shimmylib.exact.paper`).
 
-    Called once before parallel work starts (the test pool, the report's notebook
-    processes) so that the workers load the compiled code instead of each compiling it.
-    A no-op where the kernel runs as plain Python (no numba, or NUMBA_DISABLE_JIT). Returns
-    the seconds it took.
+    Called once before parallel work starts (``make install``, the test pool, the report's
+    notebook processes) so that the workers load the compiled code instead of each
+    compiling it. A no-op where the kernel runs as plain Python (no numba, or
+    NUMBA_DISABLE_JIT). Returns the seconds it took.
     """
-    from .exact import kernel
+    from .exact import kernel, paper, smooth_kernel
 
     t0 = time.perf_counter()
     if kernel.COMPILED:
         kernel.warm()
+        smooth_kernel.warm()
+        paper.warm()
     return time.perf_counter() - t0
