@@ -1,5 +1,6 @@
 """Shared fixtures: the Appendix B gear and the paper's three nonlinear cases."""
 
+import numpy as np
 import pytest
 
 from shimmylib import ShimmyModel, appendix_b, nonlinearities_from
@@ -53,3 +54,21 @@ def si_gear_file(tmp_path):
     path = tmp_path / "si_gear.toml"
     path.write_text(SI_GEAR)
     return path
+
+
+def _transition_by_central_differences(flow, q0, T):
+    """d q(T) / d q0 of ``flow.propagate`` by central differences, steps 1e-7 of each state's scale
+    (1e-2, 1e-4, 1e-4 in SI units): the independent check of the exact transition with saltations."""
+    FD = np.zeros((3, 3))
+    sc = np.array([1e-2, 1e-4, 1e-4])
+    for j in range(3):
+        d = np.zeros(3)
+        d[j] = 1e-7 * sc[j]
+        FD[:, j] = (flow.propagate(q0 + d, T).q - flow.propagate(q0 - d, T).q) / (2 * d[j])
+    return FD
+
+
+@pytest.fixture(scope="session")
+def transition_by_central_differences():
+    """The function ``(flow, q0, T) -> d q(T) / d q0`` by central differences."""
+    return _transition_by_central_differences

@@ -170,19 +170,15 @@ def test_friction_only_motion_below_v0_comes_to_rest(case_model, V0):
         ("freeplay", 0.5, [0.01, 5e-4, 0.0], 0.2, {"extremum", "band_entry", "band_exit"}),
     ],
 )
-def test_transition_matrix_with_saltation_equals_finite_differences(case_model, V0, case, ratio, q0, T, kinds):
+def test_transition_matrix_with_saltation_equals_finite_differences(case_model, V0, case, ratio, q0, T, kinds,
+                                                                    transition_by_central_differences):
     m = case_model(case)
     flow = PiecewiseAffineFlow(m, ratio * V0)
     q0 = np.array(q0)
     res = flow.propagate(q0, T, jacobian=True)
     assert kinds <= {e.kind for e in res.events}
     Phi = res.Phi
-    FD = np.zeros((3, 3))
-    sc = np.array([1e-2, 1e-4, 1e-4])
-    for j in range(3):
-        d = np.zeros(3)
-        d[j] = 1e-7 * sc[j]
-        FD[:, j] = (flow.propagate(q0 + d, T).q - flow.propagate(q0 - d, T).q) / (2 * d[j])
+    FD = transition_by_central_differences(flow, q0, T)
     err = np.abs(FD - Phi).max(axis=0) / np.maximum(np.abs(Phi).max(axis=0), 1e-300)
     assert np.all(err < 1e-6), err
 

@@ -149,27 +149,17 @@ def test_driver_table_growth_and_renewal_keep_the_numbers(monkeypatch):
             assert len({id(t) for t in tables}) == 1 and tables[0].cap > 128  # grown past its first allocation
 
 
-def _fd_transition(flow, q0, T):
-    FD = np.zeros((3, 3))
-    sc = np.array([1e-2, 1e-4, 1e-4])
-    for j in range(3):
-        d = np.zeros(3)
-        d[j] = 1e-7 * sc[j]
-        FD[:, j] = (flow.propagate(q0 + d, T).q - flow.propagate(q0 - d, T).q) / (2 * d[j])
-    return FD
-
-
 def _fd_error(Phi, FD):
     return float((np.abs(FD - Phi).max(axis=0) / np.maximum(np.abs(Phi).max(axis=0), 1e-300)).max())
 
 
-def test_a_wrong_saltation_sign_in_the_driver_is_caught(monkeypatch):
+def test_a_wrong_saltation_sign_in_the_driver_is_caught(monkeypatch, transition_by_central_differences):
     """Mutation: the driver's saltation with the wrong sign (run interpreted, so the mutated source
     is what runs): the monodromy no longer matches finite differences, nor the Python loop."""
     m = _model("both")
     flow = PiecewiseAffineFlow(m, 0.92 * 4.985013)
     q0 = np.array([0.01, 5e-4, 0.0])
-    FD = _fd_transition(flow, q0, 0.2)
+    FD = transition_by_central_differences(flow, q0, 0.2)
     good = flow.propagate(q0, 0.2, jacobian=True).Phi
     assert _fd_error(good, FD) < 1e-6
 
