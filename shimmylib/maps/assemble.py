@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from ..errors import ShimmyInputError
-from ..linear import DEFAULT_SPEED_RANGE, linear_shimmy_speed
-from .curves import StabilityMap, parameter_kind
+from ..linear import DEFAULT_SPEED_RANGE
+from .curves import StabilityMap, linear_shimmy_speed, parameter_kind
 from .events import exact_event_curves
 from .exact import exact_fold_curves
 from .harmonic import harmonic_balance_fold_curves

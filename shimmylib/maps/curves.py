@@ -26,6 +26,7 @@ __all__ = [
     "parameter_to_si",
     "with_parameter",
     "critical_speed_end",
+    "linear_shimmy_speed",
 ]
 
 #: Every parameter a map can vary: name -> kind of quantity (a key of ``units.DIMENSIONS``).
@@ -245,8 +246,6 @@ def critical_speed_end(model, name, last, step):
         relative between ``last`` and the first of ``last + step * (1e-3, 1e-2, 1e-1, 1)``
         without one; None when all of them have one (the failure has another cause).
     """
-    from ..linear import linear_shimmy_speed
-
     def has_v0(p):
         try:
             linear_shimmy_speed(with_parameter(model, name, p, validate=False))
@@ -266,3 +265,44 @@ def critical_speed_end(model, name, last, step):
             return f"no destabilizing critical speed at {name} = {b:.9g} SI (the curve ends where the linear gear's shimmy does)"
     return None
 
+
+#: V0 by the linear part of the system (see :func:`linear_shimmy_speed`), in this process.
+_V0_MEMO = {}
+
+
+def _linear_key(model):
+    """The exact inputs of :func:`shimmylib.linear.linear_shimmy_speed` (M, K0, K1 and each freeplay
+    spring's engaged stiffness, as bytes; Eq. A29), or None for a duck-typed system."""
+    import numpy as np
+
+    from ..system.nonlinearities import FreeplaySpring
+    from ..system.system import ShimmySystem, as_system
+
+    system = as_system(model)
+    if type(system) is not ShimmySystem:
+        return None
+    springs = tuple(np.asarray(t.engaged_stiffness(), dtype=float).tobytes()
+                    for t in system.nonlinearities if isinstance(t, FreeplaySpring))
+    return (system.mass.shape, system.mass.tobytes(), system.stiffness.tobytes(), system.stiffness_per_speed.tobytes(),
+            springs)
+
+
+def linear_shimmy_speed(model):
+    """:func:`shimmylib.linear.linear_shimmy_speed` of ``model`` (default speed range), memoised per
+    process on exactly what it reads: the mass and stiffness matrices of the linear analysis (K(V)
+    with every freeplay spring engaged, Eq. A29). A map or a design search asks for V0 of many
+    gears that differ only in friction or freeplay width (the same linear gear, the same V0): it
+    is computed once for them, the same value. A gear without a destabilizing critical speed
+    raises each time (not stored)."""
+    from .. import linear
+
+    key = _linear_key(model)
+    if key is None:
+        return linear.linear_shimmy_speed(model)
+    hit = _V0_MEMO.get(key)
+    if hit is None:
+        hit = linear.linear_shimmy_speed(model)
+        if len(_V0_MEMO) >= 4096:
+            _V0_MEMO.clear()
+        _V0_MEMO[key] = hit
+    return hit

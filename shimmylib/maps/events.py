@@ -18,8 +18,7 @@ from ..errors import ShimmyInputError
 from ..exact.continuation import continue_branch
 from ..exact.grazing import branch_end_event, event_curve
 from ..integration import ConvergenceError
-from ..linear import linear_shimmy_speed
-from .curves import MapCurve, MapPoint, parameter_value, with_parameter
+from .curves import MapCurve, MapPoint, linear_shimmy_speed, parameter_value, with_parameter
 
 __all__ = ["exact_event_curves"]
 

@@ -38,10 +38,17 @@ from ..errors import ShimmyInputError
 from ..exact.section import ShootingProblem
 from ..exact.shooting import finish
 from ..integration import ConvergenceError
-from ..linear import linear_shimmy_speed
 from ..model import RATE, TYRE
 from ..orbits import continue_branch, grazing_margins
-from .curves import FoldEnd, MapCurve, MapPoint, critical_speed_end, parameter_value, with_parameter
+from .curves import (
+    FoldEnd,
+    MapCurve,
+    MapPoint,
+    critical_speed_end,
+    linear_shimmy_speed,
+    parameter_value,
+    with_parameter,
+)
 
 __all__ = ["exact_fold_curves", "extrapolated_end", "FoldShooting", "fold_at"]
 

@@ -13,8 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..linear import linear_shimmy_speed
-from .curves import MapCurve, MapPoint, with_parameter
+from .curves import MapCurve, MapPoint, linear_shimmy_speed, with_parameter
 
 __all__ = ["harmonic_balance_fold_curves"]
 

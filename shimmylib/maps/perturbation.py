@@ -43,9 +43,16 @@ import math
 import numpy as np
 
 from ..errors import ShimmyInputError
-from ..linear import linear_shimmy_speed
 from ..multiple_scales import multiple_scales
-from .curves import FoldEnd, MapCurve, MapPoint, critical_speed_end, parameter_value, with_parameter
+from .curves import (
+    FoldEnd,
+    MapCurve,
+    MapPoint,
+    critical_speed_end,
+    linear_shimmy_speed,
+    parameter_value,
+    with_parameter,
+)
 from .hopf import critical_near
 
 __all__ = [

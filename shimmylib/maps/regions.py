@@ -23,8 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ShimmyInputError
-from ..linear import linear_shimmy_speed
-from .curves import with_parameter
+from .curves import linear_shimmy_speed, with_parameter
 from .perturbation import PerturbationFamily
 
 __all__ = ["REGIONS", "RegionMap", "region_map", "classify"]
