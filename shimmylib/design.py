@@ -36,8 +36,7 @@ from functools import lru_cache
 import numpy as np
 
 from .errors import ShimmyInputError
-from .linear import linear_shimmy_speed
-from .maps.curves import PARAMETER_KINDS, with_parameter
+from .maps.curves import PARAMETER_KINDS, linear_shimmy_speed, with_parameter
 from .units import DIMENSIONS
 
 __all__ = [
