@@ -568,9 +568,12 @@ def _previous_seconds(output_dir):
 
 
 #: The order of a run without previous times: the longest first, and 04 and 05 apart (05
-#: reuses results of 04; started together, one would wait for the other to compute them).
-COLD_ORDER = ("04_friction_and_freeplay", "03_freeplay_only", "05_parameter_variation", "02_coulomb_friction_only",
-              "06_stability_maps", "01_linear_shimmy_speed")
+#: reuses results of 04; started together, one would wait for the other to compute them);
+#: 06 (one process: its maps and design search are serial) before 02, so that the notebook
+#: that ends the run is 02, whose RK4 runs and claims' cycles use a pool of processes (both
+#: cores once the other notebooks are done), not 06 alone on one core.
+COLD_ORDER = ("04_friction_and_freeplay", "03_freeplay_only", "05_parameter_variation", "06_stability_maps",
+              "02_coulomb_friction_only", "01_linear_shimmy_speed")
 
 
 def _cold_rank(nb):
