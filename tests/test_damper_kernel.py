@@ -148,3 +148,20 @@ def test_the_damper_acts_in_the_kernel(flow):
         assert np.allclose(out, rhs(0.0, x), rtol=1e-13, atol=1e-13 * np.abs(out).max())
     damper_only = flow.field(mode, Q0) - (md.A @ Q0 + md.b)
     assert damper_only[0] < 0 < Q0[0]  # the damper opposes theta_dot
+
+
+def test_a_step_too_small_is_a_convergence_error_not_a_state(flow, monkeypatch):
+    """The kernel's STEP_TOO_SMALL status (solve_ivp's -1) raises: before, the segment's state at an
+    earlier time came back as the state at the horizon. The status is forced by a stand-in kernel
+    that reports it (the real one reports it only on a pathological field)."""
+    from shimmylib.exact import ConvergenceError
+
+    real = smooth_kernel.integrate
+
+    def too_small(*args):
+        real(*args)
+        return smooth_kernel.STEP_TOO_SMALL, -1, 1e-3, 0.0
+
+    monkeypatch.setattr(smooth_kernel, "integrate", too_small)
+    with pytest.raises(ConvergenceError, match="the step fell below"):
+        flow.propagate(Q0, 0.05)

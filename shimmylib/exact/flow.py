@@ -1179,6 +1179,9 @@ class PiecewiseAffineFlow:
         if speed_derivative and not self.system.piecewise_affine:
             raise NotImplementedError("speed_derivative: only for piecewise-affine flows (use a central difference)")
         q = np.array(q0, dtype=float)
+        # the compiled driver is specialised on float t_end and int max_events: an int or a numpy
+        # scalar here would compile it again (seconds) for the same arithmetic
+        t_end, max_events = float(t_end), int(max_events)
         mode = self.initial_mode(q)
         t = 0.0
         Phi = self._eye.copy() if jacobian else None

@@ -20,6 +20,7 @@ import numpy as np
 from ..system.nonlinearities import STUCK, QuadraticDamper
 from . import smooth_kernel
 from .flow import _EXIT, _PEAK, PiecewiseAffineFlow
+from .simulation import ConvergenceError
 from .tolerances import SMOOTH_ATOL, SMOOTH_RTOL
 
 __all__ = ["SmoothFlow"]
@@ -169,6 +170,9 @@ class SmoothFlow(PiecewiseAffineFlow):
             raise ValueError("f(a) and f(b) must have different signs")
         if status == smooth_kernel.NO_CONVERGENCE:
             raise RuntimeError(f"Failed to converge after 100 iterations, value is {t}")
+        if status == smooth_kernel.STEP_TOO_SMALL:  # solve_ivp's status -1, which the old path ignored
+            raise ConvergenceError(f"DOP853 (damper flow): the step fell below the spacing of floats at t = {t:.6g} s "
+                                   f"of a {horizon:.6g} s segment")
         return status, (surfaces[k] if status == smooth_kernel.EVENT else None), t, side, x
 
     def _segment(self, md, q0, horizon, observe_zero, sides, jacobian):
