@@ -199,3 +199,28 @@ def test_a_wrong_switching_rule_in_the_driver_is_caught(monkeypatch):
     flow_module.clear_caches()
     assert [e.kind for e in bad.events] != [e.kind for e in ref.events]
     _same(PiecewiseAffineFlow(m, V).propagate(q0, 2.0), ref)
+
+
+def test_a_python_segment_after_a_compiled_row_keeps_phi_and_the_speed_derivative(monkeypatch,
+                                                                                  transition_by_central_differences):
+    """The hand-over from the compiled driver to the Python loop (PYSEG): with every mode whose
+    eigenvectors have condition > 1 treated as defective, the 'friction' gear's stuck mode runs in
+    the Python loop (matrix exponential) after the driver's sliding rows. The driver's saltation into
+    it reads the stuck mode's field from the table: left unfilled, Phi was wrong by 2x (found in
+    review). Phi and dq/dV equal the closed-form path's to 1e-12 and Phi central differences to 1e-6."""
+    m = _model("friction")
+    V, q0 = 0.92 * 4.985013, np.array([0.01, 5e-4, 0.0])
+    flow_module.clear_caches()
+    ref = PiecewiseAffineFlow(m, V).propagate(q0, 0.3, jacobian=True, speed_derivative=True)
+    monkeypatch.setattr(flow_module, "DEFECTIVE_COND", 1.0)
+    flow_module.clear_caches()
+    flow = PiecewiseAffineFlow(m, V)
+    got = flow.propagate(q0, 0.3, jacobian=True, speed_derivative=True)
+    tab = flow._table(False).tab
+    assert tab.m_py[: len(tab.modes)].any() and not tab.m_py[: len(tab.modes)].all()  # both paths ran
+    assert {"stick", "unstick"} <= {e.kind for e in got.events}
+    _close(got.q, ref.q)
+    _close(got.Phi, ref.Phi)
+    _close(got.dq_dspeed, ref.dq_dspeed, rtol=1e-10)
+    assert _fd_error(got.Phi, transition_by_central_differences(flow, q0, 0.3)) < 1e-6
+    flow_module.clear_caches()

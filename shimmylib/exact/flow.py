@@ -528,7 +528,11 @@ class _Table:
         self.modes.append(md)
         wt = md.watch(self.observe_zero)
         if md.defective or not wt.surfaces or len(wt.surfaces) > self.S:
-            return i  # a Python segment
+            # a Python segment; its field still tabulated: the driver's saltation (and speed jump)
+            # into this mode at an event of a compiled row reads it (f+, the field after the switching)
+            self.m_A[i] = md.A
+            self.m_b[i] = md.b
+            return i
         if wt.CP is None:
             wt.prepare(md)
         fill_row(*self.mode_args[:23], i, md.lam, md.abslam, md.lam_max, md.P, md.Pinv, md.qs, md.augmented,
@@ -587,7 +591,7 @@ class _TableView:
     the driver's work arrays."""
 
     def __init__(self, flow, observe_zero):
-        key = (flow.system, bool(observe_zero))
+        key = (type(flow), flow.system, bool(observe_zero))  # a subclass's rows are its own
         tab = _SYSTEM_TABLES.get(key)
         if tab is None or len(tab.modes) > _Table.MAX_ROWS:
             if len(_SYSTEM_TABLES) > 16:
