@@ -445,9 +445,10 @@ DONE, DONE_STUCK, STOPPED, MISS, PYSEG, FULL, NEED_DSPEED = range(7)
 @_jit
 def _outcome(rule, tau, tau0, level, s_new, gate, unit, A, b, c, q):
     """The discrete outcome of an event on a surface, the one input of its switching besides
-    (mode, surface, side): a Coulomb state through 0 (rule 1) reverses (0) if the static force
-    ``T = tau . q + tau0`` pushes past the level in the new direction, sticks (1) if ``|T| <= level``,
-    else grazes (2); a freeplay edge (rule 2) encodes the signs of the Coulomb states it gates; an
+    (mode, surface, side): a Coulomb state through 0 (rule 1, the sgn of Eq. (56) at q_1 = 0, with
+    sticking) reverses (0) if the static force ``T = tau . q + tau0`` pushes past the level in the new
+    direction, sticks (1) if ``|T| <= level``, else grazes (2); a freeplay edge (rule 2, the gate of
+    Eq. (99): friction off inside the band) encodes the signs of the Coulomb states it gates; an
     extremum of the output (rule 3) the sign of its second derivative (0: +, 1: -, 2: 0)."""
     if rule == 1:
         T = np.dot(tau, q) + tau0
