@@ -7,8 +7,9 @@ on disk by :mod:`joblib` (``joblib.Memory``) under :func:`cache_dir`, keyed on
   hashed by value), the speeds, the method and its settings;
 * the function's name;
 * a hash of the package's code and data files (:func:`code_version`): every ``.py`` file
-  of :mod:`shimmylib` and every file of ``shimmylib.data``. Any change to the code or the
-  data starts a new cache, so a stale value is never shown.
+  of :mod:`shimmylib` and every file of ``shimmylib.data``, with the versions of Python and of
+  the numerical libraries. Any change to the code, the data or those libraries starts a new
+  cache, so a stale value is never shown.
 
 The cache is off unless a directory is set: ``SHIMMY_CACHE_DIR`` in the environment (``make
 report`` and the notebooks under ``make test`` set ``.cache/`` of the checkout, which
@@ -69,10 +70,25 @@ def cache_dir():
     return Path(d) if d else None
 
 
+#: The libraries whose arithmetic the results depend on (scipy's DOP853 tableau and LAPACK, numpy's
+#: BLAS summation order, numba's code generation): a new version starts a new cache.
+NUMERICAL_LIBRARIES = ("numpy", "scipy", "numba", "llvmlite")
+
+
 @functools.lru_cache(maxsize=1)
 def code_version():
-    """A hash (16 hex digits) of every ``.py`` file of the package and every data file."""
+    """A hash (16 hex digits) of every ``.py`` file of the package, every data file, and the Python
+    and :data:`NUMERICAL_LIBRARIES` versions."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
     h = hashlib.sha256()
+    for name in NUMERICAL_LIBRARIES:
+        try:
+            h.update(f"{name}={version(name)}\0".encode())
+        except PackageNotFoundError:
+            h.update(f"{name}=\0".encode())
+    h.update(f"python={platform.python_version()}\0".encode())
     pkg = Path(__file__).resolve().parent
     paths = sorted(pkg.rglob("*.py"))
     data = files("shimmylib.data")
