@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from shimmylib import Q_, ShimmyInputError, ShimmyModel, appendix_b, nonlinearities_from
@@ -210,10 +210,13 @@ def test_similarity_law_perturbation_cycles(gear, V0, k, ratio, friction, freepl
 
 @settings(max_examples=8, deadline=None)
 @given(k=st.floats(0.1, 10.0), friction=st.floats(40.0, 800.0), freeplay=st.floats(5e-5, 2e-3))
+@example(k=2.0, friction=454.0, freeplay=0.0017061762687225705)  # the fold at 0.61 rad, found by CI
 def test_similarity_law_perturbation_turning_points(gear, V0, k, friction, freeplay):
     m = ShimmyModel(gear, nonlinearities_from(f"{friction} lbf*in", f"{freeplay} rad"))
-    a = perturbation_branch(m, 0.5 * V0, 10 * V0).turning_points
-    b = perturbation_branch(scale_nonlinearities(m, k), 0.5 * V0, 10 * V0).turning_points
+    # the law maps amplitude A to k A: the scaled gear is searched on the scaled amplitude range
+    # (a fold at 0.61 rad of the gear is at 1.22 rad of the gear with k = 2, past the default 1 rad)
+    a = perturbation_branch(m, 0.5 * V0, 10 * V0, amplitude_range=(1e-9, 1.0)).turning_points
+    b = perturbation_branch(scale_nonlinearities(m, k), 0.5 * V0, 10 * V0, amplitude_range=(1e-9 * k, k)).turning_points
     assert len(a) == len(b)
     for x, y in zip(a, b):  # each located to 1e-13 in A by its own search (different grids)
         assert y.speed == pytest.approx(x.speed, rel=1e-9) and y.amplitude == pytest.approx(k * x.amplitude, rel=1e-5)
