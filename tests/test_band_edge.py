@@ -50,3 +50,23 @@ def test_an_ordinary_gear_has_no_band_edge_stop(case_model):
     assert s.band_edge_stops(1.3 * V0) == []
     assert [c.stable for c in ms.limit_cycles(m, 1.3 * V0)] == [True, False]
     assert hb.harmonic_balance(m).band_edge_stops(1.3 * V0) == []
+
+
+def test_friction_only_above_the_model_range_has_no_cycle_by_every_method(capsys):
+    """C_cf = 1e12 lbf*in without freeplay: the friction's amplitude scale C_cf / k_theta is 4.04e5 rad,
+    so the default shooting range (1e-2 of the scale up to the 1 rad cap) is empty. Shooting answers
+    "no cycle" as perturbation and harmonic balance do (it used to stop with an error about an
+    amplitude_range the user never gave); a range the user gives inverted is still an error."""
+    from shimmylib.cli import main
+    from shimmylib.errors import ShimmyInputError
+    from shimmylib.exact.shooting import default_amplitude_range
+    from shimmylib.exact.shooting import limit_cycles as shooting_cycles
+
+    m = ShimmyModel(appendix_b(), nonlinearities_from("1e12 lbf*in", "0 rad"))
+    lo, hi = default_amplitude_range(m.system)
+    assert lo == pytest.approx(4041.87, rel=1e-5) and hi == 1.0
+    assert shooting_cycles(m, 1.2 * V0) == [] == ms.limit_cycles(m, 1.2 * V0) == hb.limit_cycles(m, 1.2 * V0)
+    with pytest.raises(ShimmyInputError, match="amplitude_range"):
+        shooting_cycles(m, 1.2 * V0, amplitude_range=(lo, hi))
+    assert main(["limit-cycles", "--speed-ratio", "1.2", "--coulomb", "1e12 lbf*in", "--method", "shooting"]) in (0, None)
+    assert "no limit cycle found by shooting" in capsys.readouterr().out

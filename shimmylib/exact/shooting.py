@@ -376,6 +376,10 @@ def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None,
         return []  # the linear gear has no isolated cycle
     if amplitude_range is None:
         amplitude_range = default_amplitude_range(system)
+        if not amplitude_range[0] < amplitude_range[1]:
+            # the nonlinear amplitude scale is above the 1 rad cap (e.g. C_cf / k_theta = 4e5 rad at
+            # C_cf = 1e12 lbf*in): no cycle within the model's range, as by perturbation
+            return []
     if n_scan is None:
         n_scan = 72 if system.piecewise_affine else 18
     lo, hi = amplitude_range
