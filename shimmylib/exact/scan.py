@@ -40,7 +40,19 @@ def section_return(problem, w, y, jacobian=True):
 
 
 def reduced_map(problem, w, y_guess, max_iter=30):
-    """G(w) = P_w(w, y*(w)) - w where P_y(w, y*) = y*; returns (G, y*, tau) or None."""
+    """G(w) = P_w(w, y*(w)) - w where P_y(w, y*) = y*; returns (G, y*, tau) or None.
+
+    With one other unknown (the Appendix A gear) the Newton iteration on y is scalar
+    (:func:`_reduced_map_scalar`: the same arithmetic, without the arrays of the general form
+    :func:`_reduced_map_general`; ``tests/test_scan_paths.py`` holds the two equal).
+    """
+    if len(problem.rest) == 1:
+        return _reduced_map_scalar(problem, w, y_guess, max_iter)
+    return _reduced_map_general(problem, w, y_guess, max_iter)
+
+
+def _reduced_map_general(problem, w, y_guess, max_iter=30):
+    """:func:`reduced_map` through :func:`section_return` and its full DP, for any number of unknowns."""
     y = y_guess
     rest = problem.rest
     for _ in range(max_iter):
@@ -67,6 +79,77 @@ def reduced_map(problem, w, y_guess, max_iter=30):
         y = float(ya[0]) if len(rest) == 1 else ya
         if np.all(np.abs(step) <= 1e-13 * np.abs(ya)):
             r = section_return(problem, w, y, jacobian=False)
+            if r is None:
+                return None
+            return r[0] - w, y, r[3]
+    return None
+
+
+class _ScalarReturn:
+    """:func:`section_return` for one other unknown (y a float), with only the one entry of DP
+    that :func:`reduced_map` uses: the same arithmetic as the general form, without its arrays.
+
+    DP = sign (I - f e^T / f_out) Phi restricted to the unknowns; its entry on y (state r) is
+    sign (Phi[r, r] - (f[r] / f[out]) Phi[out, r]).
+    """
+
+    __slots__ = ("propagate", "n", "pivot", "r", "out", "sign", "t_end", "stop_on")
+
+    def __init__(self, problem):
+        self.propagate = problem.flow.propagate
+        self.n = problem.n
+        self.pivot = problem.pivot
+        self.r = problem.others[problem.rest[0]]
+        self.out = problem.out
+        self.sign = -1.0 if problem.half else 1.0
+        self.t_end = 40 * np.pi / problem.omega_lin
+        self.stop_on = ((ZERO_DOWN if problem.half else ZERO_UP), STOP_REST)
+
+    def __call__(self, w, y, jacobian=True):
+        """(P_w, P_y, dP_y/dy, tau) or None when the gear comes to rest first."""
+        q0 = np.zeros(self.n)
+        q0[self.pivot] = w
+        q0[self.r] = y
+        res = self.propagate(q0, self.t_end, jacobian=jacobian, observe_zero=True, stop_on=self.stop_on,
+                             record=False)
+        if res.stopped != self.stop_on[0]:
+            return None
+        sign = self.sign
+        q = res.q
+        d = None
+        if jacobian:
+            r, out = self.r, self.out
+            f, Phi = res.f, res.Phi
+            d = sign * (Phi[r, r] - (f[r] / f[out]) * Phi[out, r])
+        return sign * q[self.pivot], float(sign * q[self.r]), d, res.t
+
+
+def _scalar_return(problem):
+    sr = problem.__dict__.get("_scan_scalar_return")
+    if sr is None:
+        sr = problem.__dict__["_scan_scalar_return"] = _ScalarReturn(problem)
+    return sr
+
+
+def _reduced_map_scalar(problem, w, y_guess, max_iter):
+    """:func:`reduced_map` with one other unknown (the Appendix A gear: y = the lateral state)."""
+    ret = _scalar_return(problem)
+    y = y_guess
+    for _ in range(max_iter):
+        r = ret(w, y)
+        if r is None:
+            return None
+        Pw, Py, dP, tau = r
+        F = Py - y
+        if abs(F) <= 1e-12 * max(abs(y), 1e-300) + 1e-300:
+            return Pw - w, y, tau
+        d = dP - 1.0
+        if d == 0:
+            return None
+        step = -F / d
+        y = float(y + step)
+        if abs(step) <= 1e-13 * abs(y):
+            r = ret(w, y, jacobian=False)
             if r is None:
                 return None
             return r[0] - w, y, r[3]
