@@ -83,6 +83,19 @@ def _unstable_oscillatory(model, speed):
     return int(np.sum((lam.real > 0) & (lam.imag > 0)))
 
 
+def _eigenvalues_on(model, speeds):
+    """:func:`eigenvalues` at each of ``speeds`` (rows), in one stacked solve and eigenvalue call:
+    LAPACK's same routines on the same matrices, so the same numbers, without a numpy call per speed."""
+    K = np.array([linear_stiffness(model, v) for v in speeds])
+    return np.linalg.eigvals(-np.linalg.solve(model.mass_matrix(), K))
+
+
+def _unstable_oscillatory_on(model, speeds):
+    """:func:`_unstable_oscillatory` at each of ``speeds`` (a list of int)."""
+    lam = _eigenvalues_on(model, speeds)
+    return np.sum((lam.real > 0) & (lam.imag > 0), axis=1).tolist()
+
+
 def _critical_pair_real_part(model, speed, omega_guess):
     lam = eigenvalues(model, speed)
     lam = lam[lam.imag > 0]
@@ -116,7 +129,7 @@ def critical_speeds(model, speed_range=DEFAULT_SPEED_RANGE, samples=600):
     if not (0 < lo < hi):
         raise ShimmyInputError(f"speed_range: got {speed_range!r}; expected 0 < low < high (m/s)")
     grid = np.geomspace(lo, hi, samples)
-    counts = [_unstable_oscillatory(model, v) for v in grid]
+    counts = _unstable_oscillatory_on(model, grid)
     found = []
     for a, b, ca, cb in zip(grid[:-1], grid[1:], counts[:-1], counts[1:]):
         if ca == cb:
@@ -164,7 +177,7 @@ def speed_range_stability(model, speed_range=DEFAULT_SPEED_RANGE, samples=600):
     lo, hi = speed_range
     if not (0 < lo < hi):
         raise ShimmyInputError(f"speed_range: got {speed_range!r}; expected 0 < low < high (m/s)")
-    unstable = [bool(np.max(eigenvalues(model, v).real) > 0) for v in np.geomspace(lo, hi, samples)]
+    unstable = (np.max(_eigenvalues_on(model, np.geomspace(lo, hi, samples)).real, axis=1) > 0).tolist()
     if not any(unstable):
         return "stable"
     return "unstable" if all(unstable) else "mixed"
