@@ -224,3 +224,52 @@ def test_a_python_segment_after_a_compiled_row_keeps_phi_and_the_speed_derivativ
     _close(got.dq_dspeed, ref.dq_dspeed, rtol=1e-10)
     assert _fd_error(got.Phi, transition_by_central_differences(flow, q0, 0.3)) < 1e-6
     flow_module.clear_caches()
+
+
+def _rows(view):
+    """{mode key: {table array: the row's values}} of a speed's rows (switchings as (kind, snap, target key))."""
+    tab = view.tab
+    names = [n for n in vars(tab) if n.startswith("m_") and n != "m_tr_id"]
+    out = {}
+    for key, i in view.ids.items():
+        row = {n: getattr(tab, n)[i].copy() for n in names}
+        sw = {}
+        for idx in zip(*np.nonzero(tab.m_tr_id[i] >= 0)):
+            t = tab.m_tr_id[i][idx]
+            sw[idx] = (int(tab.tr_kind[t]), int(tab.tr_snap[t]), tab.keys[tab.tr_target[t]], tab.tr_side[t].copy())
+        out[key] = (row, sw)
+    return out
+
+
+@pytest.mark.parametrize("case, ratio", [("both", 0.92), ("both", 0.8), ("friction", 1.5), ("freeplay", 0.5)])
+def test_a_new_speed_starts_with_the_rows_of_the_known_modes_equal_to_first_sight(case, ratio, monkeypatch):
+    """A flow at a new speed of a system whose modes are known builds their rows and switchings at
+    once (``_TableView._rows_of_known_modes``): bit for bit the rows and switchings that first sight
+    builds at that speed, the driver needs no round trip for them, and the cycle is the same."""
+    m = _model(case)
+    V = ratio * 4.985013
+    guess = {"both": (2.55e-4, 53.3), "friction": (6e-3, 50.0), "freeplay": (2e-3, 50.0)}[case]
+    flow_module.clear_caches()
+    lc_first = periodic_orbit(m, V, guess)
+    first = _rows(PiecewiseAffineFlow(m, V)._table(False))
+    flow_module.clear_caches()
+    periodic_orbit(m, 1.03 * V, guess)  # another speed: the system's modes and switchings become known
+    flow_module.clear_caches(systems=False)
+    view = PiecewiseAffineFlow(m, V)._table(False)
+    known = _rows(view)
+    assert known and set(known) <= set(first)
+    for key, (row, sw) in known.items():
+        ref_row, ref_sw = first[key]
+        for name, values in row.items():
+            assert np.array_equal(values, ref_row[name], equal_nan=values.dtype.kind in "fc"), (key, name)
+        assert sw.keys() <= ref_sw.keys()
+        for idx, (kind, snap, target, side) in sw.items():
+            assert (kind, snap, target) == ref_sw[idx][:3]
+            assert np.array_equal(side, ref_sw[idx][3], equal_nan=True)
+    misses = []
+    add_switch = flow_module._TableView.add_switch
+    monkeypatch.setattr(flow_module._TableView, "add_switch", lambda self, *a: (misses.append(a), add_switch(self, *a)))
+    lc_known = periodic_orbit(m, V, guess)
+    if (case, ratio) == ("both", 0.92):  # this cycle meets only switchings known from 1.03 V
+        assert misses == []
+    assert lc_known.amplitude == lc_first.amplitude and lc_known.omega == lc_first.omega

@@ -301,6 +301,8 @@ class _Mode:
             lam, P = eig[:2]
             la = np.abs(lam)
             self.augmented = bool(la.min() <= la.max() / SINGULAR_COND)
+        #: the eigendecomposition is its spring pattern's (shared by the modes of one A)
+        self.shared_eig = shared is not None
         if shared is not None:
             self.qs = -np.linalg.solve(A, b)
             self.lam, self.P, self.Pinv, self.abslam, self.lam_max, self.abs_max = shared
@@ -466,6 +468,15 @@ class _Table:
         self.masks = {}
         self.switches = {}
         self.rules = {}
+        #: the mode key of each row (its _Mode: ``modes``, None until a flow of its speed asks for it)
+        self.keys = []
+        #: what the row of a mode is made of at any speed, by mode key (modes off the sticking whose
+        #: eigendecomposition is their spring pattern's and whose surfaces do not depend on the speed):
+        #: a new speed's rows of these modes are made at once (:meth:`_TableView._rows_of_known_modes`)
+        self.recipes = {}
+        #: the switchings between such modes: (mode key, surface, side index, outcome) -> (target key,
+        #: kind code, snap, sides in the target, the switching's Python data)
+        self.recipe_switches = {}
 
     def _grow_modes(self, cap):
         n, E, S, G = self.n, self.E, self.S, SAMPLES_PER_CHUNK + 1
@@ -522,10 +533,8 @@ class _Table:
 
     def add(self, md, flow):
         """A new row for the mode ``md`` of ``flow``."""
-        i = len(self.modes)
-        if i >= self.cap:
-            self._grow_modes(2 * self.cap)
-        self.modes.append(md)
+        i = self._new_row(md.key)
+        self.modes[i] = md
         wt = md.watch(self.observe_zero)
         if md.defective or not wt.surfaces or len(wt.surfaces) > self.S:
             # a Python segment; its field still tabulated: the driver's saltation (and speed jump)
@@ -538,8 +547,25 @@ class _Table:
         fill_row(*self.mode_args[:23], i, md.lam, md.abslam, md.lam_max, md.P, md.Pinv, md.qs, md.augmented,
                  md.fixed_mask, md.h, md.grid, md.grid_exp, md.A, md.b, wt.CP, wt.S0, wt.absS0D, wt.fixedside,
                  wt.track, wt.C, bool(md.stuck))
-        mode = md.key
-        for k, rule, arg in self._rules(md, wt, flow):
+        rules = self._rules(md, wt, flow)
+        self.fill_rule_rows(i, md.key, rules, flow)
+        if md.key not in self.recipes and flow.speed_independent_watch and not md.stuck and md.shared_eig:
+            engaged = tuple(md.key[j] != 0 for j in flow.freeplay)
+            self.recipes[md.key] = (engaged, md.b, wt, rules)
+        return i
+
+    def _new_row(self, key):
+        """A new row (index) for the mode ``key``, its _Mode not set."""
+        i = len(self.modes)
+        if i >= self.cap:
+            self._grow_modes(2 * self.cap)
+        self.modes.append(None)
+        self.keys.append(key)
+        return i
+
+    def fill_rule_rows(self, i, mode, rules, flow):
+        """The outcome rules of row i of ``mode`` (rule 1: by the static force of ``flow``'s speed)."""
+        for k, rule, arg in rules:
             if rule == 1:
                 tau, tau0 = flow._static_data(mode, arg)  # the static force: of this speed
                 self.m_rule[i, k] = 1
@@ -553,7 +579,6 @@ class _Table:
             else:
                 self.m_rule[i, k] = 3
                 self.m_runit[i, k] = arg
-        return i
 
     def _rules(self, md, wt, flow):
         """The outcome rules of a mode's surfaces, [(surface, rule, argument)], rule 0 left out: decided
@@ -609,8 +634,59 @@ class _TableView:
         self.no_seg = (np.empty(0), np.empty(0, dtype=np.int64), np.empty((0, n)))
         self.q_start = np.empty(n)
         self.side_cur = np.empty(tab.S)
+        self._no_fixed = np.zeros(n, dtype=bool)
         self.want_sv = False  # the propagation under way wants the speed derivative (rows get its data when added)
         self.side_in_buf = np.empty(tab.S)
+        if tab.recipes and type(flow)._step is PiecewiseAffineFlow._step:
+            self._rows_of_known_modes()
+
+    def _rows_of_known_modes(self):
+        """The rows of this speed of every mode in the table's recipes, and the switchings between them.
+
+        What the first sight of each mode would compute (the same numpy operations on the same numbers:
+        the rows are equal bit for bit; tests/test_kernel_driver.py), at once: a flow at a new speed of
+        a known system starts with its modes and switchings tabulated (no round trip of the driver).
+        """
+        tab, flow = self.tab, self.flow
+        eigs = flow._eig_engaged
+        for key, (engaged, b, wt, rules) in tab.recipes.items():
+            eig = eigs[engaged]
+            if len(eig) <= 5 or eig[3] is None:  # at this speed its pattern's A is singular: first sight decides
+                continue
+            lam, P, Pinv, abslam, lam_max, abs_max = eig[5]
+            A = flow._A_engaged[engaged]
+            qs = -np.linalg.solve(A, b)
+            h = min(flow.h, SAMPLE_FRACTION / abs_max) if abs_max > 0 else flow.h
+            CP = np.ascontiguousarray(wt.C @ P, dtype=complex)
+            S0 = np.ascontiguousarray(wt.C @ qs - wt.D, dtype=float)
+            absS0D = np.abs(S0) + np.abs(wt.D)
+            i = tab._new_row(key)
+            fill_row(*tab.mode_args[:23], i, lam, abslam, lam_max, P, Pinv, qs, False, self._no_fixed, h, eig[3],
+                     eig[4], A, b, CP, S0, absS0D, wt.fixedside, wt.track, wt.C, False)
+            tab.fill_rule_rows(i, key, rules, flow)
+            self.ids[key] = i
+        ids = self.ids
+        for (key, k, s, code), (target, kind, snap, side, py) in tab.recipe_switches.items():
+            i, j = ids.get(key), ids.get(target)
+            if i is None or j is None:
+                continue
+            t = tab.n_tr
+            if t >= tab.tr_cap:
+                tab._grow_tr(2 * tab.tr_cap)
+            tab.n_tr += 1
+            tab.tr_target[t] = j
+            tab.tr_kind[t] = kind
+            tab.tr_snap[t] = snap
+            tab.tr_side[t] = side
+            tab.tr_py.append(py)
+            tab.m_tr_id[i, k, s, code] = t
+
+    def mode_of(self, i):
+        """The _Mode of row i (a row of this speed)."""
+        md = self.tab.modes[i]
+        if md is None:
+            md = self.tab.modes[i] = self.flow.mode_data(self.tab.keys[i])
+        return md
 
     def python_segment(self, md):
         """The mode's segments are the Python loop's (defective, or without surfaces)."""
@@ -629,7 +705,7 @@ class _TableView:
     def add_speed_data(self, i):
         """Fill a row's speed-derivative data (dA/dV, db/dV, dtau/dV of its exit surfaces)."""
         tab = self.tab
-        md = tab.modes[i]
+        md = self.mode_of(i)
         Ap, bp, dtau = self.flow.speed_derivative_data(md)
         tab.m_Ap[i] = Ap
         tab.m_bp[i] = bp
@@ -644,7 +720,7 @@ class _TableView:
         """Tabulate the switching of an event on surface k of row i (from side ``side``, with outcome
         ``code``) from :meth:`PiecewiseAffineFlow._switch` at the state q of the event."""
         tab = self.tab
-        md = tab.modes[i]
+        md = self.mode_of(i)
         surf = md.watch(self.observe_zero).surfaces[k]
         # the switching depends on the mode, the surface's tags, the side and the outcome only (not on
         # the speed): decided once per system by _switch_side (which reads the outcome off q)
@@ -663,10 +739,13 @@ class _TableView:
         tab.tr_kind[t] = _KIND_INDEX[kind]
         tab.tr_snap[t] = surf.unit if surf.snap and kind in (REVERSAL, STICK, GRAZE, EXTREMUM) else -1
         if not tab.m_py[j]:
-            sd = tab.modes[j].watch(self.observe_zero).side_in(sides)
+            sd = self.mode_of(j).watch(self.observe_zero).side_in(sides)
             tab.tr_side[t, : len(sd)] = sd
         tab.tr_py.append((kind, term, peak, sides))
         tab.m_tr_id[i, k, 1 if side > 0 else 0, code] = t
+        if md.key in tab.recipes and new_mode in tab.recipes:
+            tab.recipe_switches[(md.key, k, 1 if side > 0 else 0, code)] = (
+                new_mode, tab.tr_kind[t], tab.tr_snap[t], tab.tr_side[t].copy(), tab.tr_py[t])
 
 
 def stuck_field(M, K, b, stuck):
@@ -760,6 +839,9 @@ def _structure(system):
               "dA_dV": np.ascontiguousarray(-(Minv @ system.stiffness_derivative())),
               # the rows of A and b the watch sets are made of (the output, the terms' states)
               "watch_rows": sorted({system.output} | {terms[i].state for i in coulomb + freeplay})}
+        # the surfaces of a mode off the sticking are made of those rows of A and b: with no speed in
+        # them, they are the same at every speed
+        st["speed_independent_watch"] = not np.any(st["dA_dV"][st["watch_rows"]])
         if len(_STRUCTURE_CACHE) > 256:
             _STRUCTURE_CACHE.clear()
         _STRUCTURE_CACHE[system] = st
@@ -822,6 +904,7 @@ class PiecewiseAffineFlow:
         self._dA_dV = st["dA_dV"]
         self._eye = st["eye"]
         self._watch_rows = st["watch_rows"]
+        self.speed_independent_watch = st["speed_independent_watch"]
         key = (type(self), system, self.speed)
         tables = _SPEED_CACHE.get(key)
         if tables is None:
@@ -1281,14 +1364,14 @@ class PiecewiseAffineFlow:
                     ev.__dict__.update(time=tt, state=qq, kind=kind, term=term, peak=peak)
                     events.append(ev)
             for e in range(n_seg):
-                segments.append((float(seg_t[e]), T.modes[seg_m[e]].key, seg_q[e].copy()))
+                segments.append((float(seg_t[e]), T.keys[seg_m[e]], seg_q[e].copy()))
             if status == _kernel.MISS:
                 tab.add_switch(i, k, side, code, q)  # then apply it: (k, side, code) pending
             elif status == _kernel.NEED_DSPEED:
                 tab.add_speed_data(i)
             elif status != _kernel.FULL:
                 break
-        md = T.modes[i]
+        md = tab.mode_of(i)
         if status == _kernel.STOPPED:
             kind = T.tr_py[last][0]
             stopped = kind if kind in stop_on else STOP_MAX_EVENTS
