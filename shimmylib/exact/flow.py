@@ -839,6 +839,8 @@ def _structure(system):
               "dA_dV": np.ascontiguousarray(-(Minv @ system.stiffness_derivative())),
               # the rows of A and b the watch sets are made of (the output, the terms' states)
               "watch_rows": sorted({system.output} | {terms[i].state for i in coulomb + freeplay})}
+        st["patterns"] = list(A0)
+        st["A0_stack"] = np.array([A0[e] for e in st["patterns"]])
         # the surfaces of a mode off the sticking are made of those rows of A and b: with no speed in
         # them, they are the same at every speed
         st["speed_independent_watch"] = not np.any(st["dA_dV"][st["watch_rows"]])
@@ -855,25 +857,28 @@ def _pattern_eigs(patterns, lams, Ps, h):
     out = {e: [lams[k], Ps[k], None] for k, e in enumerate(patterns)}
     L = lams.astype(complex)
     AL = np.abs(L)
-    amax = AL.max(axis=1)
-    ok = [k for k in range(len(patterns)) if not AL[k].min() <= amax[k] / SINGULAR_COND]
+    amax = AL.max(axis=1).tolist()
+    amin = AL.min(axis=1).tolist()
+    ok = [k for k in range(len(patterns)) if not amin[k] <= amax[k] / SINGULAR_COND]
     if not ok:
         return out
+    every = len(ok) == len(patterns)
+    Pc = (Ps if every else Ps[ok]).astype(complex)
     try:
-        Pinv = np.linalg.inv(Ps[ok].astype(complex))
+        Pinv = np.linalg.inv(Pc)
     except np.linalg.LinAlgError:
         return out
-    Pc = Ps[ok].astype(complex)
-    hs = [min(h, SAMPLE_FRACTION / float(amax[k])) if float(amax[k]) > 0 else h for k in ok]
-    steps = np.arange(SAMPLES_PER_CHUNK + 1)
-    grids = [hk * steps for hk in hs]
-    gexp = np.exp(np.array(grids)[:, :, None] * L[ok][:, None, :])
+    hs = np.array([min(h, SAMPLE_FRACTION / amax[k]) if amax[k] > 0 else h for k in ok])
+    grids = hs[:, None] * _SAMPLE_STEPS
+    gexp = np.exp(grids[:, :, None] * (L if every else L[ok])[:, None, :])
     for j, k in enumerate(ok):
-        lam = L[k]
-        abs_max = float(AL[k].max())
-        shared = (lam, Pc[j], Pinv[j], AL[k], abs_max + 1e-300, abs_max)
+        shared = (L[k], Pc[j], Pinv[j], AL[k], amax[k] + 1e-300, amax[k])
         out[patterns[k]] = [lams[k], Ps[k], Pinv[j], grids[j], gexp[j], shared]
     return out
+
+
+#: the sampling grid of an event search in steps of h (SAMPLES_PER_CHUNK of them)
+_SAMPLE_STEPS = np.arange(SAMPLES_PER_CHUNK + 1)
 
 
 class PiecewiseAffineFlow:
@@ -908,8 +913,8 @@ class PiecewiseAffineFlow:
         key = (type(self), system, self.speed)
         tables = _SPEED_CACHE.get(key)
         if tables is None:
-            patterns = list(st["A0"])
-            stack = np.array([st["A0"][e] for e in patterns]) + self.speed * self._dA_dV
+            patterns = st["patterns"]
+            stack = st["A0_stack"] + self.speed * self._dA_dV
             lams, Ps = np.linalg.eig(stack)  # every pattern's eigendecomposition in one call
             A_engaged = {e: stack[k] for k, e in enumerate(patterns)}
             lam_max = float(np.abs(lams).max())
