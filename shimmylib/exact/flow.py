@@ -477,6 +477,7 @@ class _Table:
         #: the switchings between such modes: (mode key, surface, side index, outcome) -> (target key,
         #: kind code, snap, sides in the target, the switching's Python data)
         self.recipe_switches = {}
+        self._recipe_stack = None
 
     def _grow_modes(self, cap):
         n, E, S, G = self.n, self.E, self.S, SAMPLES_PER_CHUNK + 1
@@ -553,6 +554,36 @@ class _Table:
             engaged = tuple(md.key[j] != 0 for j in flow.freeplay)
             self.recipes[md.key] = (engaged, md.b, wt, rules)
         return i
+
+    def recipe_stack(self, flow):
+        """The recipes as stacked arrays (keys, pattern index, b, surfaces C, D, fixed sides, tracking,
+        number of surfaces, rules), padded to S surfaces; rebuilt when a recipe is added."""
+        st = self._recipe_stack
+        if st is None or len(st[0]) != len(self.recipes):
+            patterns = _structure(flow.system)["patterns"]
+            keys = list(self.recipes)
+            R, S, n = len(keys), self.S, self.n
+            pattern = np.empty(R, dtype=np.int64)
+            b = np.empty((R, n))
+            C = np.zeros((R, S, n))
+            D = np.zeros((R, S))
+            fixedside = np.zeros((R, S))
+            track = np.zeros((R, S), dtype=bool)
+            ms = np.empty(R, dtype=np.int64)
+            rules = []
+            for r, key in enumerate(keys):
+                engaged, br, wt, rl = self.recipes[key]
+                m = len(wt.D)
+                pattern[r] = patterns.index(engaged)
+                b[r] = br
+                C[r, :m] = wt.C
+                D[r, :m] = wt.D
+                fixedside[r, :m] = wt.fixedside
+                track[r, :m] = wt.track
+                ms[r] = m
+                rules.append(rl)
+            st = self._recipe_stack = (keys, pattern, b, C, D, fixedside, track, ms, rules)
+        return st
 
     def _new_row(self, key):
         """A new row (index) for the mode ``key``, its _Mode not set."""
@@ -648,6 +679,41 @@ class _TableView:
         a known system starts with its modes and switchings tabulated (no round trip of the driver).
         """
         tab, flow = self.tab, self.flow
+        stacks = flow._pattern_stacks
+        if stacks is not None:  # every pattern has its eigendecomposition: every row in batched calls
+            keys, pattern, b, C, D, fixedside, track, ms, rules = tab.recipe_stack(flow)
+            A, lam, P, Pinv, abslam, lam_max, h, grid, gexp = stacks
+            qs = np.ascontiguousarray(-np.linalg.solve(A[pattern], b[:, :, None])[:, :, 0])
+            CP = C @ P[pattern]
+            S0 = (C @ qs[:, :, None])[:, :, 0] - D
+            absS0D = np.abs(S0) + np.abs(D)
+            rows = np.array([tab._new_row(key) for key in keys], dtype=np.int64)
+            _kernel.fill_rows(*tab.mode_args[:23], rows, pattern, lam, abslam, lam_max, P, Pinv, h, grid, gexp, A,
+                              qs, self._no_fixed, b, CP, S0, absS0D, fixedside, track, C, ms)
+            for key, i, rl in zip(keys, rows.tolist(), rules):
+                tab.fill_rule_rows(i, key, rl, flow)
+                self.ids[key] = i
+        else:
+            self._rows_one_at_a_time()
+        ids = self.ids
+        for (key, k, s, code), (target, kind, snap, side, py) in tab.recipe_switches.items():
+            i, j = ids.get(key), ids.get(target)
+            if i is None or j is None:
+                continue
+            t = tab.n_tr
+            if t >= tab.tr_cap:
+                tab._grow_tr(2 * tab.tr_cap)
+            tab.n_tr += 1
+            tab.tr_target[t] = j
+            tab.tr_kind[t] = kind
+            tab.tr_snap[t] = snap
+            tab.tr_side[t] = side
+            tab.tr_py.append(py)
+            tab.m_tr_id[i, k, s, code] = t
+
+    def _rows_one_at_a_time(self):
+        """The rows of known modes whose pattern has its eigendecomposition at this speed, one by one."""
+        tab, flow = self.tab, self.flow
         eigs = flow._eig_engaged
         for key, (engaged, b, wt, rules) in tab.recipes.items():
             eig = eigs[engaged]
@@ -665,21 +731,6 @@ class _TableView:
                      eig[4], A, b, CP, S0, absS0D, wt.fixedside, wt.track, wt.C, False)
             tab.fill_rule_rows(i, key, rules, flow)
             self.ids[key] = i
-        ids = self.ids
-        for (key, k, s, code), (target, kind, snap, side, py) in tab.recipe_switches.items():
-            i, j = ids.get(key), ids.get(target)
-            if i is None or j is None:
-                continue
-            t = tab.n_tr
-            if t >= tab.tr_cap:
-                tab._grow_tr(2 * tab.tr_cap)
-            tab.n_tr += 1
-            tab.tr_target[t] = j
-            tab.tr_kind[t] = kind
-            tab.tr_snap[t] = snap
-            tab.tr_side[t] = side
-            tab.tr_py.append(py)
-            tab.m_tr_id[i, k, s, code] = t
 
     def mode_of(self, i):
         """The _Mode of row i (a row of this speed)."""
@@ -756,23 +807,29 @@ def stuck_field(M, K, b, stuck):
     ``q' = A q + b`` and the static force ``T_i = -lambda_i = tau_i . q + tau0_i``.
     """
     n = len(b)
-    pinned = [t.state for t in stuck]
-    free = [k for k in range(n) if k not in pinned]
-    Kp = np.array(K, dtype=float)
-    Kp[:, pinned] = 0.0
-    aug = np.zeros((n, n))
-    aug[:, : len(free)] = M[:, free]
-    for k, t in enumerate(stuck):
-        aug[t.row, len(free) + k] = -1.0
-    X = np.linalg.solve(aug, np.column_stack([Kp, b]))
-    aX = np.abs(X)
-    X[aX <= PARALLEL_TOL * aX.max(axis=0, keepdims=True)] = 0.0  # rounding of the solve
-    A = np.zeros((n, n))
-    bs = np.zeros(n)
-    A[free] = -X[: len(free), :n]
-    bs[free] = X[: len(free), n]
-    static = [(X[len(free) + k, :n].copy(), -float(X[len(free) + k, n])) for k in range(len(stuck))]
-    return A, bs, static
+    key = (M.tobytes(), tuple((t.state, t.row) for t in stuck))
+    parts = _STUCK_PARTS.get(key)
+    if parts is None:  # what does not depend on K and b
+        pinned = [t.state for t in stuck]
+        free = [k for k in range(n) if k not in pinned]
+        aug = np.zeros((n, n))
+        aug[:, : len(free)] = M[:, free]
+        for k, t in enumerate(stuck):
+            aug[t.row, len(free) + k] = -1.0
+        if len(_STUCK_PARTS) > 4096:
+            _STUCK_PARTS.clear()
+        parts = _STUCK_PARTS[key] = (pinned, np.array(free, dtype=np.int64), aug)
+    pinned, free, aug = parts
+    rhs = np.empty((n, n + 1))
+    rhs[:, :n] = K
+    rhs[:, pinned] = 0.0
+    rhs[:, n] = b
+    A, bs, tau, tau0 = _kernel.stuck_split(np.linalg.solve(aug, rhs), free, PARALLEL_TOL)
+    return A, bs, list(zip(tau, tau0.tolist()))
+
+
+#: the pinned states, free states and the matrix of the unknowns of stuck_field, by (M, stuck terms)
+_STUCK_PARTS = {}
 
 
 def _sgn(x):
@@ -798,6 +855,8 @@ def warm_driver():
     q0 = np.zeros(system.n_states)
     q0[system.output] = 3e-4
     res = flow.propagate(q0, 0.5, jacobian=True, speed_derivative=True, record=True, observe_zero=True)
+    # a flow at another speed starts with the rows of the modes met (kernel.fill_rows)
+    PiecewiseAffineFlow(system, 3.1).propagate(q0, 0.5, jacobian=True, observe_zero=True)
     md = flow.mode_data(res.mode)
     flow.next_event(md, res.q, 0.1, False)
     flow._speed_step(md, res.q, np.zeros(system.n_states), 0.01)
@@ -806,7 +865,8 @@ def warm_driver():
 def clear_caches(systems=True):
     """Forget the mode tables of every speed (the next flow at any speed builds its modes anew)
     and, with ``systems``, what was computed once per system (M^-1, affine parts, surfaces)."""
-    for c in (_SPEED_CACHE,) + ((_STRUCTURE_CACHE, _AFFINE_CACHE, _WATCH_CACHE, _SYSTEM_TABLES) if systems else ()):
+    for c in (_SPEED_CACHE,) + ((_STRUCTURE_CACHE, _AFFINE_CACHE, _WATCH_CACHE, _SYSTEM_TABLES, _STUCK_PARTS)
+                                if systems else ()):
         c.clear()
 
 
@@ -853,7 +913,10 @@ def _structure(system):
 def _pattern_eigs(patterns, lams, Ps, h):
     """Each pattern's eigen data ``[lam, P, P^-1, grid, exp(grid lam), shared]`` (see :class:`_Mode`), in
     batched calls over the stack of patterns (the same values as one pattern at a time); a pattern whose
-    A is singular (augmented) or whose P^-1 fails gets ``[lam, P, None]``, its mode's own path."""
+    A is singular (augmented) or whose P^-1 fails gets ``[lam, P, None]``, its mode's own path.
+
+    Returns ({pattern: eigen data}, the stacks (lam, P, P^-1, |lam|, max |lam| + 1e-300, h, grid,
+    exp(grid lam)) when every pattern has its data, else None)."""
     out = {e: [lams[k], Ps[k], None] for k, e in enumerate(patterns)}
     L = lams.astype(complex)
     AL = np.abs(L)
@@ -861,20 +924,22 @@ def _pattern_eigs(patterns, lams, Ps, h):
     amin = AL.min(axis=1).tolist()
     ok = [k for k in range(len(patterns)) if not amin[k] <= amax[k] / SINGULAR_COND]
     if not ok:
-        return out
+        return out, None
     every = len(ok) == len(patterns)
     Pc = (Ps if every else Ps[ok]).astype(complex)
     try:
         Pinv = np.linalg.inv(Pc)
     except np.linalg.LinAlgError:
-        return out
+        return out, None
     hs = np.array([min(h, SAMPLE_FRACTION / amax[k]) if amax[k] > 0 else h for k in ok])
     grids = hs[:, None] * _SAMPLE_STEPS
     gexp = np.exp(grids[:, :, None] * (L if every else L[ok])[:, None, :])
     for j, k in enumerate(ok):
         shared = (L[k], Pc[j], Pinv[j], AL[k], amax[k] + 1e-300, amax[k])
         out[patterns[k]] = [lams[k], Ps[k], Pinv[j], grids[j], gexp[j], shared]
-    return out
+    if not every:
+        return out, None
+    return out, (L, Pc, Pinv, AL, np.array(amax) + 1e-300, hs, grids, gexp)
 
 
 #: the sampling grid of an event search in steps of h (SAMPLES_PER_CHUNK of them)
@@ -919,15 +984,20 @@ class PiecewiseAffineFlow:
             A_engaged = {e: stack[k] for k, e in enumerate(patterns)}
             lam_max = float(np.abs(lams).max())
             h = SAMPLE_FRACTION / lam_max
-            eig_engaged = _pattern_eigs(patterns, lams, Ps, h)
-            tables = (A_engaged, h, {}, {}, eig_engaged, {})
+            eig_engaged, stacks = _pattern_eigs(patterns, lams, Ps, h)
+            if stacks is not None:
+                stacks = (stack,) + stacks
+            tables = (A_engaged, h, {}, {}, eig_engaged, {}, stacks)
             if len(_SPEED_CACHE) > 64:
                 _SPEED_CACHE.clear()
             _SPEED_CACHE[key] = tables
         #: -M^-1 (K(V) + engaged freeplay springs) = A0 + V dA/dV for each pattern of engaged springs;
         #: the sampling step for event bracketing (see module docstring); the modes built so far
         #: and the static-force data: shared by every flow of this system at this speed
-        self._A_engaged, self.h, self._modes, self._static, self._eig_engaged, self._tables = tables
+        self._A_engaged, self.h, self._modes, self._static, self._eig_engaged, self._tables = tables[:6]
+        #: every pattern's (A, lam, P, P^-1, |lam|, max |lam| + 1e-300, h, grid, exp(grid lam)) stacked in the
+        #: order of the system's patterns (None if one of them is singular)
+        self._pattern_stacks = tables[6]
 
     @property
     def K(self):

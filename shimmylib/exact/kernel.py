@@ -644,8 +644,54 @@ def fill_row(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_
             m_C[i, k, r] = C[k, r]
 
 
+@_jit
+def fill_rows(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_h, m_grid, m_gexp,
+              m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck, rows, pattern,
+              lam, abslam, lam_max, P, Pinv, h, grid, gexp, A, qs, fixed, b, CP, S0, absS0D, fixside, track, C, ms):
+    """:func:`fill_row` for rows ``rows`` of modes off the sticking with their spring patterns'
+    eigendecompositions (row r: pattern ``pattern[r]``'s lam, P, P^-1, h, grid and A; its own q*, b
+    and its ``ms[r]`` surfaces)."""
+    for r in range(rows.shape[0]):
+        p = pattern[r]
+        m = ms[r]
+        fill_row(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_h, m_grid, m_gexp,
+                 m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck, rows[r],
+                 lam[p], abslam[p], lam_max[p], P[p], Pinv[p], qs[r], False, fixed, h[p], grid[p], gexp[p], A[p],
+                 b[r], CP[r, :m], S0[r, :m], absS0D[r, :m], fixside[r, :m], track[r, :m], C[r, :m], False)
+
+
+@_jit
+def stuck_split(X, free, tol):
+    """The solution X = [derivatives of the free states; friction forces] of
+    :func:`shimmylib.exact.flow.stuck_field`, its rounding (entries below ``tol`` times their column's
+    largest) set to 0, as (A, b, tau, tau0): the field's rows of the free states and the static forces."""
+    n = X.shape[0]
+    nf = free.shape[0]
+    for c in range(n + 1):
+        big = 0.0
+        for r in range(n):
+            big = max(big, abs(X[r, c]))
+        lim = tol * big
+        for r in range(n):
+            if abs(X[r, c]) <= lim:
+                X[r, c] = 0.0
+    A = np.zeros((n, n))
+    b = np.zeros(n)
+    tau = np.empty((n - nf, n))
+    tau0 = np.empty(n - nf)
+    for r in range(nf):
+        for c in range(n):
+            A[free[r], c] = -X[r, c]
+        b[free[r]] = X[r, n]
+    for k in range(n - nf):
+        for c in range(n):
+            tau[k, c] = X[nf + k, c]
+        tau0[k] = -X[nf + k, n]
+    return A, b, tau, tau0
+
+
 _KERNELS = ("_expsum", "_root", "_sign", "first_event", "_coeffs", "segment", "saltate", "_e1", "speed_step",
-            "_outcome", "drive", "fill_row", "segment_row", "speed_step_row")
+            "_outcome", "drive", "fill_row", "fill_rows", "stuck_split", "segment_row", "speed_step_row")
 
 
 @contextlib.contextmanager
