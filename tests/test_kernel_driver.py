@@ -241,11 +241,15 @@ def _rows(view):
     return out
 
 
+@pytest.mark.parametrize("path", ["batched", "one at a time"])
 @pytest.mark.parametrize("case, ratio", [("both", 0.92), ("both", 0.8), ("friction", 1.5), ("freeplay", 0.5)])
-def test_a_new_speed_starts_with_the_rows_of_the_known_modes_equal_to_first_sight(case, ratio, monkeypatch):
+def test_a_new_speed_starts_with_the_rows_of_the_known_modes_equal_to_first_sight(case, ratio, path, monkeypatch):
     """A flow at a new speed of a system whose modes are known builds their rows and switchings at
-    once (``_TableView._rows_of_known_modes``): bit for bit the rows and switchings that first sight
-    builds at that speed, the driver needs no round trip for them, and the cycle is the same."""
+    once (``_TableView._rows_of_known_modes``; one at a time where a spring pattern is singular):
+    bit for bit the rows and switchings that first sight builds at that speed, the driver needs no
+    round trip for them, and the cycle is the same."""
+    if path == "one at a time":
+        monkeypatch.setattr(flow_module._TableView, "_rows_of_known_modes", flow_module._TableView._rows_one_at_a_time)
     m = _model(case)
     V = ratio * 4.985013
     guess = {"both": (2.55e-4, 53.3), "friction": (6e-3, 50.0), "freeplay": (2e-3, 50.0)}[case]

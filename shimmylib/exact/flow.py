@@ -552,37 +552,41 @@ class _Table:
         self.fill_rule_rows(i, md.key, rules, flow)
         if md.key not in self.recipes and flow.speed_independent_watch and not md.stuck and md.shared_eig:
             engaged = tuple(md.key[j] != 0 for j in flow.freeplay)
-            self.recipes[md.key] = (engaged, md.b, wt, rules)
+            self.recipes[md.key] = (engaged, md.b, wt, rules, i)
         return i
 
     def recipe_stack(self, flow):
-        """The recipes as stacked arrays (keys, pattern index, b, surfaces C, D, fixed sides, tracking,
-        number of surfaces, rules), padded to S surfaces; rebuilt when a recipe is added."""
+        """The recipes as arrays for :func:`shimmylib.exact.kernel.fill_rows`: (keys, template rows,
+        pattern indices, b, surfaces C and D padded to S surfaces, the rule-1 entries [(recipe, surface,
+        term)], the switchings between recipes (from, surface, side, outcome, to, kind, snap, sides) and
+        their Python data); rebuilt when a recipe or a switching between recipes is added."""
         st = self._recipe_stack
-        if st is None or len(st[0]) != len(self.recipes):
+        if st is None or len(st[0]) != len(self.recipes) or len(st[-1]) != len(self.recipe_switches):
             patterns = _structure(flow.system)["patterns"]
             keys = list(self.recipes)
+            index = {key: r for r, key in enumerate(keys)}
             R, S, n = len(keys), self.S, self.n
+            template = np.empty(R, dtype=np.int64)
             pattern = np.empty(R, dtype=np.int64)
             b = np.empty((R, n))
             C = np.zeros((R, S, n))
             D = np.zeros((R, S))
-            fixedside = np.zeros((R, S))
-            track = np.zeros((R, S), dtype=bool)
-            ms = np.empty(R, dtype=np.int64)
-            rules = []
+            rule1 = []
             for r, key in enumerate(keys):
-                engaged, br, wt, rl = self.recipes[key]
+                engaged, br, wt, rules, row = self.recipes[key]
                 m = len(wt.D)
+                template[r] = row
                 pattern[r] = patterns.index(engaged)
                 b[r] = br
                 C[r, :m] = wt.C
                 D[r, :m] = wt.D
-                fixedside[r, :m] = wt.fixedside
-                track[r, :m] = wt.track
-                ms[r] = m
-                rules.append(rl)
-            st = self._recipe_stack = (keys, pattern, b, C, D, fixedside, track, ms, rules)
+                rule1 += [(r, k, arg) for k, rule, arg in rules if rule == 1]
+            sw = list(self.recipe_switches.items())
+            ints = np.array([[index[key], k, side, code, index[target], kind, snap]
+                             for (key, k, side, code), (target, kind, snap, _, _) in sw], dtype=np.int64).reshape(-1, 7)
+            sides = np.array([v[3] for _, v in sw]).reshape(-1, S)
+            switches = tuple(np.ascontiguousarray(ints[:, c]) for c in range(7)) + (sides,)
+            st = self._recipe_stack = (keys, template, pattern, b, C, D, rule1, switches, [v[4] for _, v in sw])
         return st
 
     def _new_row(self, key):
@@ -680,42 +684,36 @@ class _TableView:
         """
         tab, flow = self.tab, self.flow
         stacks = flow._pattern_stacks
-        if stacks is not None:  # every pattern has its eigendecomposition: every row in batched calls
-            keys, pattern, b, C, D, fixedside, track, ms, rules = tab.recipe_stack(flow)
-            A, lam, P, Pinv, abslam, lam_max, h, grid, gexp = stacks
-            qs = np.ascontiguousarray(-np.linalg.solve(A[pattern], b[:, :, None])[:, :, 0])
-            CP = C @ P[pattern]
-            S0 = (C @ qs[:, :, None])[:, :, 0] - D
-            absS0D = np.abs(S0) + np.abs(D)
-            rows = np.array([tab._new_row(key) for key in keys], dtype=np.int64)
-            _kernel.fill_rows(*tab.mode_args[:23], rows, pattern, lam, abslam, lam_max, P, Pinv, h, grid, gexp, A,
-                              qs, self._no_fixed, b, CP, S0, absS0D, fixedside, track, C, ms)
-            for key, i, rl in zip(keys, rows.tolist(), rules):
-                tab.fill_rule_rows(i, key, rl, flow)
-                self.ids[key] = i
-        else:
+        if stacks is None:  # a pattern's A is singular at this speed
             self._rows_one_at_a_time()
-        ids = self.ids
-        for (key, k, s, code), (target, kind, snap, side, py) in tab.recipe_switches.items():
-            i, j = ids.get(key), ids.get(target)
-            if i is None or j is None:
-                continue
-            t = tab.n_tr
-            if t >= tab.tr_cap:
-                tab._grow_tr(2 * tab.tr_cap)
-            tab.n_tr += 1
-            tab.tr_target[t] = j
-            tab.tr_kind[t] = kind
-            tab.tr_snap[t] = snap
-            tab.tr_side[t] = side
-            tab.tr_py.append(py)
-            tab.m_tr_id[i, k, s, code] = t
+            return
+        # every pattern has its eigendecomposition: every row in batched calls (equal to one at a time)
+        keys, template, pattern, b, C, D, rule1, switches, py = tab.recipe_stack(flow)
+        A, lam, P, Pinv, abslam, lam_max, h, grid, gexp = stacks
+        qs = np.ascontiguousarray(-np.linalg.solve(A[pattern], b[:, :, None])[:, :, 0])
+        CP = C @ P[pattern]
+        S0 = (C @ qs[:, :, None])[:, :, 0] - D
+        absS0D = np.abs(S0) + np.abs(D)
+        R = len(keys)
+        rtau = np.zeros((R, tab.S, tab.n))
+        rtau0 = np.zeros((R, tab.S))
+        for r, k, arg in rule1:
+            rtau[r, k], rtau0[r, k] = flow._static_data(keys[r], arg)  # the static force: of this speed
+        rows = np.array([tab._new_row(key) for key in keys], dtype=np.int64)
+        n_tr = tab.n_tr
+        while n_tr + len(py) > tab.tr_cap:
+            tab._grow_tr(2 * tab.tr_cap)
+        _kernel.fill_rows(*tab.mode_args[:30], *tab.args()[-5:], rows, template, pattern, lam, abslam, lam_max, P,
+                          Pinv, h, grid, gexp, A, qs, CP, S0, absS0D, rtau, rtau0, *switches, n_tr)
+        tab.n_tr += len(py)
+        tab.tr_py += py
+        self.ids.update(zip(keys, rows.tolist()))
 
     def _rows_one_at_a_time(self):
         """The rows of known modes whose pattern has its eigendecomposition at this speed, one by one."""
         tab, flow = self.tab, self.flow
         eigs = flow._eig_engaged
-        for key, (engaged, b, wt, rules) in tab.recipes.items():
+        for key, (engaged, b, wt, rules, _) in tab.recipes.items():
             eig = eigs[engaged]
             if len(eig) <= 5 or eig[3] is None:  # at this speed its pattern's A is singular: first sight decides
                 continue
@@ -731,6 +729,21 @@ class _TableView:
                      eig[4], A, b, CP, S0, absS0D, wt.fixedside, wt.track, wt.C, False)
             tab.fill_rule_rows(i, key, rules, flow)
             self.ids[key] = i
+        ids = self.ids
+        for (key, k, s, code), (target, kind, snap, side, py) in tab.recipe_switches.items():
+            i, j = ids.get(key), ids.get(target)
+            if i is None or j is None:
+                continue
+            t = tab.n_tr
+            if t >= tab.tr_cap:
+                tab._grow_tr(2 * tab.tr_cap)
+            tab.n_tr += 1
+            tab.tr_target[t] = j
+            tab.tr_kind[t] = kind
+            tab.tr_snap[t] = snap
+            tab.tr_side[t] = side
+            tab.tr_py.append(py)
+            tab.m_tr_id[i, k, s, code] = t
 
     def mode_of(self, i):
         """The _Mode of row i (a row of this speed)."""

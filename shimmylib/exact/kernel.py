@@ -646,18 +646,47 @@ def fill_row(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_
 
 @_jit
 def fill_rows(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_h, m_grid, m_gexp,
-              m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck, rows, pattern,
-              lam, abslam, lam_max, P, Pinv, h, grid, gexp, A, qs, fixed, b, CP, S0, absS0D, fixside, track, C, ms):
-    """:func:`fill_row` for rows ``rows`` of modes off the sticking with their spring patterns'
-    eigendecompositions (row r: pattern ``pattern[r]``'s lam, P, P^-1, h, grid and A; its own q*, b
-    and its ``ms[r]`` surfaces)."""
+              m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck,
+              m_rule, m_rtau, m_rtau0, m_rlevel, m_rs, m_rgate, m_runit,
+              tr_id, tr_target, tr_kind, tr_snap, tr_side,
+              rows, template, pattern, lam, abslam, lam_max, P, Pinv, h, grid, gexp, A, qs, CP, S0, absS0D,
+              rtau, rtau0, sw_from, sw_k, sw_s, sw_code, sw_to, sw_kind, sw_snap, sw_side, n_tr):
+    """New rows ``rows`` of modes off the sticking at a new speed, as their rows ``template`` at another
+    speed (what does not depend on the speed: b, the surfaces, the outcome rules) with this speed's
+    spring patterns' eigendecompositions (row r: pattern ``pattern[r]``'s lam, P, P^-1, h, grid, A), q*,
+    surface products and static forces (``rtau``, ``rtau0``; zero off rule 1); then the switchings
+    between them (switching e: from ``rows[sw_from[e]]`` on surface ``sw_k[e]`` to ``rows[sw_to[e]]``)
+    as new switchings from ``n_tr`` on."""
+    n = qs.shape[1]
+    S = m_S0.shape[1]
     for r in range(rows.shape[0]):
+        i = rows[r]
+        t = template[r]
         p = pattern[r]
-        m = ms[r]
+        m = m_ms[t]
         fill_row(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_h, m_grid, m_gexp,
-                 m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck, rows[r],
-                 lam[p], abslam[p], lam_max[p], P[p], Pinv[p], qs[r], False, fixed, h[p], grid[p], gexp[p], A[p],
-                 b[r], CP[r, :m], S0[r, :m], absS0D[r, :m], fixside[r, :m], track[r, :m], C[r, :m], False)
+                 m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck, i,
+                 lam[p], abslam[p], lam_max[p], P[p], Pinv[p], qs[r], False, m_fixed[t], h[p], grid[p], gexp[p],
+                 A[p], m_b[t], CP[r, :m], S0[r, :m], absS0D[r, :m], m_fixside[t, :m], m_track[t, :m], m_C[t, :m],
+                 False)
+        for k in range(S):
+            m_rule[i, k] = m_rule[t, k]
+            m_rtau0[i, k] = rtau0[r, k]
+            m_rlevel[i, k] = m_rlevel[t, k]
+            m_rs[i, k] = m_rs[t, k]
+            m_runit[i, k] = m_runit[t, k]
+            for j in range(n):
+                m_rtau[i, k, j] = rtau[r, k, j]
+            for g in range(m_rgate.shape[2]):
+                m_rgate[i, k, g] = m_rgate[t, k, g]
+    for e in range(sw_from.shape[0]):
+        tt = n_tr + e
+        tr_target[tt] = rows[sw_to[e]]
+        tr_kind[tt] = sw_kind[e]
+        tr_snap[tt] = sw_snap[e]
+        for k in range(S):
+            tr_side[tt, k] = sw_side[e, k]
+        tr_id[rows[sw_from[e]], sw_k[e], sw_s[e], sw_code[e]] = tt
 
 
 @_jit
