@@ -478,6 +478,12 @@ class _Table:
         #: kind code, snap, sides in the target, the switching's Python data)
         self.recipe_switches = {}
         self._recipe_stack = None
+        cap, S = 64, self.S
+        #: the driver's work arrays (events, segments, start state, sides), shared by the views of this table
+        self.work = (np.empty(cap), np.empty((cap, n)), np.empty(cap, dtype=np.int64),
+                     (np.empty(cap), np.empty(cap, dtype=np.int64), np.empty((cap, n))),
+                     (np.empty(0), np.empty(0, dtype=np.int64), np.empty((0, n))), np.empty(n), np.empty(S),
+                     np.zeros(n, dtype=bool), np.empty(S))
 
     def _grow_modes(self, cap):
         n, E, S, G = self.n, self.E, self.S, SAMPLES_PER_CHUNK + 1
@@ -557,8 +563,8 @@ class _Table:
 
     def recipe_stack(self, flow):
         """The recipes as arrays for :func:`shimmylib.exact.kernel.fill_rows`: (keys, template rows,
-        pattern indices, b, surfaces C and D padded to S surfaces, the rule-1 entries [(recipe, surface,
-        term)], the switchings between recipes (from, surface, side, outcome, to, kind, snap, sides) and
+        pattern indices, b, surfaces C and D padded to S surfaces, the rule-1 entries {(mode, term):
+        [(recipe, surface)]}, the switchings between recipes (from, surface, side, outcome, to, kind, snap, sides) and
         their Python data); rebuilt when a recipe or a switching between recipes is added."""
         st = self._recipe_stack
         if st is None or len(st[0]) != len(self.recipes) or len(st[-1]) != len(self.recipe_switches):
@@ -571,7 +577,7 @@ class _Table:
             b = np.empty((R, n))
             C = np.zeros((R, S, n))
             D = np.zeros((R, S))
-            rule1 = []
+            rule1 = {}
             for r, key in enumerate(keys):
                 engaged, br, wt, rules, row = self.recipes[key]
                 m = len(wt.D)
@@ -580,7 +586,9 @@ class _Table:
                 b[r] = br
                 C[r, :m] = wt.C
                 D[r, :m] = wt.D
-                rule1 += [(r, k, arg) for k, rule, arg in rules if rule == 1]
+                for k, rule, arg in rules:
+                    if rule == 1:
+                        rule1.setdefault((key, arg), []).append((r, k))
             sw = list(self.recipe_switches.items())
             ints = np.array([[index[key], k, side, code, index[target], kind, snap]
                              for (key, k, side, code), (target, kind, snap, _, _) in sw], dtype=np.int64).reshape(-1, 7)
@@ -661,17 +669,10 @@ class _TableView:
         self.flow = flow
         self.observe_zero = tab.observe_zero
         self.ids = {}
-        n, cap = flow.n, 64
-        self.ev_t = np.empty(cap)
-        self.ev_q = np.empty((cap, n))
-        self.ev_tr = np.empty(cap, dtype=np.int64)
-        self.seg = (np.empty(cap), np.empty(cap, dtype=np.int64), np.empty((cap, n)))
-        self.no_seg = (np.empty(0), np.empty(0, dtype=np.int64), np.empty((0, n)))
-        self.q_start = np.empty(n)
-        self.side_cur = np.empty(tab.S)
-        self._no_fixed = np.zeros(n, dtype=bool)
+        # the driver's work arrays: the table's (one propagation at a time uses them)
+        (self.ev_t, self.ev_q, self.ev_tr, self.seg, self.no_seg, self.q_start, self.side_cur, self._no_fixed,
+         self.side_in_buf) = tab.work
         self.want_sv = False  # the propagation under way wants the speed derivative (rows get its data when added)
-        self.side_in_buf = np.empty(tab.S)
         if tab.recipes and type(flow)._step is PiecewiseAffineFlow._step:
             self._rows_of_known_modes()
 
@@ -697,8 +698,11 @@ class _TableView:
         R = len(keys)
         rtau = np.zeros((R, tab.S, tab.n))
         rtau0 = np.zeros((R, tab.S))
-        for r, k, arg in rule1:
-            rtau[r, k], rtau0[r, k] = flow._static_data(keys[r], arg)  # the static force: of this speed
+        for (mode, arg), entries in rule1.items():
+            tau, tau0 = flow._static_data(mode, arg)  # the static force: of this speed
+            for r, k in entries:
+                rtau[r, k] = tau
+                rtau0[r, k] = tau0
         rows = np.array([tab._new_row(key) for key in keys], dtype=np.int64)
         n_tr = tab.n_tr
         while n_tr + len(py) > tab.tr_cap:
