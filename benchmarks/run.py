@@ -5,11 +5,12 @@ For V/V0 = 0.92 with freeplay only (1e-4 rad) and with both nonlinearities (100 
 
 * **shooting** -- :func:`shimmylib.exact.periodic_orbit` from the perturbation method's
   cycle (the guess the tool itself uses), exact piecewise flow, relative residual <= 1e-10;
-  timed as a first solve at a new speed (mode tables forgotten: the speedup line), and again
-  at a speed whose mode tables are built;
+  timed (best of 20) as a first solve at a new speed (mode tables forgotten: the speedup line;
+  the system's knowledge of which modes and switchings it has is kept, as for any new speed of
+  a known system), and again at a speed whose mode tables are built;
 * **brute force** -- ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-8, atol 1e-12) on the
   plain right-hand side of Eq. (95) (sgn(0) = 0), from the same guess on the linear mode,
-  run in chunks of 20 periods until the per-cycle peak and period pass the convergence
+  timed best of 3, run in chunks of 20 periods until the per-cycle peak and period pass the convergence
   test of :func:`shimmylib.exact.stable_limit_cycle` at rtol 1e-5 (successive
   agreement and the geometric tail bound), peaks and zero crossings located by
   solve_ivp's events. Started *on* the exact cycle, RK45 at rtol 1e-8 drifts off it by
@@ -259,27 +260,27 @@ def main():
 
         pert = [c for c in multiple_scales.limit_cycles(model, V) if c.stable][0]
         guess = (2 * pert.amplitude, pert.omega)
-        # shooting (best of 5 timings), each as a first solve at a new speed: the flows' mode
+        # shooting (best of 20 timings), each as a first solve at a new speed: the flows' mode
         # tables (shared by every flow of one system at one speed) forgotten before each, so each
-        # solve builds its modes (what is computed once per system is kept); then again at a
-        # speed already set up
+        # solve builds its modes (what is computed once per system is kept: which modes and
+        # switchings the system has, not their numbers at any speed); then again at a speed
+        # already set up
         times, warm = [], []
-        for _ in range(5):
+        for _ in range(20):
             clear_caches(systems=False)
             t = time.perf_counter()
             lc, info = periodic_orbit(model, V, guess, full_output=True)
             times.append(time.perf_counter() - t)
-        for _ in range(5):
+        for _ in range(20):
             t = time.perf_counter()
             periodic_orbit(model, V, guess)
             warm.append(time.perf_counter() - t)
         t_shoot, t_warm = min(times), min(warm)
-        # brute force from the same guess, on the linear mode
+        # brute force from the same guess, on the linear mode (best of 3: the baseline's timing
+        # noise taken out as the shooting's is)
         lam, u = oscillatory_eigenvector(model, V)
         q0 = (guess[0] * u).real
-        t = time.perf_counter()
-        amp_bf, om_bf, t_sim = brute_force(model, V, q0, 2 * np.pi / guess[1])
-        t_bf = time.perf_counter() - t
+        t_bf, (amp_bf, om_bf, t_sim) = best_of(lambda: brute_force(model, V, q0, 2 * np.pi / guess[1]), 3)
         # reference
         t = time.perf_counter()
         amp_ref, om_ref = reference_cycle(model, V, lc)
