@@ -241,15 +241,11 @@ def _rows(view):
     return out
 
 
-@pytest.mark.parametrize("path", ["batched", "one at a time"])
 @pytest.mark.parametrize("case, ratio", [("both", 0.92), ("both", 0.8), ("friction", 1.5), ("freeplay", 0.5)])
-def test_a_new_speed_starts_with_the_rows_of_the_known_modes_equal_to_first_sight(case, ratio, path, monkeypatch):
+def test_a_new_speed_starts_with_the_rows_of_the_known_modes_equal_to_first_sight(case, ratio, monkeypatch):
     """A flow at a new speed of a system whose modes are known builds their rows and switchings at
-    once (``_TableView._rows_of_known_modes``; one at a time where a spring pattern is singular):
-    bit for bit the rows and switchings that first sight builds at that speed, the driver needs no
-    round trip for them, and the cycle is the same."""
-    if path == "one at a time":
-        monkeypatch.setattr(flow_module._TableView, "_rows_of_known_modes", flow_module._TableView._rows_one_at_a_time)
+    once (``_TableView._rows_of_known_modes``): bit for bit the rows and switchings that first sight
+    builds at that speed, the driver needs no round trip for them, and the cycle is the same."""
     m = _model(case)
     V = ratio * 4.985013
     guess = {"both": (2.55e-4, 53.3), "friction": (6e-3, 50.0), "freeplay": (2e-3, 50.0)}[case]
@@ -277,3 +273,28 @@ def test_a_new_speed_starts_with_the_rows_of_the_known_modes_equal_to_first_sigh
     if (case, ratio) == ("both", 0.92):  # this cycle meets only switchings known from 1.03 V
         assert misses == []
     assert lc_known.amplitude == lc_first.amplitude and lc_known.omega == lc_first.omega
+
+
+def test_known_modes_rows_with_the_zero_of_the_output_equal_first_sight():
+    """The same for the table with the zero of the output watched (the section scans' propagations):
+    rows and switchings bit for bit first sight's, and the propagation the same to the last bit."""
+    m = _model("both")
+    q0 = np.array([0.01, 5e-4, 0.0])
+    kw = dict(jacobian=True, observe_zero=True, record=False)
+    V = 0.92 * 4.985013
+    flow_module.clear_caches()
+    a = PiecewiseAffineFlow(m, V).propagate(q0, 0.5, **kw)
+    first = _rows(PiecewiseAffineFlow(m, V)._table(True))
+    flow_module.clear_caches()
+    PiecewiseAffineFlow(m, 1.05 * V).propagate(q0, 0.5, **kw)
+    flow_module.clear_caches(systems=False)
+    view = PiecewiseAffineFlow(m, V)._table(True)
+    known = _rows(view)
+    assert len(known) >= 3 and set(known) <= set(first)
+    for key, (row, sw) in known.items():
+        for name, values in row.items():
+            assert np.array_equal(values, first[key][0][name], equal_nan=values.dtype.kind in "fc"), (key, name)
+        assert all(v[:3] == first[key][1][idx][:3] for idx, v in sw.items())
+    b = PiecewiseAffineFlow(m, V).propagate(q0, 0.5, **kw)
+    assert np.array_equal(a.q, b.q) and np.array_equal(a.Phi, b.Phi) and [e.kind for e in a.events] == [
+        e.kind for e in b.events]

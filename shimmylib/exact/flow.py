@@ -679,14 +679,14 @@ class _TableView:
     def _rows_of_known_modes(self):
         """The rows of this speed of every mode in the table's recipes, and the switchings between them.
 
-        What the first sight of each mode would compute (the same numpy operations on the same numbers:
-        the rows are equal bit for bit; tests/test_kernel_driver.py), at once: a flow at a new speed of
-        a known system starts with its modes and switchings tabulated (no round trip of the driver).
+        What the first sight of each mode would compute (the same numpy operations on the same numbers,
+        batched: the rows are equal bit for bit; tests/test_kernel_driver.py), at once: a flow at a new
+        speed of a known system starts with its modes and switchings tabulated (no round trip of the
+        driver). Where a spring pattern is singular at this speed, nothing: first sight builds each row.
         """
         tab, flow = self.tab, self.flow
         stacks = flow._pattern_stacks
-        if stacks is None:  # a pattern's A is singular at this speed
-            self._rows_one_at_a_time()
+        if stacks is None:  # a pattern's A is singular at this speed (rare): first sight builds each row
             return
         # every pattern has its eigendecomposition: every row in batched calls (equal to one at a time)
         keys, template, pattern, b, C, D, rule1, switches, py = tab.recipe_stack(flow)
@@ -712,42 +712,6 @@ class _TableView:
         tab.n_tr += len(py)
         tab.tr_py += py
         self.ids.update(zip(keys, rows.tolist()))
-
-    def _rows_one_at_a_time(self):
-        """The rows of known modes whose pattern has its eigendecomposition at this speed, one by one."""
-        tab, flow = self.tab, self.flow
-        eigs = flow._eig_engaged
-        for key, (engaged, b, wt, rules, _) in tab.recipes.items():
-            eig = eigs[engaged]
-            if len(eig) <= 5 or eig[3] is None:  # at this speed its pattern's A is singular: first sight decides
-                continue
-            lam, P, Pinv, abslam, lam_max, abs_max = eig[5]
-            A = flow._A_engaged[engaged]
-            qs = -np.linalg.solve(A, b)
-            h = min(flow.h, SAMPLE_FRACTION / abs_max) if abs_max > 0 else flow.h
-            CP = np.ascontiguousarray(wt.C @ P, dtype=complex)
-            S0 = np.ascontiguousarray(wt.C @ qs - wt.D, dtype=float)
-            absS0D = np.abs(S0) + np.abs(wt.D)
-            i = tab._new_row(key)
-            fill_row(*tab.mode_args[:23], i, lam, abslam, lam_max, P, Pinv, qs, False, self._no_fixed, h, eig[3],
-                     eig[4], A, b, CP, S0, absS0D, wt.fixedside, wt.track, wt.C, False)
-            tab.fill_rule_rows(i, key, rules, flow)
-            self.ids[key] = i
-        ids = self.ids
-        for (key, k, s, code), (target, kind, snap, side, py) in tab.recipe_switches.items():
-            i, j = ids.get(key), ids.get(target)
-            if i is None or j is None:
-                continue
-            t = tab.n_tr
-            if t >= tab.tr_cap:
-                tab._grow_tr(2 * tab.tr_cap)
-            tab.n_tr += 1
-            tab.tr_target[t] = j
-            tab.tr_kind[t] = kind
-            tab.tr_snap[t] = snap
-            tab.tr_side[t] = side
-            tab.tr_py.append(py)
-            tab.m_tr_id[i, k, s, code] = t
 
     def mode_of(self, i):
         """The _Mode of row i (a row of this speed)."""
