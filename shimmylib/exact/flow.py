@@ -301,6 +301,8 @@ class _Mode:
             lam, P = eig[:2]
             la = np.abs(lam)
             self.augmented = bool(la.min() <= la.max() / SINGULAR_COND)
+        #: the eigendecomposition is its spring pattern's (shared by the modes of one A)
+        self.shared_eig = shared is not None
         if shared is not None:
             self.qs = -np.linalg.solve(A, b)
             self.lam, self.P, self.Pinv, self.abslam, self.lam_max, self.abs_max = shared
@@ -466,6 +468,22 @@ class _Table:
         self.masks = {}
         self.switches = {}
         self.rules = {}
+        #: the mode key of each row (its _Mode: ``modes``, None until a flow of its speed asks for it)
+        self.keys = []
+        #: what the row of a mode is made of at any speed, by mode key (modes off the sticking whose
+        #: eigendecomposition is their spring pattern's and whose surfaces do not depend on the speed):
+        #: a new speed's rows of these modes are made at once (:meth:`_TableView._rows_of_known_modes`)
+        self.recipes = {}
+        #: the switchings between such modes: (mode key, surface, side index, outcome) -> (target key,
+        #: kind code, snap, sides in the target, the switching's Python data)
+        self.recipe_switches = {}
+        self._recipe_stack = None
+        cap, S = 64, self.S
+        #: the driver's work arrays (events, segments, start state, sides), shared by the views of this table
+        self.work = (np.empty(cap), np.empty((cap, n)), np.empty(cap, dtype=np.int64),
+                     (np.empty(cap), np.empty(cap, dtype=np.int64), np.empty((cap, n))),
+                     (np.empty(0), np.empty(0, dtype=np.int64), np.empty((0, n))), np.empty(n), np.empty(S),
+                     np.zeros(n, dtype=bool), np.empty(S))
 
     def _grow_modes(self, cap):
         n, E, S, G = self.n, self.E, self.S, SAMPLES_PER_CHUNK + 1
@@ -522,10 +540,8 @@ class _Table:
 
     def add(self, md, flow):
         """A new row for the mode ``md`` of ``flow``."""
-        i = len(self.modes)
-        if i >= self.cap:
-            self._grow_modes(2 * self.cap)
-        self.modes.append(md)
+        i = self._new_row(md.key)
+        self.modes[i] = md
         wt = md.watch(self.observe_zero)
         if md.defective or not wt.surfaces or len(wt.surfaces) > self.S:
             # a Python segment; its field still tabulated: the driver's saltation (and speed jump)
@@ -538,8 +554,61 @@ class _Table:
         fill_row(*self.mode_args[:23], i, md.lam, md.abslam, md.lam_max, md.P, md.Pinv, md.qs, md.augmented,
                  md.fixed_mask, md.h, md.grid, md.grid_exp, md.A, md.b, wt.CP, wt.S0, wt.absS0D, wt.fixedside,
                  wt.track, wt.C, bool(md.stuck))
-        mode = md.key
-        for k, rule, arg in self._rules(md, wt, flow):
+        rules = self._rules(md, wt, flow)
+        self.fill_rule_rows(i, md.key, rules, flow)
+        if md.key not in self.recipes and flow.speed_independent_watch and not md.stuck and md.shared_eig:
+            engaged = tuple(md.key[j] != 0 for j in flow.freeplay)
+            self.recipes[md.key] = (engaged, md.b, wt, rules, i)
+        return i
+
+    def recipe_stack(self, flow):
+        """The recipes as arrays for :func:`shimmylib.exact.kernel.fill_rows`: (keys, template rows,
+        pattern indices, b, surfaces C and D padded to S surfaces, the rule-1 entries {(mode, term):
+        [(recipe, surface)]}, the switchings between recipes (from, surface, side, outcome, to, kind, snap, sides) and
+        their Python data); rebuilt when a recipe or a switching between recipes is added."""
+        st = self._recipe_stack
+        if st is None or len(st[0]) != len(self.recipes) or len(st[-1]) != len(self.recipe_switches):
+            patterns = _structure(flow.system)["patterns"]
+            keys = list(self.recipes)
+            index = {key: r for r, key in enumerate(keys)}
+            R, S, n = len(keys), self.S, self.n
+            template = np.empty(R, dtype=np.int64)
+            pattern = np.empty(R, dtype=np.int64)
+            b = np.empty((R, n))
+            C = np.zeros((R, S, n))
+            D = np.zeros((R, S))
+            rule1 = {}
+            for r, key in enumerate(keys):
+                engaged, br, wt, rules, row = self.recipes[key]
+                m = len(wt.D)
+                template[r] = row
+                pattern[r] = patterns.index(engaged)
+                b[r] = br
+                C[r, :m] = wt.C
+                D[r, :m] = wt.D
+                for k, rule, arg in rules:
+                    if rule == 1:
+                        rule1.setdefault((key, arg), []).append((r, k))
+            sw = list(self.recipe_switches.items())
+            ints = np.array([[index[key], k, side, code, index[target], kind, snap]
+                             for (key, k, side, code), (target, kind, snap, _, _) in sw], dtype=np.int64).reshape(-1, 7)
+            sides = np.array([v[3] for _, v in sw]).reshape(-1, S)
+            switches = tuple(np.ascontiguousarray(ints[:, c]) for c in range(7)) + (sides,)
+            st = self._recipe_stack = (keys, template, pattern, b, C, D, rule1, switches, [v[4] for _, v in sw])
+        return st
+
+    def _new_row(self, key):
+        """A new row (index) for the mode ``key``, its _Mode not set."""
+        i = len(self.modes)
+        if i >= self.cap:
+            self._grow_modes(2 * self.cap)
+        self.modes.append(None)
+        self.keys.append(key)
+        return i
+
+    def fill_rule_rows(self, i, mode, rules, flow):
+        """The outcome rules of row i of ``mode`` (rule 1: by the static force of ``flow``'s speed)."""
+        for k, rule, arg in rules:
             if rule == 1:
                 tau, tau0 = flow._static_data(mode, arg)  # the static force: of this speed
                 self.m_rule[i, k] = 1
@@ -553,7 +622,6 @@ class _Table:
             else:
                 self.m_rule[i, k] = 3
                 self.m_runit[i, k] = arg
-        return i
 
     def _rules(self, md, wt, flow):
         """The outcome rules of a mode's surfaces, [(surface, rule, argument)], rule 0 left out: decided
@@ -601,16 +669,56 @@ class _TableView:
         self.flow = flow
         self.observe_zero = tab.observe_zero
         self.ids = {}
-        n, cap = flow.n, 64
-        self.ev_t = np.empty(cap)
-        self.ev_q = np.empty((cap, n))
-        self.ev_tr = np.empty(cap, dtype=np.int64)
-        self.seg = (np.empty(cap), np.empty(cap, dtype=np.int64), np.empty((cap, n)))
-        self.no_seg = (np.empty(0), np.empty(0, dtype=np.int64), np.empty((0, n)))
-        self.q_start = np.empty(n)
-        self.side_cur = np.empty(tab.S)
+        # the driver's work arrays: the table's (one propagation at a time uses them)
+        (self.ev_t, self.ev_q, self.ev_tr, self.seg, self.no_seg, self.q_start, self.side_cur, self._no_fixed,
+         self.side_in_buf) = tab.work
         self.want_sv = False  # the propagation under way wants the speed derivative (rows get its data when added)
-        self.side_in_buf = np.empty(tab.S)
+        if tab.recipes and type(flow)._step is PiecewiseAffineFlow._step:
+            self._rows_of_known_modes()
+
+    def _rows_of_known_modes(self):
+        """The rows of this speed of every mode in the table's recipes, and the switchings between them.
+
+        What the first sight of each mode would compute (the same numpy operations on the same numbers,
+        batched: the rows are equal bit for bit; tests/test_kernel_driver.py), at once: a flow at a new
+        speed of a known system starts with its modes and switchings tabulated (no round trip of the
+        driver). Where a spring pattern is singular at this speed, nothing: first sight builds each row.
+        """
+        tab, flow = self.tab, self.flow
+        stacks = flow._pattern_stacks
+        if stacks is None:  # a pattern's A is singular at this speed (rare): first sight builds each row
+            return
+        # every pattern has its eigendecomposition: every row in batched calls (equal to one at a time)
+        keys, template, pattern, b, C, D, rule1, switches, py = tab.recipe_stack(flow)
+        A, lam, P, Pinv, abslam, lam_max, h, grid, gexp = stacks
+        qs = np.ascontiguousarray(-np.linalg.solve(A[pattern], b[:, :, None])[:, :, 0])
+        CP = C @ P[pattern]
+        S0 = (C @ qs[:, :, None])[:, :, 0] - D
+        absS0D = np.abs(S0) + np.abs(D)
+        R = len(keys)
+        rtau = np.zeros((R, tab.S, tab.n))
+        rtau0 = np.zeros((R, tab.S))
+        for (mode, arg), entries in rule1.items():
+            tau, tau0 = flow._static_data(mode, arg)  # the static force: of this speed
+            for r, k in entries:
+                rtau[r, k] = tau
+                rtau0[r, k] = tau0
+        rows = np.array([tab._new_row(key) for key in keys], dtype=np.int64)
+        n_tr = tab.n_tr
+        while n_tr + len(py) > tab.tr_cap:
+            tab._grow_tr(2 * tab.tr_cap)
+        _kernel.fill_rows(*tab.mode_args[:30], *tab.args()[-5:], rows, template, pattern, lam, abslam, lam_max, P,
+                          Pinv, h, grid, gexp, A, qs, CP, S0, absS0D, rtau, rtau0, *switches, n_tr)
+        tab.n_tr += len(py)
+        tab.tr_py += py
+        self.ids.update(zip(keys, rows.tolist()))
+
+    def mode_of(self, i):
+        """The _Mode of row i (a row of this speed)."""
+        md = self.tab.modes[i]
+        if md is None:
+            md = self.tab.modes[i] = self.flow.mode_data(self.tab.keys[i])
+        return md
 
     def python_segment(self, md):
         """The mode's segments are the Python loop's (defective, or without surfaces)."""
@@ -629,7 +737,7 @@ class _TableView:
     def add_speed_data(self, i):
         """Fill a row's speed-derivative data (dA/dV, db/dV, dtau/dV of its exit surfaces)."""
         tab = self.tab
-        md = tab.modes[i]
+        md = self.mode_of(i)
         Ap, bp, dtau = self.flow.speed_derivative_data(md)
         tab.m_Ap[i] = Ap
         tab.m_bp[i] = bp
@@ -644,7 +752,7 @@ class _TableView:
         """Tabulate the switching of an event on surface k of row i (from side ``side``, with outcome
         ``code``) from :meth:`PiecewiseAffineFlow._switch` at the state q of the event."""
         tab = self.tab
-        md = tab.modes[i]
+        md = self.mode_of(i)
         surf = md.watch(self.observe_zero).surfaces[k]
         # the switching depends on the mode, the surface's tags, the side and the outcome only (not on
         # the speed): decided once per system by _switch_side (which reads the outcome off q)
@@ -663,10 +771,13 @@ class _TableView:
         tab.tr_kind[t] = _KIND_INDEX[kind]
         tab.tr_snap[t] = surf.unit if surf.snap and kind in (REVERSAL, STICK, GRAZE, EXTREMUM) else -1
         if not tab.m_py[j]:
-            sd = tab.modes[j].watch(self.observe_zero).side_in(sides)
+            sd = self.mode_of(j).watch(self.observe_zero).side_in(sides)
             tab.tr_side[t, : len(sd)] = sd
         tab.tr_py.append((kind, term, peak, sides))
         tab.m_tr_id[i, k, 1 if side > 0 else 0, code] = t
+        if md.key in tab.recipes and new_mode in tab.recipes:
+            tab.recipe_switches[(md.key, k, 1 if side > 0 else 0, code)] = (
+                new_mode, tab.tr_kind[t], tab.tr_snap[t], tab.tr_side[t].copy(), tab.tr_py[t])
 
 
 def stuck_field(M, K, b, stuck):
@@ -677,23 +788,29 @@ def stuck_field(M, K, b, stuck):
     ``q' = A q + b`` and the static force ``T_i = -lambda_i = tau_i . q + tau0_i``.
     """
     n = len(b)
-    pinned = [t.state for t in stuck]
-    free = [k for k in range(n) if k not in pinned]
-    Kp = np.array(K, dtype=float)
-    Kp[:, pinned] = 0.0
-    aug = np.zeros((n, n))
-    aug[:, : len(free)] = M[:, free]
-    for k, t in enumerate(stuck):
-        aug[t.row, len(free) + k] = -1.0
-    X = np.linalg.solve(aug, np.column_stack([Kp, b]))
-    aX = np.abs(X)
-    X[aX <= PARALLEL_TOL * aX.max(axis=0, keepdims=True)] = 0.0  # rounding of the solve
-    A = np.zeros((n, n))
-    bs = np.zeros(n)
-    A[free] = -X[: len(free), :n]
-    bs[free] = X[: len(free), n]
-    static = [(X[len(free) + k, :n].copy(), -float(X[len(free) + k, n])) for k in range(len(stuck))]
-    return A, bs, static
+    key = (M.tobytes(), tuple((t.state, t.row) for t in stuck))
+    parts = _STUCK_PARTS.get(key)
+    if parts is None:  # what does not depend on K and b
+        pinned = [t.state for t in stuck]
+        free = [k for k in range(n) if k not in pinned]
+        aug = np.zeros((n, n))
+        aug[:, : len(free)] = M[:, free]
+        for k, t in enumerate(stuck):
+            aug[t.row, len(free) + k] = -1.0
+        if len(_STUCK_PARTS) > 4096:
+            _STUCK_PARTS.clear()
+        parts = _STUCK_PARTS[key] = (pinned, np.array(free, dtype=np.int64), aug)
+    pinned, free, aug = parts
+    rhs = np.empty((n, n + 1))
+    rhs[:, :n] = K
+    rhs[:, pinned] = 0.0
+    rhs[:, n] = b
+    A, bs, tau, tau0 = _kernel.stuck_split(np.linalg.solve(aug, rhs), free, PARALLEL_TOL)
+    return A, bs, list(zip(tau, tau0.tolist()))
+
+
+#: the pinned states, free states and the matrix of the unknowns of stuck_field, by (M, stuck terms)
+_STUCK_PARTS = {}
 
 
 def _sgn(x):
@@ -719,6 +836,8 @@ def warm_driver():
     q0 = np.zeros(system.n_states)
     q0[system.output] = 3e-4
     res = flow.propagate(q0, 0.5, jacobian=True, speed_derivative=True, record=True, observe_zero=True)
+    # a flow at another speed starts with the rows of the modes met (kernel.fill_rows)
+    PiecewiseAffineFlow(system, 3.1).propagate(q0, 0.5, jacobian=True, observe_zero=True)
     md = flow.mode_data(res.mode)
     flow.next_event(md, res.q, 0.1, False)
     flow._speed_step(md, res.q, np.zeros(system.n_states), 0.01)
@@ -727,7 +846,8 @@ def warm_driver():
 def clear_caches(systems=True):
     """Forget the mode tables of every speed (the next flow at any speed builds its modes anew)
     and, with ``systems``, what was computed once per system (M^-1, affine parts, surfaces)."""
-    for c in (_SPEED_CACHE,) + ((_STRUCTURE_CACHE, _AFFINE_CACHE, _WATCH_CACHE, _SYSTEM_TABLES) if systems else ()):
+    for c in (_SPEED_CACHE,) + ((_STRUCTURE_CACHE, _AFFINE_CACHE, _WATCH_CACHE, _SYSTEM_TABLES, _STUCK_PARTS)
+                                if systems else ()):
         c.clear()
 
 
@@ -760,6 +880,11 @@ def _structure(system):
               "dA_dV": np.ascontiguousarray(-(Minv @ system.stiffness_derivative())),
               # the rows of A and b the watch sets are made of (the output, the terms' states)
               "watch_rows": sorted({system.output} | {terms[i].state for i in coulomb + freeplay})}
+        st["patterns"] = list(A0)
+        st["A0_stack"] = np.array([A0[e] for e in st["patterns"]])
+        # the surfaces of a mode off the sticking are made of those rows of A and b: with no speed in
+        # them, they are the same at every speed
+        st["speed_independent_watch"] = not np.any(st["dA_dV"][st["watch_rows"]])
         if len(_STRUCTURE_CACHE) > 256:
             _STRUCTURE_CACHE.clear()
         _STRUCTURE_CACHE[system] = st
@@ -769,29 +894,37 @@ def _structure(system):
 def _pattern_eigs(patterns, lams, Ps, h):
     """Each pattern's eigen data ``[lam, P, P^-1, grid, exp(grid lam), shared]`` (see :class:`_Mode`), in
     batched calls over the stack of patterns (the same values as one pattern at a time); a pattern whose
-    A is singular (augmented) or whose P^-1 fails gets ``[lam, P, None]``, its mode's own path."""
+    A is singular (augmented) or whose P^-1 fails gets ``[lam, P, None]``, its mode's own path.
+
+    Returns ({pattern: eigen data}, the stacks (lam, P, P^-1, |lam|, max |lam| + 1e-300, h, grid,
+    exp(grid lam)) when every pattern has its data, else None)."""
     out = {e: [lams[k], Ps[k], None] for k, e in enumerate(patterns)}
     L = lams.astype(complex)
     AL = np.abs(L)
-    amax = AL.max(axis=1)
-    ok = [k for k in range(len(patterns)) if not AL[k].min() <= amax[k] / SINGULAR_COND]
+    amax = AL.max(axis=1).tolist()
+    amin = AL.min(axis=1).tolist()
+    ok = [k for k in range(len(patterns)) if not amin[k] <= amax[k] / SINGULAR_COND]
     if not ok:
-        return out
+        return out, None
+    every = len(ok) == len(patterns)
+    Pc = (Ps if every else Ps[ok]).astype(complex)
     try:
-        Pinv = np.linalg.inv(Ps[ok].astype(complex))
+        Pinv = np.linalg.inv(Pc)
     except np.linalg.LinAlgError:
-        return out
-    Pc = Ps[ok].astype(complex)
-    hs = [min(h, SAMPLE_FRACTION / float(amax[k])) if float(amax[k]) > 0 else h for k in ok]
-    steps = np.arange(SAMPLES_PER_CHUNK + 1)
-    grids = [hk * steps for hk in hs]
-    gexp = np.exp(np.array(grids)[:, :, None] * L[ok][:, None, :])
+        return out, None
+    hs = np.array([min(h, SAMPLE_FRACTION / amax[k]) if amax[k] > 0 else h for k in ok])
+    grids = hs[:, None] * _SAMPLE_STEPS
+    gexp = np.exp(grids[:, :, None] * (L if every else L[ok])[:, None, :])
     for j, k in enumerate(ok):
-        lam = L[k]
-        abs_max = float(AL[k].max())
-        shared = (lam, Pc[j], Pinv[j], AL[k], abs_max + 1e-300, abs_max)
+        shared = (L[k], Pc[j], Pinv[j], AL[k], amax[k] + 1e-300, amax[k])
         out[patterns[k]] = [lams[k], Ps[k], Pinv[j], grids[j], gexp[j], shared]
-    return out
+    if not every:
+        return out, None
+    return out, (L, Pc, Pinv, AL, np.array(amax) + 1e-300, hs, grids, gexp)
+
+
+#: the sampling grid of an event search in steps of h (SAMPLES_PER_CHUNK of them)
+_SAMPLE_STEPS = np.arange(SAMPLES_PER_CHUNK + 1)
 
 
 class PiecewiseAffineFlow:
@@ -822,24 +955,30 @@ class PiecewiseAffineFlow:
         self._dA_dV = st["dA_dV"]
         self._eye = st["eye"]
         self._watch_rows = st["watch_rows"]
+        self.speed_independent_watch = st["speed_independent_watch"]
         key = (type(self), system, self.speed)
         tables = _SPEED_CACHE.get(key)
         if tables is None:
-            patterns = list(st["A0"])
-            stack = np.array([st["A0"][e] for e in patterns]) + self.speed * self._dA_dV
+            patterns = st["patterns"]
+            stack = st["A0_stack"] + self.speed * self._dA_dV
             lams, Ps = np.linalg.eig(stack)  # every pattern's eigendecomposition in one call
             A_engaged = {e: stack[k] for k, e in enumerate(patterns)}
             lam_max = float(np.abs(lams).max())
             h = SAMPLE_FRACTION / lam_max
-            eig_engaged = _pattern_eigs(patterns, lams, Ps, h)
-            tables = (A_engaged, h, {}, {}, eig_engaged, {})
+            eig_engaged, stacks = _pattern_eigs(patterns, lams, Ps, h)
+            if stacks is not None:
+                stacks = (stack,) + stacks
+            tables = (A_engaged, h, {}, {}, eig_engaged, {}, stacks)
             if len(_SPEED_CACHE) > 64:
                 _SPEED_CACHE.clear()
             _SPEED_CACHE[key] = tables
         #: -M^-1 (K(V) + engaged freeplay springs) = A0 + V dA/dV for each pattern of engaged springs;
         #: the sampling step for event bracketing (see module docstring); the modes built so far
         #: and the static-force data: shared by every flow of this system at this speed
-        self._A_engaged, self.h, self._modes, self._static, self._eig_engaged, self._tables = tables
+        self._A_engaged, self.h, self._modes, self._static, self._eig_engaged, self._tables = tables[:6]
+        #: every pattern's (A, lam, P, P^-1, |lam|, max |lam| + 1e-300, h, grid, exp(grid lam)) stacked in the
+        #: order of the system's patterns (None if one of them is singular)
+        self._pattern_stacks = tables[6]
 
     @property
     def K(self):
@@ -1281,14 +1420,14 @@ class PiecewiseAffineFlow:
                     ev.__dict__.update(time=tt, state=qq, kind=kind, term=term, peak=peak)
                     events.append(ev)
             for e in range(n_seg):
-                segments.append((float(seg_t[e]), T.modes[seg_m[e]].key, seg_q[e].copy()))
+                segments.append((float(seg_t[e]), T.keys[seg_m[e]], seg_q[e].copy()))
             if status == _kernel.MISS:
                 tab.add_switch(i, k, side, code, q)  # then apply it: (k, side, code) pending
             elif status == _kernel.NEED_DSPEED:
                 tab.add_speed_data(i)
             elif status != _kernel.FULL:
                 break
-        md = T.modes[i]
+        md = tab.mode_of(i)
         if status == _kernel.STOPPED:
             kind = T.tr_py[last][0]
             stopped = kind if kind in stop_on else STOP_MAX_EVENTS
