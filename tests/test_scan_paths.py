@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from shimmylib import api, appendix_b
 from shimmylib.exact import scan
@@ -89,3 +91,22 @@ def test_the_same_cycles_by_either_path(monkeypatch):
     assert sum(map(len, ref)) >= 3
     for cs, cr in zip(fast, ref):
         assert [(c.amplitude, c.omega, c.stable) for c in cs] == [(c.amplitude, c.omega, c.stable) for c in cr]
+
+
+@settings(max_examples=40, deadline=None)
+@given(ratio=st.floats(0.3, 3.0), log_a=st.floats(-5.0, -0.5), friction=st.floats(0.0, 500.0),
+       freeplay=st.floats(0.0, 2e-3), half=st.booleans())
+def test_scalar_reduced_map_is_the_general_one_for_any_trial(ratio, log_a, friction, freeplay, half):
+    """Any gear of the Appendix A family (friction, freeplay), speed and trial amplitude: the same
+    (G, y*, tau), or None, by either path."""
+    if friction == 0.0 and freeplay == 0.0:
+        friction = 100.0
+    system = appendix_a_system(appendix_b(), f"{friction!r} lbf*in", f"{freeplay!r} rad")
+    p = ShootingProblem(system, ratio * api.reference_speed(system).speed, half=half)
+    a = 10.0**log_a
+    w, y0 = p.split(p.x_of(p.section_state(a), 0.0))
+    w = a * p.omega_lin / p.gain
+    fast, ref = scan.reduced_map(p, w, y0), scan._reduced_map_general(p, w, y0)
+    assert (fast is None) == (ref is None)
+    if fast is not None:
+        assert [np.asarray(u).tolist() for u in fast] == [np.asarray(u).tolist() for u in ref]
