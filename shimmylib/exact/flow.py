@@ -891,36 +891,61 @@ def _structure(system):
     return st
 
 
-def _pattern_eigs(patterns, lams, Ps, h):
+def _pattern_eigs(patterns, lams, Ps):
     """Each pattern's eigen data ``[lam, P, P^-1, grid, exp(grid lam), shared]`` (see :class:`_Mode`), in
     batched calls over the stack of patterns (the same values as one pattern at a time); a pattern whose
     A is singular (augmented) or whose P^-1 fails gets ``[lam, P, None]``, its mode's own path.
 
-    Returns ({pattern: eigen data}, the stacks (lam, P, P^-1, |lam|, max |lam| + 1e-300, h, grid,
-    exp(grid lam)) when every pattern has its data, else None)."""
-    out = {e: [lams[k], Ps[k], None] for k, e in enumerate(patterns)}
+    Returns ({pattern: eigen data} (made on first use of a pattern), the stacks (lam, P, P^-1, |lam|,
+    max |lam| + 1e-300, h, grid, exp(grid lam)) when every pattern has its data, else None, and the
+    flow's sampling step h = SAMPLE_FRACTION / max |lam|)."""
     L = lams.astype(complex)
     AL = np.abs(L)
     amax = AL.max(axis=1).tolist()
     amin = AL.min(axis=1).tolist()
+    h = SAMPLE_FRACTION / max(amax)
     ok = [k for k in range(len(patterns)) if not amin[k] <= amax[k] / SINGULAR_COND]
-    if not ok:
-        return out, None
     every = len(ok) == len(patterns)
-    Pc = (Ps if every else Ps[ok]).astype(complex)
-    try:
-        Pinv = np.linalg.inv(Pc)
-    except np.linalg.LinAlgError:
-        return out, None
-    hs = np.array([min(h, SAMPLE_FRACTION / amax[k]) if amax[k] > 0 else h for k in ok])
-    grids = hs[:, None] * _SAMPLE_STEPS
-    gexp = np.exp(grids[:, :, None] * (L if every else L[ok])[:, None, :])
-    for j, k in enumerate(ok):
-        shared = (L[k], Pc[j], Pinv[j], AL[k], amax[k] + 1e-300, amax[k])
-        out[patterns[k]] = [lams[k], Ps[k], Pinv[j], grids[j], gexp[j], shared]
+    data = None
+    if ok:
+        Pc = (Ps if every else Ps[ok]).astype(complex)
+        try:
+            Pinv = np.linalg.inv(Pc)
+        except np.linalg.LinAlgError:
+            ok, every = [], False
+    if ok:
+        hs = np.array([min(h, SAMPLE_FRACTION / amax[k]) if amax[k] > 0 else h for k in ok])
+        grids = hs[:, None] * _SAMPLE_STEPS
+        gexp = np.exp(grids[:, :, None] * (L if every else L[ok])[:, None, :])
+        data = (L, Pc, Pinv, AL, amax, grids, gexp)
+    out = _PatternEigs(patterns, lams, Ps, ok, data)
     if not every:
-        return out, None
-    return out, (L, Pc, Pinv, AL, np.array(amax) + 1e-300, hs, grids, gexp)
+        return out, None, h
+    return out, (L, Pc, Pinv, AL, np.array(amax) + 1e-300, hs, grids, gexp), h
+
+
+class _PatternEigs(dict):
+    """{spring pattern: its eigen data (see :func:`_pattern_eigs`)}, each made on first use (a flow whose
+    rows come from the stacks never needs them)."""
+
+    def __init__(self, patterns, lams, Ps, ok, data):
+        super().__init__()
+        self._index = {e: k for k, e in enumerate(patterns)}
+        self._pos = {k: j for j, k in enumerate(ok)}
+        self._parts = (lams, Ps, data)
+
+    def __missing__(self, pattern):
+        k = self._index[pattern]
+        j = self._pos.get(k)
+        lams, Ps, data = self._parts
+        if j is None:
+            eig = [lams[k], Ps[k], None]
+        else:
+            L, Pc, Pinv, AL, amax, grids, gexp = data
+            shared = (L[k], Pc[j], Pinv[j], AL[k], amax[k] + 1e-300, amax[k])
+            eig = [lams[k], Ps[k], Pinv[j], grids[j], gexp[j], shared]
+        self[pattern] = eig
+        return eig
 
 
 #: the sampling grid of an event search in steps of h (SAMPLES_PER_CHUNK of them)
@@ -963,9 +988,7 @@ class PiecewiseAffineFlow:
             stack = st["A0_stack"] + self.speed * self._dA_dV
             lams, Ps = np.linalg.eig(stack)  # every pattern's eigendecomposition in one call
             A_engaged = {e: stack[k] for k, e in enumerate(patterns)}
-            lam_max = float(np.abs(lams).max())
-            h = SAMPLE_FRACTION / lam_max
-            eig_engaged, stacks = _pattern_eigs(patterns, lams, Ps, h)
+            eig_engaged, stacks, h = _pattern_eigs(patterns, lams, Ps)
             if stacks is not None:
                 stacks = (stack,) + stacks
             tables = (A_engaged, h, {}, {}, eig_engaged, {}, stacks)
