@@ -1022,18 +1022,27 @@ class PiecewiseAffineFlow:
         for i in self.coulomb:
             mode[i] = int(_sgn(q[terms[i].state]))
         # directions of the freeplay states from a provisional field (regions by value)
+        regions = []
         for j in self.freeplay:
             t = terms[j]
             x = q[t.state]
             mode[j] = 1 if x > t.half_width else (-1 if x < -t.half_width else 0)
+            # the region whatever the direction (None: on an edge, where the direction decides it)
+            x, tol = float(x), self.region_tol(j)
+            r = t.region(x, 1.0, tol)
+            regions.append(r if r == t.region(x, -1.0, tol) else None)
         for i in self.coulomb:  # the provisional mode is a real one (gated terms off): no extra mode built
             if not self.active(mode, i):
                 mode[i] = 0
-        md = self.mode_data(tuple(mode))
-        f = md.field(q)
-        for j in self.freeplay:
-            t = terms[j]
-            mode[j] = t.region(float(q[t.state]), _sgn(f[t.state]), self.region_tol(j))
+        if None in regions:
+            md = self.mode_data(tuple(mode))
+            f = md.field(q)
+            for j in self.freeplay:
+                t = terms[j]
+                mode[j] = t.region(float(q[t.state]), _sgn(f[t.state]), self.region_tol(j))
+        else:
+            for j, r in zip(self.freeplay, regions):
+                mode[j] = r
         for i in self.coulomb:
             t = terms[i]
             if not self.active(mode, i):
@@ -1299,6 +1308,81 @@ class PiecewiseAffineFlow:
                     stopped = STOP_REST
         sides = T.tr_py[last][3] if last >= 0 else sides
         return md.key, q, t, sides, stopped, at_rest
+
+    def propagate_events(self, q0, t_end, bufs):
+        """``propagate(q0, t_end, jacobian=True, record=False)`` through the compiled driver alone, with
+        the events left in arrays (for a caller that reads them at most once, e.g. Newton shooting).
+
+        The same propagation as :meth:`propagate` (the same driver, tables and switchings, so the same
+        numbers), without its :class:`FlowResult` and :class:`SwitchEvent` objects. ``bufs`` is the
+        caller's list ``[ev_t, ev_q, ev_tr]`` of event arrays (grown in place when full; the events of
+        the propagation are their first rows). Returns (q, t, Phi, mode data, number of events,
+        stopped, at_rest), or None where :meth:`propagate`'s Python loop is needed (a segment the
+        driver cannot do, or a flow that overrides the segment), and then nothing is propagated.
+        :meth:`events_of` turns the arrays into SwitchEvents.
+        """
+        t_end = float(t_end)
+        if type(self)._step is not PiecewiseAffineFlow._step or not t_end > 0.0:
+            return None
+        q = np.array(q0, dtype=float)
+        md = self.mode_data(self.initial_mode(q))
+        view = self._table(False)
+        view.want_sv = False
+        if view.python_segment(md):
+            return None
+        i = view.id_of(md)
+        T = view.tab
+        side_cur = view.side_cur
+        side_cur.fill(np.nan)
+        Phi = self._eye.copy()
+        stop_mask = T.stop_mask(())
+        seg_t, seg_m, seg_q = view.no_seg
+        q_start = view.q_start
+        k, side, code = -1, 0.0, 0
+        t = 0.0
+        n_ev = 0
+        last = -1
+        ev_t, ev_q, ev_tr = bufs
+        while True:
+            status, i, t, n_new, _, k, side, code, lt = drive(
+                *T.args(), i, q, t, t_end, Phi, True, _NO_Q, False, side_cur, k, side, code, stop_mask,
+                n_ev, 1_000_000, ev_t[n_ev:], ev_q[n_ev:], ev_tr[n_ev:], False, seg_t, seg_m, seg_q, q_start)
+            n_ev += n_new
+            if lt >= 0:
+                last = lt
+            if status == _kernel.MISS:
+                view.add_switch(i, k, side, code, q)  # then apply it: (k, side, code) pending
+            elif status == _kernel.FULL:
+                cap = 2 * len(ev_t)
+                ev_t, ev_q, ev_tr = bufs[:] = [np.resize(ev_t, cap), np.resize(ev_q, (cap, self.n)),
+                                               np.resize(ev_tr, cap)]
+            elif status == _kernel.NEED_DSPEED:
+                view.add_speed_data(i)
+            elif status == _kernel.PYSEG:
+                return None
+            else:
+                break
+        md = T.modes[i]
+        stopped = None
+        at_rest = False
+        if status == _kernel.STOPPED:
+            stopped = STOP_MAX_EVENTS
+        elif status == _kernel.DONE_STUCK:
+            at_rest = self._rests(md, q_start, q)
+        return q, t, Phi, md, n_ev, stopped, at_rest
+
+    def events_of(self, bufs, n_ev):
+        """The SwitchEvents of the first ``n_ev`` rows of :meth:`propagate_events`'s event arrays."""
+        ev_t, ev_q, ev_tr = bufs
+        tr_py = self._table(False).tab.tr_py
+        events = []
+        new = object.__new__
+        for tt, qq, tr in zip(ev_t[:n_ev].tolist(), ev_q[:n_ev].copy(), ev_tr[:n_ev].tolist()):
+            kind, term, peak, _ = tr_py[tr]
+            ev = new(SwitchEvent)  # a frozen dataclass: its fields set directly (what __init__ does, faster)
+            ev.__dict__.update(time=tt, state=qq, kind=kind, term=term, peak=peak)
+            events.append(ev)
+        return events
 
     # ---- the derivative with respect to the ground speed (variational equations) ----------
     def speed_derivative_data(self, md):

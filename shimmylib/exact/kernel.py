@@ -33,7 +33,8 @@ import numpy as np
 
 from .tolerances import CONSTANT_TOL, EPS, ROOT_NOISE, SIDE_TOL
 
-__all__ = ["COMPILED", "segment", "first_event", "saltate", "speed_step", "drive", "interpreted", "warm"]
+__all__ = ["COMPILED", "segment", "first_event", "saltate", "speed_step", "drive", "newton_tail", "interpreted",
+           "warm"]
 
 try:  # numba is a dependency; the fallback keeps the package importable without it
     import numba
@@ -644,8 +645,86 @@ def fill_row(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_
             m_C[i, k, r] = C[k, r]
 
 
+@_jit
+def newton_tail(q, q0, Phi, A, b, have_f, others, sign, x, ip, gain, omega_lin, shape, sp, R, J, f, c, v, D, dz):
+    """The shooting residual and its Newton step from one propagation (:mod:`shimmylib.exact.section`).
+
+    From the final state ``q`` (in the mode of field ``A q + b``) and state transition matrix
+    ``Phi`` of the propagation of ``q0`` over tau, with x = (the states ``others`` of q0, tau):
+    ``R = q + sign q0``, ``J = [Phi[:, others] + sign I, f]`` with ``f = A q + b`` (or given in f,
+    ``have_f``); the scales
+    ``c = max(|x[ip] gain| / omega_lin * shape, 1e-300)``, ``v = R / c``; Newton's variable
+    scaling ``D`` (each unknown's size on the linear mode, and |tau|, ``sp`` the pivot's shape) and
+    the damped Newton step ``dz = solve((J / c) D, -v)`` scaled to at most 0.5. The operations (and
+    so the rounding) are those of the numpy expressions they replace, NaN propagation included.
+    Returns (max |v|, |v|_2, status): 0, 1 (the solve's matrix is singular; dz undefined), 2 (it is
+    not finite: the caller solves; dz undefined). R, J, f, c, v, D, dz are outputs.
+    """
+    n = q.shape[0]
+    if not have_f:
+        fv = A @ q
+        for i in range(n):
+            f[i] = fv[i] + b[i]
+    for i in range(n):
+        R[i] = q[i] + sign * q0[i]
+    for i in range(n):
+        for j in range(n - 1):
+            J[i, j] = Phi[i, others[j]]
+        J[i, n - 1] = f[i]
+    for j in range(n - 1):
+        J[others[j], j] += sign
+    amp = abs(x[ip] * gain) / omega_lin
+    rn = 0.0
+    for i in range(n):
+        s = amp * shape[i]
+        c[i] = s if (s >= 1e-300 or s != s) else 1e-300  # np.maximum(s, 1e-300)
+        v[i] = R[i] / c[i]
+        a = abs(v[i])
+        if a > rn or a != a:  # np.max, NaN first
+            if rn == rn:
+                rn = a
+    r2 = np.sqrt(np.dot(v, v))
+    w = abs(x[ip])
+    for p in range(n - 1):
+        if p == ip:
+            D[p] = w
+        else:
+            s = w * shape[others[p]] / sp
+            D[p] = 1e-300 if 1e-300 > s else s  # Python's max(s, 1e-300)
+    D[n - 1] = abs(x[n - 1])
+    M = np.empty((n, n))
+    rhs = np.empty(n)
+    finite = True
+    for i in range(n):
+        rhs[i] = -v[i]
+        if not np.isfinite(rhs[i]):
+            finite = False
+        for j in range(n):
+            M[i, j] = (J[i, j] / c[i]) * D[j]
+            if not np.isfinite(M[i, j]):
+                finite = False
+    if not finite:
+        return rn, r2, 2
+    try:
+        d = np.linalg.solve(M, rhs)
+    except Exception:  # noqa: BLE001 - LinAlgError: singular
+        return rn, r2, 1
+    m = 0.0
+    for i in range(n):
+        a = abs(d[i])
+        if a > m or a != a:
+            if m == m:
+                m = a
+    m = 1e-300 if 1e-300 > m else m  # Python's max(m, 1e-300)
+    fac = 0.5 / m
+    fac = fac if fac < 1.0 else 1.0  # Python's min(1.0, fac)
+    for i in range(n):
+        dz[i] = d[i] * fac
+    return rn, r2, 0
+
+
 _KERNELS = ("_expsum", "_root", "_sign", "first_event", "_coeffs", "segment", "saltate", "_e1", "speed_step",
-            "_outcome", "drive", "fill_row", "segment_row", "speed_step_row")
+            "_outcome", "drive", "fill_row", "segment_row", "speed_step_row", "newton_tail")
 
 
 @contextlib.contextmanager

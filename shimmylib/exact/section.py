@@ -12,8 +12,9 @@ cycles of odd terms, ``R = phi_{T/2}(q0) + q0``). The Jacobian is exact: ``dR/dq
 import numpy as np
 
 from ..system.system import as_system
+from . import kernel as _kernel
 from .common import oscillatory_eigenvector
-from .flow import PiecewiseAffineFlow
+from .flow import FlowResult, PiecewiseAffineFlow
 
 __all__ = ["ShootingProblem", "make_flow"]
 
@@ -45,9 +46,15 @@ class ShootingProblem:
         self._cols = np.arange(n - 1)
         self._diag = np.array(self.others) * n + self._cols  # flat indices of J[others, cols]
         self._linear = None
+        self._pending = None  # the last Newton evaluation, not yet made a FlowResult (see `last`)
+        self._bufs = None  # its event arrays (PiecewiseAffineFlow.propagate_events)
 
     def _linear_mode(self):
-        """The linear oscillatory mode (computed on first use: a residual alone does not need it)."""
+        """The linear oscillatory mode (computed on first use: a residual alone does not need it; once
+        per speed, kept with the flow's tables of that speed)."""
+        store = getattr(self.flow, "_tables", None)
+        if self._linear is None and store is not None:
+            self._linear = store.get("section_linear_mode")
         if self._linear is None:
             A = self.flow.linear_state_matrix()
             lam, u = oscillatory_eigenvector(self.system, self.speed, A, eig=self.flow.linear_eig())
@@ -64,7 +71,12 @@ class ShootingProblem:
                 "ip": ip,
                 "rest": [p for p in range(self.n - 1) if p != ip],  # positions of the non-pivot unknowns
             }
+            if store is not None:
+                store["section_linear_mode"] = self._linear
         return self._linear
+
+    _NO_A = np.zeros((0, 0))
+    _NO_B = np.zeros(0)
 
     #: attributes computed from the linear mode on first use (then plain attributes)
     _LINEAR = ("omega_lin", "u", "shape", "pivot", "gain", "ip", "rest", "_shape_list")
@@ -129,6 +141,66 @@ class ShootingProblem:
         J.flat[self._diag] += 1.0 if self.half else -1.0  # + sign I on the other states' columns
         J[:, -1] = res.f
         return R, J, res
+
+    @property
+    def last(self):
+        """(x, FlowResult) of the last evaluation with the Jacobian (residual or Newton's)."""
+        d = self.__dict__
+        p = d.get("_pending")
+        if p is not None:
+            x, q, t, Phi, f, md, n_ev, stopped, at_rest = p
+            res = FlowResult(q, t, Phi, f, self.flow.events_of(self._bufs, n_ev), [], md.key, stopped, at_rest)
+            d["_last"] = (x, res)
+            d["_pending"] = None
+        if "_last" not in d:
+            raise AttributeError("last")
+        return d["_last"]
+
+    @last.setter
+    def last(self, value):
+        self.__dict__["_last"] = value
+        self.__dict__["_pending"] = None
+
+    def newton_eval(self, x):
+        """The residual at x with Newton's quantities, for :func:`shimmylib.exact.shooting._newton`.
+
+        The numbers of :meth:`residual` (the same propagation; for the exact flow its compiled
+        driver alone, :meth:`PiecewiseAffineFlow.propagate_events`), then in one compiled call
+        (:func:`shimmylib.exact.kernel.newton_tail`) the scaled residual ``v = R / scales(x)``, its max
+        and 2-norms, the step scales ``D = step_scales(x)`` and the damped Newton step ``dz``
+        (``solve((J / c) D, -v)``, at most 0.5 in its largest component). Returns
+        (max |v|, |v|_2, dz, D, ok); ok False: the matrix is singular (dz undefined). Sets
+        :attr:`last` (made a FlowResult only if read).
+        """
+        n = self.n
+        q0 = self.state_of(x)
+        out = None
+        if type(self.flow) is PiecewiseAffineFlow:
+            if self._bufs is None:
+                self._bufs = [np.empty(64), np.empty((64, n)), np.empty(64, dtype=np.int64)]
+            out = self.flow.propagate_events(q0, x[-1], self._bufs)
+        f = np.empty(n)
+        if out is not None:
+            q, t, Phi, md, n_ev, stopped, at_rest = out
+            A, b, have_f = md.A, md.b, False
+            self._pending = (np.array(x, dtype=float), q, t, Phi, f, md, n_ev, stopped, at_rest)
+        else:
+            _, _, res = self.residual(x)  # sets last
+            q, Phi = res.q, res.Phi
+            A, b, have_f = self._NO_A, self._NO_B, True
+            f[:] = res.f
+        R, J, c, v, D, dz = (np.empty(n), np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
+        lin = self._linear_mode()
+        rn, r2, status = _kernel.newton_tail(q, q0, Phi, A, b, have_f, self._others, 1.0 if self.half else -1.0,
+                                             np.asarray(x, dtype=float), lin["ip"], lin["gain"], lin["omega_lin"],
+                                             lin["shape"], lin["shape"][lin["pivot"]], R, J, f, c, v, D, dz)
+        if status == 2:  # not finite: numpy's solve (numba's refuses such a matrix)
+            try:
+                dz = np.linalg.solve((J / c[:, None]) * D, -v)
+                dz *= min(1.0, 0.5 / max(float(np.abs(dz).max()), 1e-300))
+            except np.linalg.LinAlgError:
+                status = 1
+        return rn, r2, dz, D, status != 1
 
     def amplitude_of(self, w):
         return abs(w * self.gain) / self.omega_lin

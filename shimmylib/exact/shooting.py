@@ -68,43 +68,32 @@ class ShootingResult:
         return getattr(self, key)
 
 
-def _norm(v):
-    """The 2-norm of a vector (as numpy.linalg.norm computes it, without its dispatch)."""
-    return math.sqrt(float(v.dot(v)))
-
-
 def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
-    """Damped Newton iteration on the shooting residual; returns (x, relative residual)."""
+    """Damped Newton iteration on the shooting residual; returns (x, relative residual).
+
+    The residual is scaled by :meth:`ShootingProblem.scales` (its merit function the 2-norm of
+    the scaled residual), the unknowns by :meth:`ShootingProblem.step_scales`; a step changes
+    them by at most 50 % and is halved (up to 12 times) until the merit function decreases.
+    Each evaluation is :meth:`ShootingProblem.newton_eval` (the residual with its Newton step).
+    """
     x = np.array(x, dtype=float)
-    R, J, _ = problem.residual(x)
-    c = problem.scales(x[problem.ip])
-    v = R / c  # the scaled residual (c > 0: |R|/c = |R/c|)
-    rn = float(np.abs(v).max())
-    r2 = _norm(v)  # merit function of the line search
+    rn, r2, dz, D, ok = problem.newton_eval(x)
     for _ in range(max_iter):
         if rn <= tol:
             return x, rn
-        D = problem.step_scales(x)
-        try:
-            dz = np.linalg.solve((J / c[:, None]) * D, -v)
-        except np.linalg.LinAlgError:
-            break
-        dz *= min(1.0, 0.5 / max(float(np.abs(dz).max()), 1e-300))  # at most 50 % change per step
+        if not ok:
+            break  # a singular Jacobian
         step = 1.0
         for _ in range(12):
             xn = x + step * dz * D
             if problem.upward(xn):
-                Rn, Jn, _ = problem.residual(xn)
-                cn = problem.scales(xn[problem.ip])
-                vn = Rn / cn
-                rnn = float(np.abs(vn).max())
-                r2n = _norm(vn)
+                rnn, r2n, dzn, Dn, okn = problem.newton_eval(xn)
                 if r2n < r2 or rnn <= tol:
                     break
             step *= 0.5
         else:
             break
-        x, R, J, c, v, rn, r2 = xn, Rn, Jn, cn, vn, rnn, r2n
+        x, rn, r2, dz, D, ok = xn, rnn, r2n, dzn, Dn, okn
     if rn <= tol or rn <= STALL_TOL:
         return x, rn  # converged, or stalled at the rounding floor of an ill-conditioned cycle
     raise ConvergenceError(f"periodic_orbit: Newton did not converge (relative residual {rn:.3g}) at V = {problem.speed:g} m/s")
