@@ -1326,12 +1326,12 @@ class PiecewiseAffineFlow:
             return None
         q = np.array(q0, dtype=float)
         md = self.mode_data(self.initial_mode(q))
-        view = self._table(False)
+        view = self._tables.get(False) or self._table(False)
         view.want_sv = False
-        if view.python_segment(md):
-            return None
         i = view.id_of(md)
         T = view.tab
+        if T.m_py[i]:
+            return None
         side_cur = view.side_cur
         side_cur.fill(np.nan)
         Phi = self._eye.copy()
@@ -1341,21 +1341,19 @@ class PiecewiseAffineFlow:
         k, side, code = -1, 0.0, 0
         t = 0.0
         n_ev = 0
-        last = -1
         ev_t, ev_q, ev_tr = bufs
         while True:
-            status, i, t, n_new, _, k, side, code, lt = drive(
+            if n_ev:
+                ev_t, ev_q, ev_tr = bufs[0][n_ev:], bufs[1][n_ev:], bufs[2][n_ev:]
+            status, i, t, n_new, _, k, side, code, _ = drive(
                 *T.args(), i, q, t, t_end, Phi, True, _NO_Q, False, side_cur, k, side, code, stop_mask,
-                n_ev, 1_000_000, ev_t[n_ev:], ev_q[n_ev:], ev_tr[n_ev:], False, seg_t, seg_m, seg_q, q_start)
+                n_ev, 1_000_000, ev_t, ev_q, ev_tr, False, seg_t, seg_m, seg_q, q_start)
             n_ev += n_new
-            if lt >= 0:
-                last = lt
             if status == _kernel.MISS:
                 view.add_switch(i, k, side, code, q)  # then apply it: (k, side, code) pending
             elif status == _kernel.FULL:
-                cap = 2 * len(ev_t)
-                ev_t, ev_q, ev_tr = bufs[:] = [np.resize(ev_t, cap), np.resize(ev_q, (cap, self.n)),
-                                               np.resize(ev_tr, cap)]
+                cap = 2 * len(bufs[0])
+                bufs[:] = [np.resize(bufs[0], cap), np.resize(bufs[1], (cap, self.n)), np.resize(bufs[2], cap)]
             elif status == _kernel.NEED_DSPEED:
                 view.add_speed_data(i)
             elif status == _kernel.PYSEG:

@@ -47,7 +47,7 @@ class ShootingProblem:
         self._diag = np.array(self.others) * n + self._cols  # flat indices of J[others, cols]
         self._linear = None
         self._pending = None  # the last Newton evaluation, not yet made a FlowResult (see `last`)
-        self._bufs = None  # its event arrays (PiecewiseAffineFlow.propagate_events)
+        self._tail = None  # newton_eval's constants and work arrays (set on first use)
 
     def _linear_mode(self):
         """The linear oscillatory mode (computed on first use: a residual alone does not need it; once
@@ -168,32 +168,36 @@ class ShootingProblem:
         driver alone, :meth:`PiecewiseAffineFlow.propagate_events`), then in one compiled call
         (:func:`shimmylib.exact.kernel.newton_tail`) the scaled residual ``v = R / scales(x)``, its max
         and 2-norms, the step scales ``D = step_scales(x)`` and the damped Newton step ``dz``
-        (``solve((J / c) D, -v)``, at most 0.5 in its largest component). Returns
-        (max |v|, |v|_2, dz, D, ok); ok False: the matrix is singular (dz undefined). Sets
-        :attr:`last` (made a FlowResult only if read).
+        (``solve((J / c) D, -v)``, at most 0.5 in its largest component). ``x``: a float array, kept
+        as :attr:`last`'s (not copied: not to be changed after). Returns (max |v|, |v|_2, dz, D, ok);
+        ok False: the matrix is singular (dz undefined). Sets :attr:`last` (made a FlowResult only
+        if read).
         """
         n = self.n
-        q0 = self.state_of(x)
-        out = None
-        if type(self.flow) is PiecewiseAffineFlow:
-            if self._bufs is None:
-                self._bufs = [np.empty(64), np.empty((64, n)), np.empty(64, dtype=np.int64)]
-            out = self.flow.propagate_events(q0, x[-1], self._bufs)
-        f = np.empty(n)
+        q0 = np.zeros(n)
+        q0[self._others] = x[:-1]
+        tail = self._tail
+        if tail is None:
+            lin = self._linear_mode()
+            ws = (np.empty(n), np.empty((n, n)), np.empty(n), np.empty(n))
+            tail = self._tail = (self._others, 1.0 if self.half else -1.0, lin["ip"], lin["gain"], lin["omega_lin"],
+                                 lin["shape"], lin["shape"][lin["pivot"]]) + ws
+            self._lean = type(self.flow) is PiecewiseAffineFlow
+            self._bufs = [np.empty(64), np.empty((64, n)), np.empty(64, dtype=np.int64)]
+        others, sign, ip, gain, omega_lin, shape, sp, R, J, c, v = tail
+        out = self.flow.propagate_events(q0, x[-1], self._bufs) if self._lean else None
+        f, D, dz = np.empty(n), np.empty(n), np.empty(n)
         if out is not None:
             q, t, Phi, md, n_ev, stopped, at_rest = out
             A, b, have_f = md.A, md.b, False
-            self._pending = (np.array(x, dtype=float), q, t, Phi, f, md, n_ev, stopped, at_rest)
+            self._pending = (x, q, t, Phi, f, md, n_ev, stopped, at_rest)
         else:
             _, _, res = self.residual(x)  # sets last
             q, Phi = res.q, res.Phi
             A, b, have_f = self._NO_A, self._NO_B, True
             f[:] = res.f
-        R, J, c, v, D, dz = (np.empty(n), np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
-        lin = self._linear_mode()
-        rn, r2, status = _kernel.newton_tail(q, q0, Phi, A, b, have_f, self._others, 1.0 if self.half else -1.0,
-                                             np.asarray(x, dtype=float), lin["ip"], lin["gain"], lin["omega_lin"],
-                                             lin["shape"], lin["shape"][lin["pivot"]], R, J, f, c, v, D, dz)
+        rn, r2, status = _kernel.newton_tail(q, q0, Phi, A, b, have_f, others, sign, x, ip, gain, omega_lin, shape, sp,
+                                             R, J, f, c, v, D, dz)
         if status == 2:  # not finite: numpy's solve (numba's refuses such a matrix)
             try:
                 dz = np.linalg.solve((J / c[:, None]) * D, -v)

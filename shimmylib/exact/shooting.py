@@ -85,7 +85,7 @@ def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
             break  # a singular Jacobian
         step = 1.0
         for _ in range(12):
-            xn = x + step * dz * D
+            xn = x + step * dz * D if step != 1.0 else x + dz * D  # (1.0 * dz is dz)
             if problem.upward(xn):
                 rnn, r2n, dzn, Dn, okn = problem.newton_eval(xn)
                 if r2n < r2 or rnn <= tol:
@@ -101,7 +101,7 @@ def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
 
 def floquet_multipliers(monodromy):
     """Eigenvalues of the monodromy matrix, ordered by distance from 1 (the trivial one first)."""
-    mu = np.linalg.eigvals(monodromy)
+    mu = np.linalg.eigvals(monodromy).tolist()  # Python numbers: the same values, faster arithmetic
     return tuple(complex(m) for m in sorted(mu, key=lambda m: abs(m - 1.0)))
 
 
