@@ -43,8 +43,7 @@ class ShootingProblem:
         self.out = out = system.output
         self.others = [k for k in range(n) if k != out]
         self._others = np.array(self.others)  # as an index array (no list conversion per residual)
-        self._cols = np.arange(n - 1)
-        self._diag = np.array(self.others) * n + self._cols  # flat indices of J[others, cols]
+        self._diag = self._others * n + np.arange(n - 1)  # flat indices of J[others, cols]
         self._linear = None
         self._pending = None  # the last Newton evaluation, not yet made a FlowResult (see `last`)
         self._tail = None  # newton_eval's constants and work arrays (set on first use)
@@ -94,7 +93,10 @@ class ShootingProblem:
         return q0
 
     def x_of(self, q0, tau):
-        return np.append(np.asarray(q0, dtype=float)[self.others], tau)
+        x = np.empty(self.n)
+        x[:-1] = np.asarray(q0, dtype=float)[self._others]
+        x[-1] = tau
+        return x
 
     def x_from(self, w, y, tau):
         x = np.empty(self.n)

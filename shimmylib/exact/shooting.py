@@ -130,7 +130,7 @@ def finish(problem, x, residual, full_period=False):
     mult = floquet_multipliers(Phi)
     stable = bool(max((abs(m) for m in mult[1:]), default=0.0) < 1.0)
     lc = LimitCycle(speed=problem.speed, amplitude=float(amp), omega=float(2 * np.pi / T), stable=stable,
-                    method="shooting", multipliers=mult, state=tuple(float(v) for v in q0))
+                    method="shooting", multipliers=mult, state=tuple(q0.tolist()))
     info = ShootingResult(np.array(x), residual, Phi, res.events, T, problem.half)
     return lc, info
 
