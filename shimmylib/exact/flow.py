@@ -1018,17 +1018,18 @@ class PiecewiseAffineFlow:
     def initial_mode(self, q):
         """The mode of a state q (Filippov convention where a Coulomb state is 0)."""
         terms = self.terms
+        v = np.asarray(q, dtype=float).tolist()  # the same numbers as Python floats (faster to read one by one)
         mode = [0] * len(terms)
         for i in self.coulomb:
-            mode[i] = int(_sgn(q[terms[i].state]))
+            mode[i] = int(_sgn(v[terms[i].state]))
         # directions of the freeplay states from a provisional field (regions by value)
         regions = []
         for j in self.freeplay:
             t = terms[j]
-            x = q[t.state]
+            x = v[t.state]
             mode[j] = 1 if x > t.half_width else (-1 if x < -t.half_width else 0)
             # the region whatever the direction (None: on an edge, where the direction decides it)
-            x, tol = float(x), self.region_tol(j)
+            tol = self.region_tol(j)
             r = t.region(x, 1.0, tol)
             regions.append(r if r == t.region(x, -1.0, tol) else None)
         for i in self.coulomb:  # the provisional mode is a real one (gated terms off): no extra mode built
@@ -1047,7 +1048,7 @@ class PiecewiseAffineFlow:
             t = terms[i]
             if not self.active(mode, i):
                 mode[i] = 0
-            elif q[t.state] == 0.0:
+            elif v[t.state] == 0.0:
                 mode[i] = 0
                 T = self.static_force(tuple(mode), i, q)
                 mode[i] = STUCK if t.sticks(T) else t.slip_mode(T)

@@ -163,6 +163,27 @@ class ShootingProblem:
         self.__dict__["_last"] = value
         self.__dict__["_pending"] = None
 
+    def last_transition(self):
+        """(x, Phi) of :attr:`last` (None if none), without making its FlowResult."""
+        p = self._pending
+        if p is not None:
+            return p[0], p[3]
+        last = self.__dict__.get("_last")
+        return None if last is None else (last[0], last[1].Phi)
+
+    def last_peak(self):
+        """The largest |output| at the extrema (``SwitchEvent.peak``) of :attr:`last`'s events (NaN: none),
+        without making them SwitchEvents."""
+        p = self._pending
+        if p is None:
+            peaks = [abs(e.state[self.out]) for e in self.last[1].events if e.peak]
+        else:
+            n_ev = p[6]
+            tr_py = self.flow._table(False).tab.tr_py
+            peaks = [abs(v) for v, tr in zip(self._bufs[1][:n_ev, self.out].tolist(), self._bufs[2][:n_ev].tolist())
+                     if tr_py[tr][2]]
+        return max(peaks) if peaks else float("nan")
+
     def newton_eval(self, x):
         """The residual at x with Newton's quantities, for :func:`shimmylib.exact.shooting._newton`.
 

@@ -105,8 +105,9 @@ def floquet_multipliers(monodromy):
     return tuple(complex(m) for m in sorted(mu, key=lambda m: abs(m - 1.0)))
 
 
-def finish(problem, x, residual, full_period=False):
-    """Amplitude, monodromy matrix and multipliers at the solution.
+def finish(problem, x, residual, full_period=False, info=True):
+    """Amplitude, monodromy matrix and multipliers at the solution: (LimitCycle, ShootingResult or
+    None if not ``info``).
 
     Full map: the monodromy matrix is the state transition matrix of the last Newton
     evaluation (or of a fresh full-period integration). Half map: the terms are odd, so
@@ -118,20 +119,24 @@ def finish(problem, x, residual, full_period=False):
     tau = x[-1]
     T = 2 * tau if problem.half else tau
     q0 = problem.state_of(x)
-    last = getattr(problem, "last", None)
+    last = problem.last_transition()
     if not full_period and last is not None and np.array_equal(last[0], x):
-        res = last[1]
-        Phi = res.Phi @ res.Phi if problem.half else res.Phi
+        res = None  # the last evaluation's (its events made SwitchEvents only for the ShootingResult)
+        Phi = last[1] @ last[1] if problem.half else last[1]
+        amp = problem.last_peak()
     else:
         res = problem.flow.propagate(q0, T, jacobian=True, record=False)
         Phi = res.Phi
-    peaks = [abs(e.state[problem.out]) for e in res.events if e.peak]
-    amp = max(peaks) if peaks else float("nan")
+        peaks = [abs(e.state[problem.out]) for e in res.events if e.peak]
+        amp = max(peaks) if peaks else float("nan")
     mult = floquet_multipliers(Phi)
     stable = bool(max((abs(m) for m in mult[1:]), default=0.0) < 1.0)
     lc = LimitCycle(speed=problem.speed, amplitude=float(amp), omega=float(2 * np.pi / T), stable=stable,
                     method="shooting", multipliers=mult, state=tuple(q0.tolist()))
-    info = ShootingResult(np.array(x), residual, Phi, res.events, T, problem.half)
+    if not info:
+        return lc, None
+    events = (problem.last[1] if res is None else res).events
+    info = ShootingResult(np.array(x), residual, Phi, events, T, problem.half)
     return lc, info
 
 
@@ -270,7 +275,7 @@ def periodic_orbit(model, speed, guess, *, half_period=None, tol=NEWTON_TOL, max
             except ConvergenceError as exc:
                 err = exc
                 continue
-            lc, info = finish(problem, x, rn, full_period=full_period_monodromy)
+            lc, info = finish(problem, x, rn, full_period=full_period_monodromy, info=full_output)
             return (lc, info) if full_output else lc
     raise err
 
@@ -422,7 +427,7 @@ def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None,
             if item[0] == "scan":
                 _, half, x0 = item
                 x, rn = _newton(problems[half], x0, tol=tol)
-                lc, _ = finish(problems[half], x, rn)
+                lc, _ = finish(problems[half], x, rn, info=False)
             else:
                 lc = periodic_orbit(system, speed, item[1], tol=tol)
         except (ConvergenceError, ShimmyInputError, np.linalg.LinAlgError, FloatingPointError):
