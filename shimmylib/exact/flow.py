@@ -92,6 +92,11 @@ PEAK_KINDS = (REVERSAL, STICK, EXTREMUM, GRAZE)
 #: Stop reasons besides an event kind.
 STOP_REST, STOP_MAX_EVENTS = "rest", "max_events"
 
+#: the driver's statuses (:data:`shimmylib.exact.kernel.DONE` ...)
+_DONE, _DONE_STUCK, _STOPPED, _MISS, _PYSEG, _FULL, _NEED_DSPEED = (
+    _kernel.DONE, _kernel.DONE_STUCK, _kernel.STOPPED, _kernel.MISS, _kernel.PYSEG, _kernel.FULL, _kernel.NEED_DSPEED)
+assert (_DONE, _DONE_STUCK, _STOPPED) == (0, 1, 2)
+
 #: placeholders for the kernel's Phi and q_out when not asked for
 _NO_PHI = np.zeros((0, 0))
 _NO_Q = np.zeros(0)
@@ -1333,12 +1338,12 @@ class PiecewiseAffineFlow:
         T = view.tab
         if T.m_py[i]:
             return None
-        side_cur = view.side_cur
+        ctx = view.__dict__.get("_events_ctx")
+        if ctx is None:  # what every call passes the driver (the view's work arrays)
+            ctx = view._events_ctx = (view.side_cur, T.stop_mask(())) + view.no_seg + (view.q_start,)
+        side_cur, stop_mask, seg_t, seg_m, seg_q, q_start = ctx
         side_cur.fill(np.nan)
         Phi = self._eye.copy()
-        stop_mask = T.stop_mask(())
-        seg_t, seg_m, seg_q = view.no_seg
-        q_start = view.q_start
         k, side, code = -1, 0.0, 0
         t = 0.0
         n_ev = 0
@@ -1350,23 +1355,23 @@ class PiecewiseAffineFlow:
                 *T.args(), i, q, t, t_end, Phi, True, _NO_Q, False, side_cur, k, side, code, stop_mask,
                 n_ev, 1_000_000, ev_t, ev_q, ev_tr, False, seg_t, seg_m, seg_q, q_start)
             n_ev += n_new
-            if status == _kernel.MISS:
+            if status <= _STOPPED:  # DONE, DONE_STUCK, STOPPED
+                break
+            if status == _MISS:
                 view.add_switch(i, k, side, code, q)  # then apply it: (k, side, code) pending
-            elif status == _kernel.FULL:
+            elif status == _FULL:
                 cap = 2 * len(bufs[0])
                 bufs[:] = [np.resize(bufs[0], cap), np.resize(bufs[1], (cap, self.n)), np.resize(bufs[2], cap)]
-            elif status == _kernel.NEED_DSPEED:
+            elif status == _NEED_DSPEED:
                 view.add_speed_data(i)
-            elif status == _kernel.PYSEG:
+            else:  # PYSEG
                 return None
-            else:
-                break
         md = T.modes[i]
         stopped = None
         at_rest = False
-        if status == _kernel.STOPPED:
+        if status == _STOPPED:
             stopped = STOP_MAX_EVENTS
-        elif status == _kernel.DONE_STUCK:
+        elif status == _DONE_STUCK:
             at_rest = self._rests(md, q_start, q)
         return q, t, Phi, md, n_ev, stopped, at_rest
 
