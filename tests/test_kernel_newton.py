@@ -172,10 +172,10 @@ def test_propagate_events_grows_its_buffers_and_equals_propagate():
             flow_module.clear_caches(systems=False)
         flow = PiecewiseAffineFlow(m, V)
         bufs = [np.empty(1), np.empty((1, 3)), np.empty(1, dtype=np.int64)]
-        q, t, Phi, md, n_ev, stopped, at_rest = flow.propagate_events(q0, 2.0, bufs)
+        q, t, Phi, mode, A, b, n_ev, stopped, at_rest = flow.propagate_events(q0, 2.0, bufs)
         ref = PiecewiseAffineFlow(m, V).propagate(q0, 2.0, jacobian=True, record=False)
         assert n_ev == len(ref.events) > 20 and len(bufs[0]) >= n_ev
-        got = flow_module.FlowResult(q, t, Phi, md.field(q), flow.events_of(bufs, n_ev), [], md.key, stopped, at_rest)
+        got = flow_module.FlowResult(q, t, Phi, A @ q + b, flow.events_of(bufs, n_ev), [], mode, stopped, at_rest)
         _same_flow_result(got, ref)
 
 

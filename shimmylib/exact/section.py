@@ -150,8 +150,8 @@ class ShootingProblem:
         d = self.__dict__
         p = d.get("_pending")
         if p is not None:
-            x, q, t, Phi, f, md, n_ev, stopped, at_rest = p
-            res = FlowResult(q, t, Phi, f, self.flow.events_of(self._bufs, n_ev), [], md.key, stopped, at_rest)
+            x, q, t, Phi, f, mode, n_ev, stopped, at_rest = p
+            res = FlowResult(q, t, Phi, f, self.flow.events_of(self._bufs, n_ev), [], mode, stopped, at_rest)
             d["_last"] = (x, res)
             d["_pending"] = None
         if "_last" not in d:
@@ -211,9 +211,9 @@ class ShootingProblem:
         out = self.flow.propagate_events(q0, x[-1], self._bufs) if self._lean else None
         f, D, dz = np.empty(n), np.empty(n), np.empty(n)
         if out is not None:
-            q, t, Phi, md, n_ev, stopped, at_rest = out
-            A, b, have_f = md.A, md.b, False
-            self._pending = (x, q, t, Phi, f, md, n_ev, stopped, at_rest)
+            q, t, Phi, mode, A, b, n_ev, stopped, at_rest = out
+            have_f = False
+            self._pending = (x, q, t, Phi, f, mode, n_ev, stopped, at_rest)
         else:
             _, _, res = self.residual(x)  # sets last
             q, Phi = res.q, res.Phi
