@@ -204,13 +204,16 @@ def _tail_inputs(n=3, seed=1):
 
 
 def _tail(q, q0, Phi, A, b, x, half=True, ip=0, gain=-2.5, omega=44.0, shape=(1.0, 3.0, 0.2), have_f=False, f=None):
+    """newton_tail on the Appendix A layout (others = states 1, 2): (max |v|, |v|_2, status, [R, J, f, c, v, D, dz])."""
     n = len(q)
-    others = np.array([1, 2])
+    others = [1, 2]
     shape = np.array(shape)
-    out = [np.empty(n), np.empty((n, n)), np.empty(n) if f is None else f.copy()] + [np.empty(n) for _ in range(4)]
-    rn, r2, status = kernel.newton_tail(q, q0, Phi, A, b, have_f, others, 1.0 if half else -1.0, x, ip, gain, omega,
-                                        shape, shape[others[ip]], *out)
-    return rn, r2, status, out
+    S, out = np.empty((n + 3, n)), np.empty((3, n))
+    if f is not None:
+        out[0] = f
+    consts = np.array([1.0 if half else -1.0, gain, omega, shape[others[ip]]])
+    rn, r2, status = kernel.newton_tail(q, q0, Phi, A, b, have_f, np.array([ip] + others), consts, x, shape, S, out)
+    return rn, r2, status, [S[n], S[:n], out[0], S[n + 1], S[n + 2], out[1], out[2]]
 
 
 def _tail_reference(q, q0, Phi, A, b, x, half=True, ip=0, gain=-2.5, omega=44.0, shape=(1.0, 3.0, 0.2), f=None):
@@ -270,12 +273,13 @@ def test_a_wrong_tail_is_caught(monkeypatch, mutation):
     want = _tail_reference(q, q0, Phi, A, b, x)
     py = kernel.newton_tail.py_func if hasattr(kernel.newton_tail, "py_func") else kernel.newton_tail
 
-    def mutated(q, q0, Phi, A, b, have_f, others, sign, x, ip, gain, omega_lin, shape, sp, *out):
+    def mutated(q, q0, Phi, A, b, have_f, idx, consts, x, shape, S, out):
+        consts = consts.copy()
         if mutation == "sign":
-            sign = -sign
+            consts[0] = -consts[0]
         else:
-            gain = 1.0
-        return py(q, q0, Phi, A, b, have_f, others, sign, x, ip, gain, omega_lin, shape, sp, *out)
+            consts[1] = 1.0  # the gain
+        return py(q, q0, Phi, A, b, have_f, idx, consts, x, shape, S, out)
 
     monkeypatch.setattr(kernel, "newton_tail", mutated)
     rn, r2, status, out = _tail(q, q0, Phi, A, b, x)

@@ -685,21 +685,28 @@ def fill_row(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_
 
 
 @_jit
-def newton_tail(q, q0, Phi, A, b, have_f, others, sign, x, ip, gain, omega_lin, shape, sp, R, J, f, c, v, D, dz):
+def newton_tail(q, q0, Phi, A, b, have_f, idx, consts, x, shape, S, out):
     """The shooting residual and its Newton step from one propagation (:mod:`shimmylib.exact.section`).
 
     From the final state ``q`` (in the mode of field ``A q + b``) and state transition matrix
-    ``Phi`` of the propagation of ``q0`` over tau, with x = (the states ``others`` of q0, tau):
-    ``R = q + sign q0``, ``J = [Phi[:, others] + sign I, f]`` with ``f = A q + b`` (or given in f,
-    ``have_f``); the scales
-    ``c = max(|x[ip] gain| / omega_lin * shape, 1e-300)``, ``v = R / c``; Newton's variable
-    scaling ``D`` (each unknown's size on the linear mode, and |tau|, ``sp`` the pivot's shape) and
-    the damped Newton step ``dz = solve((J / c) D, -v)`` scaled to at most 0.5. The operations (and
-    so the rounding) are those of the numpy expressions they replace, NaN propagation included.
+    ``Phi`` of the propagation of ``q0`` over tau, with x = (the states ``others = idx[1:]`` of q0,
+    tau) and ``consts = (sign, gain, omega_lin, sp)``: ``R = q + sign q0``,
+    ``J = [Phi[:, others] + sign I, f]`` with ``f = A q + b`` (or given in ``out[0]``, ``have_f``);
+    the scales ``c = max(|x[ip] gain| / omega_lin * shape, 1e-300)`` (``ip = idx[0]``, the pivot's
+    position), ``v = R / c``; Newton's variable scaling ``D`` (each unknown's size on the linear
+    mode, and |tau|; ``sp`` the pivot's shape) and the damped Newton step
+    ``dz = solve((J / c) D, -v)`` scaled to at most 0.5. The operations (and so the rounding) are
+    those of the numpy expressions they replace, NaN propagation included.
     Returns (max |v|, |v|_2, status): 0, 1 (the solve's matrix is singular; dz undefined), 2 (it is
-    not finite: the caller solves; dz undefined). R, J, f, c, v, D, dz are outputs.
+    not finite: the caller solves; dz undefined). Outputs: ``S`` (n + 3, n) holds J, R, c, v;
+    ``out`` (3, n) holds f, D, dz.
     """
     n = q.shape[0]
+    ip = idx[0]
+    others = idx[1:]
+    sign, gain, omega_lin, sp = consts[0], consts[1], consts[2], consts[3]
+    J, R, c, v = S[:n], S[n], S[n + 1], S[n + 2]
+    f, D, dz = out[0], out[1], out[2]
     if not have_f:
         fv = A @ q
         for i in range(n):

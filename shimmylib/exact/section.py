@@ -202,26 +202,27 @@ class ShootingProblem:
         tail = self._tail
         if tail is None:
             lin = self._linear_mode()
-            ws = (np.empty(n), np.empty((n, n)), np.empty(n), np.empty(n))
-            tail = self._tail = (self._others, 1.0 if self.half else -1.0, lin["ip"], lin["gain"], lin["omega_lin"],
-                                 lin["shape"], lin["shape"][lin["pivot"]]) + ws
+            idx = np.array([lin["ip"]] + self.others)
+            consts = np.array([1.0 if self.half else -1.0, lin["gain"], lin["omega_lin"], lin["shape"][lin["pivot"]]])
+            tail = self._tail = (idx, consts, lin["shape"], np.empty((n + 3, n)))  # S: J, R, c, v
             self._lean = type(self.flow) is PiecewiseAffineFlow
             self._bufs = [np.empty(64), np.empty((64, n)), np.empty(64, dtype=np.int64)]
-        others, sign, ip, gain, omega_lin, shape, sp, R, J, c, v = tail
-        out = self.flow.propagate_events(q0, x[-1], self._bufs) if self._lean else None
-        f, D, dz = np.empty(n), np.empty(n), np.empty(n)
-        if out is not None:
-            q, t, Phi, mode, A, b, n_ev, stopped, at_rest = out
+        idx, consts, shape, S = tail
+        res = self.flow.propagate_events(q0, x[-1], self._bufs) if self._lean else None
+        out = np.empty((3, n))  # f, D, dz (this evaluation's: the line search reads D and dz after the next)
+        if res is not None:
+            q, t, Phi, mode, A, b, n_ev, stopped, at_rest = res
             have_f = False
-            self._pending = (x, q, t, Phi, f, mode, n_ev, stopped, at_rest)
+            self._pending = (x, q, t, Phi, out[0], mode, n_ev, stopped, at_rest)
         else:
             _, _, res = self.residual(x)  # sets last
             q, Phi = res.q, res.Phi
             A, b, have_f = self._NO_A, self._NO_B, True
-            f[:] = res.f
-        rn, r2, status = _kernel.newton_tail(q, q0, Phi, A, b, have_f, others, sign, x, ip, gain, omega_lin, shape, sp,
-                                             R, J, f, c, v, D, dz)
+            out[0] = res.f
+        rn, r2, status = _kernel.newton_tail(q, q0, Phi, A, b, have_f, idx, consts, x, shape, S, out)
+        D, dz = out[1], out[2]
         if status == 2:  # not finite: numpy's solve (numba's refuses such a matrix)
+            J, c, v = S[:n], S[n + 1], S[n + 2]
             try:
                 dz = np.linalg.solve((J / c[:, None]) * D, -v)
                 dz *= min(1.0, 0.5 / max(float(np.abs(dz).max()), 1e-300))
