@@ -107,13 +107,13 @@ def test_newton_eval_is_the_numpy_newton_step_bit_for_bit(case, ratio, guess, ha
     points = [x for x in _trial_points(p, lc) if p.upward(x)]
     assert len(points) >= 4
     for x in points:
-        rn, r2, dz, D, ok = p.newton_eval(x)
+        rn, r2, dz, D, dzD, ok = p.newton_eval(x)
         rn_r, r2_r, dz_r, D_r, res = _reference_step(ref, x)
         assert (rn, r2) == (rn_r, r2_r)
         assert np.array_equal(D, D_r)
         assert ok == (dz_r is not None)
         if ok:
-            assert np.array_equal(dz, dz_r)
+            assert np.array_equal(dz, dz_r) and np.array_equal(dzD, dz_r * D_r)
         _same_flow_result(p.last[1], res)  # the events, made SwitchEvents when read
         assert p.last[0] is x
 
@@ -208,12 +208,12 @@ def _tail(q, q0, Phi, A, b, x, half=True, ip=0, gain=-2.5, omega=44.0, shape=(1.
     n = len(q)
     others = [1, 2]
     shape = np.array(shape)
-    S, out = np.empty((n + 3, n)), np.empty((3, n))
+    S, out = np.empty((n + 3, n)), np.empty((4, n))
     if f is not None:
         out[0] = f
     consts = np.array([1.0 if half else -1.0, gain, omega, shape[others[ip]]])
     rn, r2, status = kernel.newton_tail(q, q0, Phi, A, b, have_f, np.array([ip] + others), consts, x, shape, S, out)
-    return rn, r2, status, [S[n], S[:n], out[0], S[n + 1], S[n + 2], out[1], out[2]]
+    return rn, r2, status, [S[n], S[:n], out[0], S[n + 1], S[n + 2], out[1], out[2], out[3]]
 
 
 def _tail_reference(q, q0, Phi, A, b, x, half=True, ip=0, gain=-2.5, omega=44.0, shape=(1.0, 3.0, 0.2), f=None):
@@ -233,7 +233,7 @@ def _tail_reference(q, q0, Phi, A, b, x, half=True, ip=0, gain=-2.5, omega=44.0,
     D = np.array([w if p == ip else max(w * shape[j] / sp, 1e-300) for p, j in enumerate(others)] + [abs(float(x[-1]))])
     dz = np.linalg.solve((J / c[:, None]) * D, -v)
     dz *= min(1.0, 0.5 / max(float(np.abs(dz).max()), 1e-300))
-    return float(np.abs(v).max()), math.sqrt(float(v.dot(v))), R, J, f, c, v, D, dz
+    return float(np.abs(v).max()), math.sqrt(float(v.dot(v))), R, J, f, c, v, D, dz, dz * D
 
 
 @settings(max_examples=200, deadline=None)

@@ -699,14 +699,14 @@ def newton_tail(q, q0, Phi, A, b, have_f, idx, consts, x, shape, S, out):
     those of the numpy expressions they replace, NaN propagation included.
     Returns (max |v|, |v|_2, status): 0, 1 (the solve's matrix is singular; dz undefined), 2 (it is
     not finite: the caller solves; dz undefined). Outputs: ``S`` (n + 3, n) holds J, R, c, v;
-    ``out`` (3, n) holds f, D, dz.
+    ``out`` (4, n) holds f, D, dz and dz * D (the full Newton step's change of x).
     """
     n = q.shape[0]
     ip = idx[0]
     others = idx[1:]
     sign, gain, omega_lin, sp = consts[0], consts[1], consts[2], consts[3]
     J, R, c, v = S[:n], S[n], S[n + 1], S[n + 2]
-    f, D, dz = out[0], out[1], out[2]
+    f, D, dz, dzD = out[0], out[1], out[2], out[3]
     if not have_f:
         fv = A @ q
         for i in range(n):
@@ -766,6 +766,7 @@ def newton_tail(q, q0, Phi, A, b, have_f, idx, consts, x, shape, S, out):
     fac = fac if fac < 1.0 else 1.0  # Python's min(1.0, fac)
     for i in range(n):
         dz[i] = d[i] * fac
+        dzD[i] = dz[i] * D[i]
     return rn, r2, 0
 
 

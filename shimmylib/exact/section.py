@@ -192,8 +192,8 @@ class ShootingProblem:
         (:func:`shimmylib.exact.kernel.newton_tail`) the scaled residual ``v = R / scales(x)``, its max
         and 2-norms, the step scales ``D = step_scales(x)`` and the damped Newton step ``dz``
         (``solve((J / c) D, -v)``, at most 0.5 in its largest component). ``x``: a float array, kept
-        as :attr:`last`'s (not copied: not to be changed after). Returns (max |v|, |v|_2, dz, D, ok);
-        ok False: the matrix is singular (dz undefined). Sets :attr:`last` (made a FlowResult only
+        as :attr:`last`'s (not copied: not to be changed after). Returns (max |v|, |v|_2, dz, D, dz * D,
+        ok); ok False: the matrix is singular (dz undefined). Sets :attr:`last` (made a FlowResult only
         if read).
         """
         n = self.n
@@ -209,7 +209,7 @@ class ShootingProblem:
             self._bufs = [np.empty(64), np.empty((64, n)), np.empty(64, dtype=np.int64)]
         idx, consts, shape, S = tail
         res = self.flow.propagate_events(q0, x[-1], self._bufs) if self._lean else None
-        out = np.empty((3, n))  # f, D, dz (this evaluation's: the line search reads D and dz after the next)
+        out = np.empty((4, n))  # f, D, dz, dz D (this evaluation's: the line search reads them after the next)
         if res is not None:
             q, t, Phi, mode, A, b, n_ev, stopped, at_rest = res
             have_f = False
@@ -220,15 +220,16 @@ class ShootingProblem:
             A, b, have_f = self._NO_A, self._NO_B, True
             out[0] = res.f
         rn, r2, status = _kernel.newton_tail(q, q0, Phi, A, b, have_f, idx, consts, x, shape, S, out)
-        D, dz = out[1], out[2]
+        D, dz, dzD = out[1], out[2], out[3]
         if status == 2:  # not finite: numpy's solve (numba's refuses such a matrix)
             J, c, v = S[:n], S[n + 1], S[n + 2]
             try:
                 dz = np.linalg.solve((J / c[:, None]) * D, -v)
                 dz *= min(1.0, 0.5 / max(float(np.abs(dz).max()), 1e-300))
+                dzD = dz * D
             except np.linalg.LinAlgError:
                 status = 1
-        return rn, r2, dz, D, status != 1
+        return rn, r2, dz, D, dzD, status != 1
 
     def amplitude_of(self, w):
         return abs(w * self.gain) / self.omega_lin

@@ -77,7 +77,7 @@ def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
     Each evaluation is :meth:`ShootingProblem.newton_eval` (the residual with its Newton step).
     """
     x = np.array(x, dtype=float)
-    rn, r2, dz, D, ok = problem.newton_eval(x)
+    rn, r2, dz, D, dzD, ok = problem.newton_eval(x)
     for _ in range(max_iter):
         if rn <= tol:
             return x, rn
@@ -85,15 +85,15 @@ def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
             break  # a singular Jacobian
         step = 1.0
         for _ in range(12):
-            xn = x + step * dz * D if step != 1.0 else x + dz * D  # (1.0 * dz is dz)
+            xn = x + step * dz * D if step != 1.0 else x + dzD  # (1.0 * dz is dz)
             if problem.upward(xn):
-                rnn, r2n, dzn, Dn, okn = problem.newton_eval(xn)
+                rnn, r2n, dzn, Dn, dzDn, okn = problem.newton_eval(xn)
                 if r2n < r2 or rnn <= tol:
                     break
             step *= 0.5
         else:
             break
-        x, rn, r2, dz, D, ok = xn, rnn, r2n, dzn, Dn, okn
+        x, rn, r2, dz, D, dzD, ok = xn, rnn, r2n, dzn, Dn, dzDn, okn
     if rn <= tol or rn <= STALL_TOL:
         return x, rn  # converged, or stalled at the rounding floor of an ill-conditioned cycle
     raise ConvergenceError(f"periodic_orbit: Newton did not converge (relative residual {rn:.3g}) at V = {problem.speed:g} m/s")
