@@ -343,3 +343,14 @@ def test_initial_mode_equals_the_algorithm_with_the_provisional_field(case, V, e
         x = np.nextafter(x, np.inf if ulps > 0 else -np.inf)
     q = np.array([rate, x, y])  # (theta_dot, theta, y) of the Appendix A gear
     assert flow.initial_mode(q) == _initial_mode_reference(flow, q)
+
+
+def test_the_interpreted_kernel_gives_the_same_solve():
+    """kernel.interpreted(): the tail and the driver as plain Python (numpy's solve and products),
+    the driver called with its 40 table arrays instead of the TableRef: the same solve, bit for bit."""
+    m = _model("both")
+    V = 0.92 * V0
+    a, info_a = shooting.periodic_orbit(m, V, (2.55e-4, 44.6), full_output=True)
+    with kernel.interpreted():
+        b, info_b = shooting.periodic_orbit(m, V, (2.55e-4, 44.6), full_output=True)
+    assert a == b and np.array_equal(info_a.x, info_b.x) and np.array_equal(info_a.monodromy, info_b.monodromy)
