@@ -883,6 +883,10 @@ def warm():
     n = 2
     q = np.array([1.0, 0.0])
     saltate(np.eye(n), q, q + 1.0, q)
+    # Newton's tail of the shooting residual (shimmylib.exact.section), with the types it is called with
+    n = 3
+    newton_tail(np.ones(n), np.zeros(n), np.eye(n), np.eye(n), np.zeros(n), False, np.arange(n), np.ones(4), np.ones(n),
+                np.ones(n), np.empty((n + 3, n)), np.empty((4, n)))
     # the driver and its table with the types the flow passes them: one period of a stick-slip cycle
     from . import flow
 
