@@ -57,16 +57,17 @@ class ShootingProblem:
         if self._linear is None:
             A = self.flow.linear_state_matrix()
             lam, u = oscillatory_eigenvector(self.system, self.speed, A, eig=self.flow.linear_eig())
-            out = self.out
-            pivot = max(self.others, key=lambda j: abs(A[out, j] * u[j]))
+            row, ul = A[self.out].tolist(), u.tolist()  # Python numbers: the same products, faster one by one
+            pivot = max(self.others, key=lambda j: abs(row[j] * ul[j]))
             ip = self.others.index(pivot)
+            shape = np.abs(u)
             self._linear = {
                 "omega_lin": float(abs(lam.imag)),
                 "u": u,
-                "shape": np.abs(u),  # |component| per unit output amplitude on the linear mode
-                "_shape_list": np.abs(u).tolist(),
+                "shape": shape,  # |component| per unit output amplitude on the linear mode
+                "_shape_list": shape.tolist(),
                 "pivot": pivot,
-                "gain": float(A[out, pivot]),  # q_out' ~ gain * q_pivot on the section
+                "gain": row[pivot],  # q_out' ~ gain * q_pivot on the section
                 "ip": ip,
                 "rest": [p for p in range(self.n - 1) if p != ip],  # positions of the non-pivot unknowns
             }
