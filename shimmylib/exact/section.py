@@ -202,10 +202,15 @@ class ShootingProblem:
         q0[self._others] = x[:-1]
         tail = self._tail
         if tail is None:
-            lin = self._linear_mode()
-            idx = np.array([lin["ip"]] + self.others)
-            consts = np.array([1.0 if self.half else -1.0, lin["gain"], lin["omega_lin"], lin["shape"][lin["pivot"]]])
-            tail = self._tail = (idx, consts, lin["shape"], np.empty((n + 3, n)))  # S: J, R, c, v
+            store = getattr(self.flow, "_tables", {})  # the tail's constants: once per speed and map
+            const = store.get(("section_tail", self.half))
+            if const is None:
+                lin = self._linear_mode()
+                idx = np.array([lin["ip"]] + self.others)
+                consts = np.array([1.0 if self.half else -1.0, lin["gain"], lin["omega_lin"],
+                                   lin["shape"][lin["pivot"]]])
+                const = store[("section_tail", self.half)] = (idx, consts, lin["shape"])
+            tail = self._tail = const + (np.empty((n + 3, n)),)  # S: J, R, c, v (this problem's scratch)
             self._lean = type(self.flow) is PiecewiseAffineFlow
             self._bufs = [np.empty(64), np.empty((64, n)), np.empty(64, dtype=np.int64)]
         idx, consts, shape, S = tail
