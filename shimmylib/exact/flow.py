@@ -92,6 +92,14 @@ PEAK_KINDS = (REVERSAL, STICK, EXTREMUM, GRAZE)
 #: Stop reasons besides an event kind.
 STOP_REST, STOP_MAX_EVENTS = "rest", "max_events"
 
+#: the compiled driver (None without numba, or with NUMBA_DISABLE_JIT): called through kernel.drive_table
+_COMPILED_DRIVE = drive if _kernel.COMPILED and _kernel.drive_table is not None else None
+
+#: the driver's statuses (:data:`shimmylib.exact.kernel.DONE` ...)
+_DONE, _DONE_STUCK, _STOPPED, _MISS, _PYSEG, _FULL, _NEED_DSPEED = (
+    _kernel.DONE, _kernel.DONE_STUCK, _kernel.STOPPED, _kernel.MISS, _kernel.PYSEG, _kernel.FULL, _kernel.NEED_DSPEED)
+assert (_DONE, _DONE_STUCK, _STOPPED) == (0, 1, 2)
+
 #: placeholders for the kernel's Phi and q_out when not asked for
 _NO_PHI = np.zeros((0, 0))
 _NO_Q = np.zeros(0)
@@ -527,6 +535,16 @@ class _Table:
         if self._args is None:
             self._args = self.mode_args + (self.m_tr_id, self.tr_target, self.tr_kind, self.tr_snap, self.tr_side)
         return self._args
+
+    def ref(self):
+        """The table arrays as one :class:`shimmylib.exact.kernel.TableRef` (of :func:`~shimmylib.exact.kernel.drive_table`;
+        made again when they grow)."""
+        a = self.args()
+        r = self.__dict__.get("_ref")
+        if r is None or r[0] is not a:
+            assert len(a) == len(_kernel.TABLE_FIELDS)
+            r = self._ref = (a, _kernel.TableRef(*a))
+        return r[1]
 
     def stop_mask(self, stop_on):
         m = self.masks.get(stop_on)
@@ -1180,27 +1198,37 @@ class PiecewiseAffineFlow:
     def initial_mode(self, q):
         """The mode of a state q (Filippov convention where a Coulomb state is 0)."""
         terms = self.terms
+        v = np.asarray(q, dtype=float).tolist()  # the same numbers as Python floats (faster to read one by one)
         mode = [0] * len(terms)
         for i in self.coulomb:
-            mode[i] = int(_sgn(q[terms[i].state]))
+            mode[i] = int(_sgn(v[terms[i].state]))
         # directions of the freeplay states from a provisional field (regions by value)
+        regions = []
         for j in self.freeplay:
             t = terms[j]
-            x = q[t.state]
+            x = v[t.state]
             mode[j] = 1 if x > t.half_width else (-1 if x < -t.half_width else 0)
+            # the region whatever the direction (None: on an edge, where the direction decides it)
+            tol = self.region_tol(j)
+            r = t.region(x, 1.0, tol)
+            regions.append(r if r == t.region(x, -1.0, tol) else None)
         for i in self.coulomb:  # the provisional mode is a real one (gated terms off): no extra mode built
             if not self.active(mode, i):
                 mode[i] = 0
-        md = self.mode_data(tuple(mode))
-        f = md.field(q)
-        for j in self.freeplay:
-            t = terms[j]
-            mode[j] = t.region(float(q[t.state]), _sgn(f[t.state]), self.region_tol(j))
+        if None in regions:
+            md = self.mode_data(tuple(mode))
+            f = md.field(q)
+            for j in self.freeplay:
+                t = terms[j]
+                mode[j] = t.region(float(q[t.state]), _sgn(f[t.state]), self.region_tol(j))
+        else:
+            for j, r in zip(self.freeplay, regions):
+                mode[j] = r
         for i in self.coulomb:
             t = terms[i]
             if not self.active(mode, i):
                 mode[i] = 0
-            elif q[t.state] == 0.0:
+            elif v[t.state] == 0.0:
                 mode[i] = 0
                 T = self.static_force(tuple(mode), i, q)
                 mode[i] = STUCK if t.sticks(T) else t.slip_mode(T)
@@ -1429,9 +1457,14 @@ class PiecewiseAffineFlow:
         at_rest = False
         last = -1
         while True:
-            status, i, t, n_ev, n_seg, k, side, code, lt = drive(
-                *T.args(), i, q, t, t_end, phi, jac, svb, want_sv, side_cur, k, side, code, stop_mask,
-                len(events), max_events, ev_t, ev_q, ev_tr, rec, seg_t, seg_m, seg_q, q_start)
+            if drive is _COMPILED_DRIVE:  # the same driver, its table arrays passed as one argument
+                status, i, t, n_ev, n_seg, k, side, code, lt = _kernel.drive_table(
+                    T.ref(), i, q, t, t_end, phi, jac, svb, want_sv, side_cur, k, side, code, stop_mask,
+                    len(events), max_events, ev_t, ev_q, ev_tr, rec, seg_t, seg_m, seg_q, q_start)
+            else:  # kernel.interpreted(), or without numba
+                status, i, t, n_ev, n_seg, k, side, code, lt = drive(
+                    *T.args(), i, q, t, t_end, phi, jac, svb, want_sv, side_cur, k, side, code, stop_mask,
+                    len(events), max_events, ev_t, ev_q, ev_tr, rec, seg_t, seg_m, seg_q, q_start)
             if lt >= 0:
                 last = lt
             if n_ev:
@@ -1461,6 +1494,83 @@ class PiecewiseAffineFlow:
                     stopped = STOP_REST
         sides = T.tr_py[last][3] if last >= 0 else sides
         return md.key, q, t, sides, stopped, at_rest
+
+    def propagate_events(self, q0, t_end, bufs):
+        """``propagate(q0, t_end, jacobian=True, record=False)`` through the compiled driver alone, with
+        the events left in arrays (for a caller that reads them at most once, e.g. Newton shooting).
+
+        The same propagation as :meth:`propagate` (the same driver, tables and switchings, so the same
+        numbers), without its :class:`FlowResult` and :class:`SwitchEvent` objects. ``bufs`` is the
+        caller's list ``[ev_t, ev_q, ev_tr]`` of event arrays (grown in place when full; the events of
+        the propagation are their first rows). Returns (q, t, Phi, final mode, its A and b (the
+        table row's: ``field = A q + b``), number of events, stopped, at_rest), or None where :meth:`propagate`'s Python loop is needed (a segment the
+        driver cannot do, or a flow that overrides the segment), and then nothing is propagated.
+        :meth:`events_of` turns the arrays into SwitchEvents.
+        """
+        t_end = float(t_end)
+        if type(self)._step is not PiecewiseAffineFlow._step or not t_end > 0.0:
+            return None
+        q = np.array(q0, dtype=float)
+        md = self.mode_data(self.initial_mode(q))
+        view = self._tables.get(False) or self._table(False)
+        view.want_sv = False
+        i = view.id_of(md)
+        T = view.tab
+        if T.m_py[i]:
+            return None
+        ctx = view.__dict__.get("_events_ctx")
+        if ctx is None:  # what every call passes the driver (the view's work arrays)
+            ctx = view._events_ctx = (view.side_cur, T.stop_mask(())) + view.no_seg + (view.q_start,)
+        side_cur, stop_mask, seg_t, seg_m, seg_q, q_start = ctx
+        side_cur.fill(np.nan)
+        Phi = self._eye.copy()
+        k, side, code = -1, 0.0, 0
+        t = 0.0
+        n_ev = 0
+        ev_t, ev_q, ev_tr = bufs
+        while True:
+            if n_ev:
+                ev_t, ev_q, ev_tr = bufs[0][n_ev:], bufs[1][n_ev:], bufs[2][n_ev:]
+            if drive is _COMPILED_DRIVE:  # the same driver, its table arrays passed as one argument
+                status, i, t, n_new, _, k, side, code, _ = _kernel.drive_table(
+                    T.ref(), i, q, t, t_end, Phi, True, _NO_Q, False, side_cur, k, side, code, stop_mask,
+                    n_ev, 1_000_000, ev_t, ev_q, ev_tr, False, seg_t, seg_m, seg_q, q_start)
+            else:  # kernel.interpreted(), or without numba
+                status, i, t, n_new, _, k, side, code, _ = drive(
+                    *T.args(), i, q, t, t_end, Phi, True, _NO_Q, False, side_cur, k, side, code, stop_mask,
+                    n_ev, 1_000_000, ev_t, ev_q, ev_tr, False, seg_t, seg_m, seg_q, q_start)
+            n_ev += n_new
+            if status <= _STOPPED:  # DONE, DONE_STUCK, STOPPED
+                break
+            if status == _MISS:
+                view.add_switch(i, k, side, code, q)  # then apply it: (k, side, code) pending
+            elif status == _FULL:
+                cap = 2 * len(bufs[0])
+                bufs[:] = [np.resize(bufs[0], cap), np.resize(bufs[1], (cap, self.n)), np.resize(bufs[2], cap)]
+            elif status == _NEED_DSPEED:
+                view.add_speed_data(i)
+            else:  # PYSEG
+                return None
+        stopped = None
+        at_rest = False
+        if status == _STOPPED:
+            stopped = STOP_MAX_EVENTS
+        elif status == _DONE_STUCK:
+            at_rest = self._rests(view.mode_of(i), q_start, q)
+        return q, t, Phi, T.keys[i], T.m_A[i], T.m_b[i], n_ev, stopped, at_rest
+
+    def events_of(self, bufs, n_ev):
+        """The SwitchEvents of the first ``n_ev`` rows of :meth:`propagate_events`'s event arrays."""
+        ev_t, ev_q, ev_tr = bufs
+        tr_py = self._table(False).tab.tr_py
+        events = []
+        new = object.__new__
+        for tt, qq, tr in zip(ev_t[:n_ev].tolist(), ev_q[:n_ev].copy(), ev_tr[:n_ev].tolist()):
+            kind, term, peak, _ = tr_py[tr]
+            ev = new(SwitchEvent)  # a frozen dataclass: its fields set directly (what __init__ does, faster)
+            ev.__dict__.update(time=tt, state=qq, kind=kind, term=term, peak=peak)
+            events.append(ev)
+        return events
 
     # ---- the derivative with respect to the ground speed (variational equations) ----------
     def speed_derivative_data(self, md):
