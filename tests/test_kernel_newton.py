@@ -346,8 +346,8 @@ def test_initial_mode_equals_the_algorithm_with_the_provisional_field(case, V, e
 
 
 def test_the_interpreted_kernel_gives_the_same_solve():
-    """kernel.interpreted(): the tail and the driver as plain Python (numpy's solve and products),
-    the driver called with its 40 table arrays instead of the TableRef: the same solve, bit for bit."""
+    """kernel.interpreted(): the tail and the driver as plain Python (numpy's solve and products):
+    the same solve, bit for bit."""
     m = _model("both")
     V = 0.92 * V0
     a, info_a = shooting.periodic_orbit(m, V, (2.55e-4, 44.6), full_output=True)

@@ -92,9 +92,6 @@ PEAK_KINDS = (REVERSAL, STICK, EXTREMUM, GRAZE)
 #: Stop reasons besides an event kind.
 STOP_REST, STOP_MAX_EVENTS = "rest", "max_events"
 
-#: the compiled driver (None without numba, or with NUMBA_DISABLE_JIT): called through kernel.drive_table
-_COMPILED_DRIVE = drive if _kernel.COMPILED and _kernel.drive_table is not None else None
-
 #: the driver's statuses (:data:`shimmylib.exact.kernel.DONE` ...)
 _DONE, _DONE_STUCK, _STOPPED, _MISS, _PYSEG, _FULL, _NEED_DSPEED = (
     _kernel.DONE, _kernel.DONE_STUCK, _kernel.STOPPED, _kernel.MISS, _kernel.PYSEG, _kernel.FULL, _kernel.NEED_DSPEED)
@@ -535,16 +532,6 @@ class _Table:
         if self._args is None:
             self._args = self.mode_args + (self.m_tr_id, self.tr_target, self.tr_kind, self.tr_snap, self.tr_side)
         return self._args
-
-    def ref(self):
-        """The table arrays as one :class:`shimmylib.exact.kernel.TableRef` (of :func:`~shimmylib.exact.kernel.drive_table`;
-        made again when they grow)."""
-        a = self.args()
-        r = self.__dict__.get("_ref")
-        if r is None or r[0] is not a:
-            assert len(a) == len(_kernel.TABLE_FIELDS)
-            r = self._ref = (a, _kernel.TableRef(*a))
-        return r[1]
 
     def stop_mask(self, stop_on):
         m = self.masks.get(stop_on)
@@ -1457,14 +1444,9 @@ class PiecewiseAffineFlow:
         at_rest = False
         last = -1
         while True:
-            if drive is _COMPILED_DRIVE:  # the same driver, its table arrays passed as one argument
-                status, i, t, n_ev, n_seg, k, side, code, lt = _kernel.drive_table(
-                    T.ref(), i, q, t, t_end, phi, jac, svb, want_sv, side_cur, k, side, code, stop_mask,
-                    len(events), max_events, ev_t, ev_q, ev_tr, rec, seg_t, seg_m, seg_q, q_start)
-            else:  # kernel.interpreted(), or without numba
-                status, i, t, n_ev, n_seg, k, side, code, lt = drive(
-                    *T.args(), i, q, t, t_end, phi, jac, svb, want_sv, side_cur, k, side, code, stop_mask,
-                    len(events), max_events, ev_t, ev_q, ev_tr, rec, seg_t, seg_m, seg_q, q_start)
+            status, i, t, n_ev, n_seg, k, side, code, lt = drive(
+                *T.args(), i, q, t, t_end, phi, jac, svb, want_sv, side_cur, k, side, code, stop_mask,
+                len(events), max_events, ev_t, ev_q, ev_tr, rec, seg_t, seg_m, seg_q, q_start)
             if lt >= 0:
                 last = lt
             if n_ev:
@@ -1511,10 +1493,12 @@ class PiecewiseAffineFlow:
         if type(self)._step is not PiecewiseAffineFlow._step or not t_end > 0.0:
             return None
         q = np.array(q0, dtype=float)
-        md = self.mode_data(self.initial_mode(q))
+        key = self.initial_mode(q)
         view = self._tables.get(False) or self._table(False)
         view.want_sv = False
-        i = view.id_of(md)
+        i = view.ids.get(key)  # a row of this speed (its _Mode not needed)
+        if i is None:
+            i = view.id_of(self.mode_data(key))
         T = view.tab
         if T.m_py[i]:
             return None
@@ -1531,14 +1515,9 @@ class PiecewiseAffineFlow:
         while True:
             if n_ev:
                 ev_t, ev_q, ev_tr = bufs[0][n_ev:], bufs[1][n_ev:], bufs[2][n_ev:]
-            if drive is _COMPILED_DRIVE:  # the same driver, its table arrays passed as one argument
-                status, i, t, n_new, _, k, side, code, _ = _kernel.drive_table(
-                    T.ref(), i, q, t, t_end, Phi, True, _NO_Q, False, side_cur, k, side, code, stop_mask,
-                    n_ev, 1_000_000, ev_t, ev_q, ev_tr, False, seg_t, seg_m, seg_q, q_start)
-            else:  # kernel.interpreted(), or without numba
-                status, i, t, n_new, _, k, side, code, _ = drive(
-                    *T.args(), i, q, t, t_end, Phi, True, _NO_Q, False, side_cur, k, side, code, stop_mask,
-                    n_ev, 1_000_000, ev_t, ev_q, ev_tr, False, seg_t, seg_m, seg_q, q_start)
+            status, i, t, n_new, _, k, side, code, _ = drive(
+                *T.args(), i, q, t, t_end, Phi, True, _NO_Q, False, side_cur, k, side, code, stop_mask,
+                n_ev, 1_000_000, ev_t, ev_q, ev_tr, False, seg_t, seg_m, seg_q, q_start)
             n_ev += n_new
             if status <= _STOPPED:  # DONE, DONE_STUCK, STOPPED
                 break

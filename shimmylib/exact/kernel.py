@@ -579,45 +579,6 @@ def drive(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fix
             return STOPPED, mode, t, n_ev, n_seg, -1, 0.0, 0, last
 
 
-#: The table arrays of :func:`drive`, in the order of its arguments (:class:`TableRef`'s fields).
-TABLE_FIELDS = ("m_py", "m_ne", "m_lam", "m_abslam", "m_lammax", "m_P", "m_Pinv", "m_qs", "m_aug", "m_fixed", "m_h",
-                "m_grid", "m_gexp", "m_A", "m_b", "m_ms", "m_CP", "m_S0", "m_absS0D", "m_fixside", "m_track", "m_C",
-                "m_stuck", "m_rule", "m_rtau", "m_rtau0", "m_rlevel", "m_rs", "m_rgate", "m_runit", "m_hassv", "m_Ap",
-                "m_bp", "m_hasdc", "m_dcq", "tr_id", "tr_target", "tr_kind", "tr_snap", "tr_side")
-
-if numba is not None:
-    from numba.core import types as _types
-    from numba.experimental import structref as _structref
-
-    @_structref.register
-    class _TableRefType(_types.StructRef):
-        def preprocess_fields(self, fields):
-            return tuple((name, _types.unliteral(typ)) for name, typ in fields)
-
-    class TableRef(_structref.StructRefProxy):
-        """The table arrays of :func:`drive` (:data:`TABLE_FIELDS`, the same arrays, not copies) as one
-        object: :func:`drive_table` takes it as one argument, which the call passes about 2 us faster
-        than 40 arrays (numba unboxes each array argument at every call)."""
-
-    _structref.define_proxy(TableRef, _TableRefType, list(TABLE_FIELDS))
-
-    @_jit
-    def drive_table(tab, mode, q, t, t_end, Phi, jac, sv, want_sv, side_cur, pend_k, pend_side, pend_code,
-                    stop_mask, n_before, max_events, ev_t, ev_q, ev_tr, rec, seg_t, seg_m, seg_q, q_start):
-        """:func:`drive` on the table arrays of a :class:`TableRef` (the same driver: its arguments
-        unpacked)."""
-        return drive(tab.m_py, tab.m_ne, tab.m_lam, tab.m_abslam, tab.m_lammax, tab.m_P, tab.m_Pinv, tab.m_qs,
-                     tab.m_aug, tab.m_fixed, tab.m_h, tab.m_grid, tab.m_gexp, tab.m_A, tab.m_b, tab.m_ms, tab.m_CP,
-                     tab.m_S0, tab.m_absS0D, tab.m_fixside, tab.m_track, tab.m_C, tab.m_stuck, tab.m_rule,
-                     tab.m_rtau, tab.m_rtau0, tab.m_rlevel, tab.m_rs, tab.m_rgate, tab.m_runit, tab.m_hassv,
-                     tab.m_Ap, tab.m_bp, tab.m_hasdc, tab.m_dcq, tab.tr_id, tab.tr_target, tab.tr_kind,
-                     tab.tr_snap, tab.tr_side, mode, q, t, t_end, Phi, jac, sv, want_sv, side_cur, pend_k,
-                     pend_side, pend_code, stop_mask, n_before, max_events, ev_t, ev_q, ev_tr, rec, seg_t, seg_m,
-                     seg_q, q_start)
-else:  # pragma: no cover - without numba the flow calls drive itself
-    TableRef = drive_table = None
-
-
 @_jit
 def segment_row(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_h, m_grid, m_gexp,
                 m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck, i, side_in, q0, horizon,
