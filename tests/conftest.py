@@ -1,10 +1,20 @@
 """Shared fixtures: the Appendix B gear and the paper's three nonlinear cases."""
 
+import os
+
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from shimmylib import ShimmyModel, appendix_b, nonlinearities_from
 from shimmylib.linear import linear_shimmy_speed
+
+# The property tests draw the same examples in every run of `make test` (derandomized): a red run is
+# reproducible, and no submission lands or fails by the luck of its draw. HYPOTHESIS_PROFILE=explore
+# draws new examples (to look for counterexamples: a find becomes an @example of its test).
+settings.register_profile("repeatable", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 #: The paper's cases (Figs. 1-3): coulomb friction, freeplay.
 CASES = {
