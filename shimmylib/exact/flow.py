@@ -92,6 +92,11 @@ PEAK_KINDS = (REVERSAL, STICK, EXTREMUM, GRAZE)
 #: Stop reasons besides an event kind.
 STOP_REST, STOP_MAX_EVENTS = "rest", "max_events"
 
+#: the driver's statuses (:data:`shimmylib.exact.kernel.DONE` ...)
+_DONE, _DONE_STUCK, _STOPPED, _MISS, _PYSEG, _FULL, _NEED_DSPEED = (
+    _kernel.DONE, _kernel.DONE_STUCK, _kernel.STOPPED, _kernel.MISS, _kernel.PYSEG, _kernel.FULL, _kernel.NEED_DSPEED)
+assert (_DONE, _DONE_STUCK, _STOPPED) == (0, 1, 2)
+
 #: placeholders for the kernel's Phi and q_out when not asked for
 _NO_PHI = np.zeros((0, 0))
 _NO_Q = np.zeros(0)
@@ -891,36 +896,61 @@ def _structure(system):
     return st
 
 
-def _pattern_eigs(patterns, lams, Ps, h):
+def _pattern_eigs(patterns, lams, Ps):
     """Each pattern's eigen data ``[lam, P, P^-1, grid, exp(grid lam), shared]`` (see :class:`_Mode`), in
     batched calls over the stack of patterns (the same values as one pattern at a time); a pattern whose
     A is singular (augmented) or whose P^-1 fails gets ``[lam, P, None]``, its mode's own path.
 
-    Returns ({pattern: eigen data}, the stacks (lam, P, P^-1, |lam|, max |lam| + 1e-300, h, grid,
-    exp(grid lam)) when every pattern has its data, else None)."""
-    out = {e: [lams[k], Ps[k], None] for k, e in enumerate(patterns)}
+    Returns ({pattern: eigen data} (made on first use of a pattern), the stacks (lam, P, P^-1, |lam|,
+    max |lam| + 1e-300, h, grid, exp(grid lam)) when every pattern has its data, else None, and the
+    flow's sampling step h = SAMPLE_FRACTION / max |lam|)."""
     L = lams.astype(complex)
     AL = np.abs(L)
     amax = AL.max(axis=1).tolist()
     amin = AL.min(axis=1).tolist()
+    h = SAMPLE_FRACTION / max(amax)
     ok = [k for k in range(len(patterns)) if not amin[k] <= amax[k] / SINGULAR_COND]
-    if not ok:
-        return out, None
     every = len(ok) == len(patterns)
-    Pc = (Ps if every else Ps[ok]).astype(complex)
-    try:
-        Pinv = np.linalg.inv(Pc)
-    except np.linalg.LinAlgError:
-        return out, None
-    hs = np.array([min(h, SAMPLE_FRACTION / amax[k]) if amax[k] > 0 else h for k in ok])
-    grids = hs[:, None] * _SAMPLE_STEPS
-    gexp = np.exp(grids[:, :, None] * (L if every else L[ok])[:, None, :])
-    for j, k in enumerate(ok):
-        shared = (L[k], Pc[j], Pinv[j], AL[k], amax[k] + 1e-300, amax[k])
-        out[patterns[k]] = [lams[k], Ps[k], Pinv[j], grids[j], gexp[j], shared]
+    data = None
+    if ok:
+        Pc = (Ps if every else Ps[ok]).astype(complex)
+        try:
+            Pinv = np.linalg.inv(Pc)
+        except np.linalg.LinAlgError:
+            ok, every = [], False
+    if ok:
+        hs = np.array([min(h, SAMPLE_FRACTION / amax[k]) if amax[k] > 0 else h for k in ok])
+        grids = hs[:, None] * _SAMPLE_STEPS
+        gexp = np.exp(grids[:, :, None] * (L if every else L[ok])[:, None, :])
+        data = (L, Pc, Pinv, AL, amax, grids, gexp)
+    out = _PatternEigs(patterns, lams, Ps, ok, data)
     if not every:
-        return out, None
-    return out, (L, Pc, Pinv, AL, np.array(amax) + 1e-300, hs, grids, gexp)
+        return out, None, h
+    return out, (L, Pc, Pinv, AL, np.array(amax) + 1e-300, hs, grids, gexp), h
+
+
+class _PatternEigs(dict):
+    """{spring pattern: its eigen data (see :func:`_pattern_eigs`)}, each made on first use (a flow whose
+    rows come from the stacks never needs them)."""
+
+    def __init__(self, patterns, lams, Ps, ok, data):
+        super().__init__()
+        self._index = {e: k for k, e in enumerate(patterns)}
+        self._pos = {k: j for j, k in enumerate(ok)}
+        self._parts = (lams, Ps, data)
+
+    def __missing__(self, pattern):
+        k = self._index[pattern]
+        j = self._pos.get(k)
+        lams, Ps, data = self._parts
+        if j is None:
+            eig = [lams[k], Ps[k], None]
+        else:
+            L, Pc, Pinv, AL, amax, grids, gexp = data
+            shared = (L[k], Pc[j], Pinv[j], AL[k], amax[k] + 1e-300, amax[k])
+            eig = [lams[k], Ps[k], Pinv[j], grids[j], gexp[j], shared]
+        self[pattern] = eig
+        return eig
 
 
 #: the sampling grid of an event search in steps of h (SAMPLES_PER_CHUNK of them)
@@ -963,9 +993,7 @@ class PiecewiseAffineFlow:
             stack = st["A0_stack"] + self.speed * self._dA_dV
             lams, Ps = np.linalg.eig(stack)  # every pattern's eigendecomposition in one call
             A_engaged = {e: stack[k] for k, e in enumerate(patterns)}
-            lam_max = float(np.abs(lams).max())
-            h = SAMPLE_FRACTION / lam_max
-            eig_engaged, stacks = _pattern_eigs(patterns, lams, Ps, h)
+            eig_engaged, stacks, h = _pattern_eigs(patterns, lams, Ps)
             if stacks is not None:
                 stacks = (stack,) + stacks
             tables = (A_engaged, h, {}, {}, eig_engaged, {}, stacks)
@@ -1157,27 +1185,37 @@ class PiecewiseAffineFlow:
     def initial_mode(self, q):
         """The mode of a state q (Filippov convention where a Coulomb state is 0)."""
         terms = self.terms
+        v = np.asarray(q, dtype=float).tolist()  # the same numbers as Python floats (faster to read one by one)
         mode = [0] * len(terms)
         for i in self.coulomb:
-            mode[i] = int(_sgn(q[terms[i].state]))
+            mode[i] = int(_sgn(v[terms[i].state]))
         # directions of the freeplay states from a provisional field (regions by value)
+        regions = []
         for j in self.freeplay:
             t = terms[j]
-            x = q[t.state]
+            x = v[t.state]
             mode[j] = 1 if x > t.half_width else (-1 if x < -t.half_width else 0)
+            # the region whatever the direction (None: on an edge, where the direction decides it)
+            tol = self.region_tol(j)
+            r = t.region(x, 1.0, tol)
+            regions.append(r if r == t.region(x, -1.0, tol) else None)
         for i in self.coulomb:  # the provisional mode is a real one (gated terms off): no extra mode built
             if not self.active(mode, i):
                 mode[i] = 0
-        md = self.mode_data(tuple(mode))
-        f = md.field(q)
-        for j in self.freeplay:
-            t = terms[j]
-            mode[j] = t.region(float(q[t.state]), _sgn(f[t.state]), self.region_tol(j))
+        if None in regions:
+            md = self.mode_data(tuple(mode))
+            f = md.field(q)
+            for j in self.freeplay:
+                t = terms[j]
+                mode[j] = t.region(float(q[t.state]), _sgn(f[t.state]), self.region_tol(j))
+        else:
+            for j, r in zip(self.freeplay, regions):
+                mode[j] = r
         for i in self.coulomb:
             t = terms[i]
             if not self.active(mode, i):
                 mode[i] = 0
-            elif q[t.state] == 0.0:
+            elif v[t.state] == 0.0:
                 mode[i] = 0
                 T = self.static_force(tuple(mode), i, q)
                 mode[i] = STUCK if t.sticks(T) else t.slip_mode(T)
@@ -1438,6 +1476,80 @@ class PiecewiseAffineFlow:
                     stopped = STOP_REST
         sides = T.tr_py[last][3] if last >= 0 else sides
         return md.key, q, t, sides, stopped, at_rest
+
+    def propagate_events(self, q0, t_end, bufs):
+        """``propagate(q0, t_end, jacobian=True, record=False)`` through the compiled driver alone, with
+        the events left in arrays (for a caller that reads them at most once, e.g. Newton shooting).
+
+        The same propagation as :meth:`propagate` (the same driver, tables and switchings, so the same
+        numbers), without its :class:`FlowResult` and :class:`SwitchEvent` objects. ``bufs`` is the
+        caller's list ``[ev_t, ev_q, ev_tr]`` of event arrays (grown in place when full; the events of
+        the propagation are their first rows). Returns (q, t, Phi, final mode, its A and b (the
+        table row's: ``field = A q + b``), number of events, stopped, at_rest), or None where :meth:`propagate`'s Python loop is needed (a segment the
+        driver cannot do, or a flow that overrides the segment), and then nothing is propagated.
+        :meth:`events_of` turns the arrays into SwitchEvents.
+        """
+        t_end = float(t_end)
+        if type(self)._step is not PiecewiseAffineFlow._step or not t_end > 0.0:
+            return None
+        q = np.array(q0, dtype=float)
+        key = self.initial_mode(q)
+        view = self._tables.get(False) or self._table(False)
+        view.want_sv = False
+        i = view.ids.get(key)  # a row of this speed (its _Mode not needed)
+        if i is None:
+            i = view.id_of(self.mode_data(key))
+        T = view.tab
+        if T.m_py[i]:
+            return None
+        ctx = view.__dict__.get("_events_ctx")
+        if ctx is None:  # what every call passes the driver (the view's work arrays)
+            ctx = view._events_ctx = (view.side_cur, T.stop_mask(())) + view.no_seg + (view.q_start,)
+        side_cur, stop_mask, seg_t, seg_m, seg_q, q_start = ctx
+        side_cur.fill(np.nan)
+        Phi = self._eye.copy()
+        k, side, code = -1, 0.0, 0
+        t = 0.0
+        n_ev = 0
+        ev_t, ev_q, ev_tr = bufs
+        while True:
+            if n_ev:
+                ev_t, ev_q, ev_tr = bufs[0][n_ev:], bufs[1][n_ev:], bufs[2][n_ev:]
+            status, i, t, n_new, _, k, side, code, _ = drive(
+                *T.args(), i, q, t, t_end, Phi, True, _NO_Q, False, side_cur, k, side, code, stop_mask,
+                n_ev, 1_000_000, ev_t, ev_q, ev_tr, False, seg_t, seg_m, seg_q, q_start)
+            n_ev += n_new
+            if status <= _STOPPED:  # DONE, DONE_STUCK, STOPPED
+                break
+            if status == _MISS:
+                view.add_switch(i, k, side, code, q)  # then apply it: (k, side, code) pending
+            elif status == _FULL:
+                cap = 2 * len(bufs[0])
+                bufs[:] = [np.resize(bufs[0], cap), np.resize(bufs[1], (cap, self.n)), np.resize(bufs[2], cap)]
+            elif status == _NEED_DSPEED:
+                view.add_speed_data(i)
+            else:  # PYSEG
+                return None
+        stopped = None
+        at_rest = False
+        if status == _STOPPED:
+            stopped = STOP_MAX_EVENTS
+        elif status == _DONE_STUCK:
+            at_rest = self._rests(view.mode_of(i), q_start, q)
+        return q, t, Phi, T.keys[i], T.m_A[i], T.m_b[i], n_ev, stopped, at_rest
+
+    def events_of(self, bufs, n_ev):
+        """The SwitchEvents of the first ``n_ev`` rows of :meth:`propagate_events`'s event arrays."""
+        ev_t, ev_q, ev_tr = bufs
+        tr_py = self._table(False).tab.tr_py
+        events = []
+        new = object.__new__
+        for tt, qq, tr in zip(ev_t[:n_ev].tolist(), ev_q[:n_ev].copy(), ev_tr[:n_ev].tolist()):
+            kind, term, peak, _ = tr_py[tr]
+            ev = new(SwitchEvent)  # a frozen dataclass: its fields set directly (what __init__ does, faster)
+            ev.__dict__.update(time=tt, state=qq, kind=kind, term=term, peak=peak)
+            events.append(ev)
+        return events
 
     # ---- the derivative with respect to the ground speed (variational equations) ----------
     def speed_derivative_data(self, md):

@@ -68,43 +68,32 @@ class ShootingResult:
         return getattr(self, key)
 
 
-def _norm(v):
-    """The 2-norm of a vector (as numpy.linalg.norm computes it, without its dispatch)."""
-    return math.sqrt(float(v.dot(v)))
-
-
 def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
-    """Damped Newton iteration on the shooting residual; returns (x, relative residual)."""
+    """Damped Newton iteration on the shooting residual; returns (x, relative residual).
+
+    The residual is scaled by :meth:`ShootingProblem.scales` (its merit function the 2-norm of
+    the scaled residual), the unknowns by :meth:`ShootingProblem.step_scales`; a step changes
+    them by at most 50 % and is halved (up to 12 times) until the merit function decreases.
+    Each evaluation is :meth:`ShootingProblem.newton_eval` (the residual with its Newton step).
+    """
     x = np.array(x, dtype=float)
-    R, J, _ = problem.residual(x)
-    c = problem.scales(x[problem.ip])
-    v = R / c  # the scaled residual (c > 0: |R|/c = |R/c|)
-    rn = float(np.abs(v).max())
-    r2 = _norm(v)  # merit function of the line search
+    rn, r2, dz, D, dzD, ok = problem.newton_eval(x)
     for _ in range(max_iter):
         if rn <= tol:
             return x, rn
-        D = problem.step_scales(x)
-        try:
-            dz = np.linalg.solve((J / c[:, None]) * D, -v)
-        except np.linalg.LinAlgError:
-            break
-        dz *= min(1.0, 0.5 / max(float(np.abs(dz).max()), 1e-300))  # at most 50 % change per step
+        if not ok:
+            break  # a singular Jacobian
         step = 1.0
         for _ in range(12):
-            xn = x + step * dz * D
+            xn = x + step * dz * D if step != 1.0 else x + dzD  # (1.0 * dz is dz)
             if problem.upward(xn):
-                Rn, Jn, _ = problem.residual(xn)
-                cn = problem.scales(xn[problem.ip])
-                vn = Rn / cn
-                rnn = float(np.abs(vn).max())
-                r2n = _norm(vn)
+                rnn, r2n, dzn, Dn, dzDn, okn = problem.newton_eval(xn)
                 if r2n < r2 or rnn <= tol:
                     break
             step *= 0.5
         else:
             break
-        x, R, J, c, v, rn, r2 = xn, Rn, Jn, cn, vn, rnn, r2n
+        x, rn, r2, dz, D, dzD, ok = xn, rnn, r2n, dzn, Dn, dzDn, okn
     if rn <= tol or rn <= STALL_TOL:
         return x, rn  # converged, or stalled at the rounding floor of an ill-conditioned cycle
     raise ConvergenceError(f"periodic_orbit: Newton did not converge (relative residual {rn:.3g}) at V = {problem.speed:g} m/s")
@@ -112,12 +101,13 @@ def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
 
 def floquet_multipliers(monodromy):
     """Eigenvalues of the monodromy matrix, ordered by distance from 1 (the trivial one first)."""
-    mu = np.linalg.eigvals(monodromy)
+    mu = np.linalg.eigvals(monodromy).tolist()  # Python numbers: the same values, faster arithmetic
     return tuple(complex(m) for m in sorted(mu, key=lambda m: abs(m - 1.0)))
 
 
-def finish(problem, x, residual, full_period=False):
-    """Amplitude, monodromy matrix and multipliers at the solution.
+def finish(problem, x, residual, full_period=False, info=True):
+    """Amplitude, monodromy matrix and multipliers at the solution: (LimitCycle, ShootingResult or
+    None if not ``info``).
 
     Full map: the monodromy matrix is the state transition matrix of the last Newton
     evaluation (or of a fresh full-period integration). Half map: the terms are odd, so
@@ -129,20 +119,24 @@ def finish(problem, x, residual, full_period=False):
     tau = x[-1]
     T = 2 * tau if problem.half else tau
     q0 = problem.state_of(x)
-    last = getattr(problem, "last", None)
+    last = problem.last_transition()
     if not full_period and last is not None and np.array_equal(last[0], x):
-        res = last[1]
-        Phi = res.Phi @ res.Phi if problem.half else res.Phi
+        res = None  # the last evaluation's (its events made SwitchEvents only for the ShootingResult)
+        Phi = last[1] @ last[1] if problem.half else last[1]
+        amp = problem.last_peak()
     else:
         res = problem.flow.propagate(q0, T, jacobian=True, record=False)
         Phi = res.Phi
-    peaks = [abs(e.state[problem.out]) for e in res.events if e.peak]
-    amp = max(peaks) if peaks else float("nan")
+        peaks = [abs(e.state[problem.out]) for e in res.events if e.peak]
+        amp = max(peaks) if peaks else float("nan")
     mult = floquet_multipliers(Phi)
     stable = bool(max((abs(m) for m in mult[1:]), default=0.0) < 1.0)
     lc = LimitCycle(speed=problem.speed, amplitude=float(amp), omega=float(2 * np.pi / T), stable=stable,
-                    method="shooting", multipliers=mult, state=tuple(float(v) for v in q0))
-    info = ShootingResult(np.array(x), residual, Phi, res.events, T, problem.half)
+                    method="shooting", multipliers=mult, state=tuple(q0.tolist()))
+    if not info:
+        return lc, None
+    events = (problem.last[1] if res is None else res).events
+    info = ShootingResult(np.array(x), residual, Phi, events, T, problem.half)
     return lc, info
 
 
@@ -281,7 +275,7 @@ def periodic_orbit(model, speed, guess, *, half_period=None, tol=NEWTON_TOL, max
             except ConvergenceError as exc:
                 err = exc
                 continue
-            lc, info = finish(problem, x, rn, full_period=full_period_monodromy)
+            lc, info = finish(problem, x, rn, full_period=full_period_monodromy, info=full_output)
             return (lc, info) if full_output else lc
     raise err
 
@@ -433,7 +427,7 @@ def limit_cycles(model, speed, *, guesses=None, scan=True, amplitude_range=None,
             if item[0] == "scan":
                 _, half, x0 = item
                 x, rn = _newton(problems[half], x0, tol=tol)
-                lc, _ = finish(problems[half], x, rn)
+                lc, _ = finish(problems[half], x, rn, info=False)
             else:
                 lc = periodic_orbit(system, speed, item[1], tol=tol)
         except (ConvergenceError, ShimmyInputError, np.linalg.LinAlgError, FloatingPointError):
