@@ -818,6 +818,18 @@ def stuck_field(M, K, b, stuck):
 _STUCK_PARTS = {}
 
 
+def _switch_events(tr_py, ev_t, ev_q, ev_tr, n_ev):
+    """The SwitchEvents of the driver's first ``n_ev`` events (times, states, switchings of the table)."""
+    events = []
+    new = object.__new__
+    for tt, qq, tr in zip(ev_t[:n_ev].tolist(), ev_q[:n_ev].copy(), ev_tr[:n_ev].tolist()):
+        kind, term, peak, _ = tr_py[tr]
+        ev = new(SwitchEvent)  # a frozen dataclass: its fields set directly (what __init__ does, faster)
+        ev.__dict__.update(time=tt, state=qq, kind=kind, term=term, peak=peak)
+        events.append(ev)
+    return events
+
+
 def _sgn(x):
     return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
 
@@ -1450,13 +1462,7 @@ class PiecewiseAffineFlow:
             if lt >= 0:
                 last = lt
             if n_ev:
-                tr_py = T.tr_py
-                new = object.__new__
-                for tt, qq, tr in zip(ev_t[:n_ev].tolist(), ev_q[:n_ev].copy(), ev_tr[:n_ev].tolist()):
-                    kind, term, peak, _ = tr_py[tr]
-                    ev = new(SwitchEvent)  # a frozen dataclass: its fields set directly (what __init__ does, faster)
-                    ev.__dict__.update(time=tt, state=qq, kind=kind, term=term, peak=peak)
-                    events.append(ev)
+                events += _switch_events(T.tr_py, ev_t, ev_q, ev_tr, n_ev)
             for e in range(n_seg):
                 segments.append((float(seg_t[e]), T.keys[seg_m[e]], seg_q[e].copy()))
             if status == _kernel.MISS:
@@ -1540,16 +1546,7 @@ class PiecewiseAffineFlow:
 
     def events_of(self, bufs, n_ev):
         """The SwitchEvents of the first ``n_ev`` rows of :meth:`propagate_events`'s event arrays."""
-        ev_t, ev_q, ev_tr = bufs
-        tr_py = self._table(False).tab.tr_py
-        events = []
-        new = object.__new__
-        for tt, qq, tr in zip(ev_t[:n_ev].tolist(), ev_q[:n_ev].copy(), ev_tr[:n_ev].tolist()):
-            kind, term, peak, _ = tr_py[tr]
-            ev = new(SwitchEvent)  # a frozen dataclass: its fields set directly (what __init__ does, faster)
-            ev.__dict__.update(time=tt, state=qq, kind=kind, term=term, peak=peak)
-            events.append(ev)
-        return events
+        return _switch_events(self._table(False).tab.tr_py, *bufs, n_ev)
 
     # ---- the derivative with respect to the ground speed (variational equations) ----------
     def speed_derivative_data(self, md):
