@@ -298,3 +298,51 @@ def test_known_modes_rows_with_the_zero_of_the_output_equal_first_sight():
     b = PiecewiseAffineFlow(m, V).propagate(q0, 0.5, **kw)
     assert np.array_equal(a.q, b.q) and np.array_equal(a.Phi, b.Phi) and [e.kind for e in a.events] == [
         e.kind for e in b.events]
+
+
+def _first_order_output_gear():
+    """The Appendix B gear (no nonlinear terms) with a first-order state w' = -a w + g theta + h theta_dot
+    as its output: the output's rate is not one state, so its extremum surface is a general row."""
+    from shimmylib import appendix_a_system
+    from shimmylib.system.system import ShimmySystem
+
+    base = appendix_a_system(_gear(), 0.0, 0.0)
+    n = base.n_states
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n] = base.mass
+    M[n, n] = 1.0
+    K0 = np.zeros((n + 1, n + 1))
+    K0[:n, :n] = base.stiffness
+    K0[n, n], K0[n, 1], K0[n, 0] = 2.6, -4.1, -0.9
+    K1 = np.zeros((n + 1, n + 1))
+    K1[:n, :n] = base.stiffness_per_speed
+    return ShimmySystem(states=base.states + ("w",), state_units=base.state_units + ("rad",), mass=M, stiffness=K0,
+                        stiffness_per_speed=K1, nonlinearities=(), output=n, row_units=base.row_units + ("rad/s",),
+                        name="first-order output")
+
+
+@pytest.mark.parametrize("flow_class", [PiecewiseAffineFlow, PythonLoopFlow])
+def test_extrema_of_an_output_whose_rate_is_a_general_row_against_dense_integration(flow_class):
+    """An output whose rate is a combination of states (a first-order state): its extrema are the zeros
+    of that rate found by dense DOP853 (rtol 1e-12), one event each. The side after an extremum was the
+    sign of the rate's second derivative instead of its first (in the driver's outcome rule 3 and in
+    _switch_side): the same extremum was found again at the same instant until max_events (10^6 events
+    for 0.3 s, 20 s of work)."""
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import brentq
+
+    s = _first_order_output_gear()
+    V, T = 4.6, 0.3
+    q0 = np.array([0.01, 5e-4, 0.0, 1e-4])
+    res = flow_class(s, V).propagate(q0, T, jacobian=True, max_events=200)
+    assert res.stopped is None
+    A = np.linalg.solve(s.mass_matrix(), -s.stiffness_matrix(V))
+    rate = A[s.output]
+    sol = solve_ivp(lambda t, q: A @ q, (0.0, T), q0, method="DOP853", rtol=1e-12, atol=1e-16, dense_output=True)
+    ts = np.linspace(0.0, T, 30001)
+    g = rate @ sol.sol(ts)
+    roots = [brentq(lambda t: rate @ sol.sol(t), a, b, xtol=1e-15)
+             for a, b, ga, gb in zip(ts[:-1], ts[1:], g[:-1], g[1:]) if ga * gb < 0]
+    times = [e.time for e in res.events if e.kind == "extremum"]
+    assert len(times) == len(roots) >= 8
+    np.testing.assert_allclose(times, roots, rtol=0, atol=1e-9)

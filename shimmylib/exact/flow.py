@@ -1678,7 +1678,7 @@ class PiecewiseAffineFlow:
                 return kind, tuple(mode), t.name, peak, float(direction)
         if peak:
             f = md.field(q)
-            acc = float(surf.c @ (md.A @ f)) if surf.unit is None else float(f[surf.unit])
+            acc = float(surf.c @ f) if surf.unit is None else float(f[surf.unit])  # g' on the surface g = 0
             d = math.copysign(1.0, acc) if acc != 0 else -side
             return EXTREMUM, md.key, None, True, d
         if any(tg[0] == _ZERO for tg in surf.tags):

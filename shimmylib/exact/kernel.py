@@ -450,7 +450,8 @@ def _outcome(rule, tau, tau0, level, s_new, gate, unit, A, b, c, q):
     sticking) reverses (0) if the static force ``T = tau . q + tau0`` pushes past the level in the new
     direction, sticks (1) if ``|T| <= level``, else grazes (2); a freeplay edge (rule 2, the gate of
     Eq. (99): friction off inside the band) encodes the signs of the Coulomb states it gates; an
-    extremum of the output (rule 3) the sign of its second derivative (0: +, 1: -, 2: 0)."""
+    extremum of the output (rule 3) the sign of its second derivative, the rate of the surface
+    (0: +, 1: -, 2: 0)."""
     if rule == 1:
         T = np.dot(tau, q) + tau0
         if s_new * T > level:
@@ -471,7 +472,7 @@ def _outcome(rule, tau, tau0, level, s_new, gate, unit, A, b, c, q):
         return code
     if rule == 3:
         f = A @ q + b
-        acc = f[unit] if unit >= 0 else np.dot(c, A @ f)
+        acc = f[unit] if unit >= 0 else np.dot(c, f)  # g' of the surface g = c . q - d = the output's rate
         return 0 if acc > 0 else (1 if acc < 0 else 2)
     return 0
 
