@@ -346,3 +346,26 @@ def test_extrema_of_an_output_whose_rate_is_a_general_row_against_dense_integrat
     times = [e.time for e in res.events if e.kind == "extremum"]
     assert len(times) == len(roots) >= 8
     np.testing.assert_allclose(times, roots, rtol=0, atol=1e-9)
+
+
+def test_known_modes_rows_of_a_single_general_surface_equal_first_sight():
+    """A mode whose only surface is a general row (the first-order output's extremum, no nonlinear
+    terms): the rows of known modes equal first sight's bit for bit, at several speeds. (numpy
+    multiplies a (1, n) row as a vector: on random rows the padded product differs in the last bits in
+    about 45 % of cases, hence the single-surface path; for this gear both happen to agree, so this
+    test holds the path, it does not show the difference.)"""
+    s = _first_order_output_gear()
+    q0 = np.array([0.01, 5e-4, 0.0, 1e-4])
+    for V in (2.3, 3.1, 4.6, 5.5, 6.2, 7.9):
+        flow_module.clear_caches()
+        a = PiecewiseAffineFlow(s, V).propagate(q0, 0.1, jacobian=True, record=False)
+        first = _rows(PiecewiseAffineFlow(s, V)._table(False))
+        flow_module.clear_caches()
+        PiecewiseAffineFlow(s, 1.07 * V).propagate(q0, 0.1, jacobian=True, record=False)
+        flow_module.clear_caches(systems=False)
+        known = _rows(PiecewiseAffineFlow(s, V)._table(False))
+        assert set(known) == set(first) == {()}
+        for name, values in known[()][0].items():
+            assert np.array_equal(values, first[()][0][name], equal_nan=values.dtype.kind in "fc"), (V, name)
+        b = PiecewiseAffineFlow(s, V).propagate(q0, 0.1, jacobian=True, record=False)
+        assert np.array_equal(a.q, b.q) and np.array_equal(a.Phi, b.Phi)

@@ -568,8 +568,8 @@ class _Table:
 
     def recipe_stack(self, flow):
         """The recipes as arrays for :func:`shimmylib.exact.kernel.fill_rows`: (keys, template rows,
-        pattern indices, b, surfaces C and D padded to S surfaces, the rule-1 entries {(mode, term):
-        [(recipe, surface)]}, the switchings between recipes (from, surface, side, outcome, to, kind, snap, sides) and
+        pattern indices, b, surfaces C and D padded to S surfaces, the recipes of one surface (their rows,
+        C and D), the rule-1 entries {(mode, term): [(recipe, surface)]}, the switchings between recipes (from, surface, side, outcome, to, kind, snap, sides) and
         their Python data); rebuilt when a recipe or a switching between recipes is added."""
         st = self._recipe_stack
         if st is None or len(st[0]) != len(self.recipes) or len(st[-1]) != len(self.recipe_switches):
@@ -594,12 +594,17 @@ class _Table:
                 for k, rule, arg in rules:
                     if rule == 1:
                         rule1.setdefault((key, arg), []).append((r, k))
+            # the recipes of one surface: numpy multiplies a (1, n) row as a vector (another BLAS call than
+            # the padded rows', other bits), so their products are computed on their own row as first sight does
+            single = np.array([r for r, key in enumerate(keys) if len(self.recipes[key][2].D) == 1], dtype=np.int64)
+            single = (single, np.ascontiguousarray(C[single, :1]), np.ascontiguousarray(D[single, :1]))
             sw = list(self.recipe_switches.items())
             ints = np.array([[index[key], k, side, code, index[target], kind, snap]
                              for (key, k, side, code), (target, kind, snap, _, _) in sw], dtype=np.int64).reshape(-1, 7)
             sides = np.array([v[3] for _, v in sw]).reshape(-1, S)
             switches = tuple(np.ascontiguousarray(ints[:, c]) for c in range(7)) + (sides,)
-            st = self._recipe_stack = (keys, template, pattern, b, C, D, rule1, switches, [v[4] for _, v in sw])
+            st = self._recipe_stack = (keys, template, pattern, b, C, D, single, rule1, switches,
+                                       [v[4] for _, v in sw])
         return st
 
     def _new_row(self, key):
@@ -694,11 +699,15 @@ class _TableView:
         if stacks is None:  # a pattern's A is singular at this speed (rare): first sight builds each row
             return
         # every pattern has its eigendecomposition: every row in batched calls (equal to one at a time)
-        keys, template, pattern, b, C, D, rule1, switches, py = tab.recipe_stack(flow)
+        keys, template, pattern, b, C, D, single, rule1, switches, py = tab.recipe_stack(flow)
         A, lam, P, Pinv, abslam, lam_max, h, grid, gexp = stacks
         qs = np.ascontiguousarray(-np.linalg.solve(A[pattern], b[:, :, None])[:, :, 0])
         CP = C @ P[pattern]
         S0 = (C @ qs[:, :, None])[:, :, 0] - D
+        g, C1, D1 = single
+        if len(g):
+            CP[g, :1] = C1 @ P[pattern[g]]
+            S0[g, :1] = (C1 @ qs[g][:, :, None])[:, :, 0] - D1
         absS0D = np.abs(S0) + np.abs(D)
         R = len(keys)
         rtau = np.zeros((R, tab.S, tab.n))
