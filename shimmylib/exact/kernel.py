@@ -646,6 +646,46 @@ def fill_row(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_
             m_C[i, k, r] = C[k, r]
 
 
+def _numpy_solve(M, rhs):
+    """(numpy.linalg.solve(M, rhs), 0), or (rhs, 1) where M is singular: :func:`lapack_solve` as plain Python."""
+    try:
+        return np.linalg.solve(M, rhs), 0
+    except np.linalg.LinAlgError:
+        return rhs.copy(), 1
+
+
+if COMPILED:
+    import llvmlite.binding as _llvm
+    from numba.core import types as _types
+    from numba.extending import get_cython_function_address as _cython_address
+
+    # LAPACK's dgesv (scipy's, the one numba's np.linalg.solve calls) by name: a call numba compiles in
+    # well under a second and caches, where np.linalg.solve in compiled code costs ~5 s of compiling
+    _llvm.add_symbol("shimmylib_dgesv", _cython_address("scipy.linalg.cython_lapack", "dgesv"))
+    _dgesv = _types.ExternalFunction("shimmylib_dgesv", _types.void(*([_types.voidptr] * 8)))
+
+    @_jit
+    def lapack_solve(M, rhs):
+        """(x, info) of M x = rhs by LAPACK's dgesv (n x n, one right-hand side): numpy's solve bit for bit
+        (the same routine); info > 0: M is singular (x undefined)."""
+        n = M.shape[0]
+        a = np.empty((n, n))  # M in Fortran order
+        for i in range(n):
+            for j in range(n):
+                a[j, i] = M[i, j]
+        x = rhs.copy()
+        ints = np.empty(3, dtype=np.int32)  # n (also nrhs's lda and ldb), nrhs, info
+        ints[0] = n
+        ints[1] = 1
+        ints[2] = 0
+        ipiv = np.empty(n, dtype=np.int32)
+        _dgesv(ints[0:].ctypes, ints[1:].ctypes, a.ctypes, ints[0:].ctypes, ipiv.ctypes, x.ctypes, ints[0:].ctypes,
+               ints[2:].ctypes)
+        return x, ints[2]
+else:
+    lapack_solve = _numpy_solve
+
+
 @_jit
 def newton_tail(q, q0, Phi, A, b, have_f, idx, consts, x, shape, S, out):
     """The shooting residual and its Newton step from one propagation (:mod:`shimmylib.exact.section`).
@@ -713,9 +753,8 @@ def newton_tail(q, q0, Phi, A, b, have_f, idx, consts, x, shape, S, out):
                 finite = False
     if not finite:
         return rn, r2, 2
-    try:
-        d = np.linalg.solve(M, rhs)
-    except Exception:  # noqa: BLE001 - LinAlgError: singular
+    d, info = lapack_solve(M, rhs)
+    if info != 0:  # singular
         return rn, r2, 1
     m = 0.0
     for i in range(n):
@@ -810,7 +849,8 @@ def stuck_split(X, free, tol):
 
 
 _KERNELS = ("_expsum", "_root", "_sign", "first_event", "_coeffs", "segment", "saltate", "_e1", "speed_step",
-            "_outcome", "drive", "fill_row", "fill_rows", "stuck_split", "segment_row", "speed_step_row", "newton_tail")
+            "_outcome", "drive", "fill_row", "fill_rows", "stuck_split", "segment_row", "speed_step_row", "newton_tail",
+            "lapack_solve")
 
 
 @contextlib.contextmanager
@@ -828,7 +868,7 @@ def interpreted():
     saved = [(m, name, getattr(m, name)) for m in users for name in _KERNELS if hasattr(m, name)]
     try:
         for m, name, f in saved:
-            setattr(m, name, getattr(f, "py_func", f))
+            setattr(m, name, _numpy_solve if name == "lapack_solve" else getattr(f, "py_func", f))
         yield
     finally:
         for m, name, f in saved:
