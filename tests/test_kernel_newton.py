@@ -354,3 +354,18 @@ def test_the_interpreted_kernel_gives_the_same_solve():
     with kernel.interpreted():
         b, info_b = shooting.periodic_orbit(m, V, (2.55e-4, 44.6), full_output=True)
     assert a == b and np.array_equal(info_a.x, info_b.x) and np.array_equal(info_a.monodromy, info_b.monodromy)
+
+
+def test_lapack_solve_is_numpys_solve_bit_for_bit():
+    """kernel.lapack_solve (LAPACK's dgesv called by name from compiled code) against numpy.linalg.solve
+    on 2000 random systems of 2-5 unknowns over 9 decades of row scale: the same bits; a singular
+    matrix gives info > 0."""
+    rng = np.random.default_rng(11)
+    for _ in range(2000):
+        n = int(rng.integers(2, 6))
+        M = rng.standard_normal((n, n)) * 10 ** rng.uniform(-3, 6, (n, 1))
+        rhs = rng.standard_normal(n)
+        x, info = kernel.lapack_solve(M, rhs)
+        assert info == 0 and np.array_equal(x, np.linalg.solve(M, rhs))
+    _, info = kernel.lapack_solve(np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [1.0, 1.0, 1.0]]), np.ones(3))
+    assert info > 0
