@@ -488,7 +488,7 @@ class _Table:
         self.work = (np.empty(cap), np.empty((cap, n)), np.empty(cap, dtype=np.int64),
                      (np.empty(cap), np.empty(cap, dtype=np.int64), np.empty((cap, n))),
                      (np.empty(0), np.empty(0, dtype=np.int64), np.empty((0, n))), np.empty(n), np.empty(S),
-                     np.zeros(n, dtype=bool), np.empty(S))
+                     np.empty(S))
 
     def _grow_modes(self, cap):
         n, E, S, G = self.n, self.E, self.S, SAMPLES_PER_CHUNK + 1
@@ -680,8 +680,7 @@ class _TableView:
         self.observe_zero = tab.observe_zero
         self.ids = {}
         # the driver's work arrays: the table's (one propagation at a time uses them)
-        (self.ev_t, self.ev_q, self.ev_tr, self.seg, self.no_seg, self.q_start, self.side_cur, self._no_fixed,
-         self.side_in_buf) = tab.work
+        self.ev_t, self.ev_q, self.ev_tr, self.seg, self.no_seg, self.q_start, self.side_cur, self.side_in_buf = tab.work
         self.want_sv = False  # the propagation under way wants the speed derivative (rows get its data when added)
         if tab.recipes and type(flow)._step is PiecewiseAffineFlow._step:
             self._rows_of_known_modes()
