@@ -13,18 +13,25 @@ JOBS   ?= 2
 # notebook kernel, a pool worker) would compile every module it imports from source again,
 # about 1-2 s each; with it, the first import writes the .pyc and the others read it
 unexport PYTHONDONTWRITEBYTECODE
-# what `make install` compiles once, in two processes at the same time (44 -> 36 s on 2 cores): the numba
-# code (into numba's cache), and, by importing them, the bytecode of the modules that every test worker,
-# notebook kernel and report worker imports (else the first two or three processes of a run, started
-# together, would each compile them)
-define WARM_NUMBA
-from shimmylib.cache import warm_compiled; warm_compiled()
+# what `make install` compiles once, in two processes at the same time (2-core machine, cold: 31 -> 23 s):
+# the numba code (into numba's cache: the exact flow's kernel in one process, about 21 s; the damper's
+# DOP853 and the paper integrator's loop in the other, about 12 s), and, by importing them in the second,
+# the bytecode of the modules that every test worker, notebook kernel and report worker imports (else
+# the first two or three processes of a run, started together, would each compile them)
+define WARM_KERNEL
+from shimmylib.cache import warm_compiled; warm_compiled("kernel")
 endef
-define WARM_IMPORTS
+define WARM_OTHERS
 import shimmylib.cli, shimmylib.report, shimmylib.sweep, matplotlib.pyplot, ipykernel.kernelapp, papermill, nbconvert
 import pytest, xdist, nbval.plugin, hypothesis, distributed
+from shimmylib.cache import warm_compiled; warm_compiled("smooth_kernel", "paper")
 endef
-export WARM_NUMBA WARM_IMPORTS
+export WARM_KERNEL WARM_OTHERS
+# the installer: uv (one wheel, taken by pip) resolves, downloads and unpacks the same packages
+# as pip, in parallel, in 4 s where pip takes 31 s (2-core machine, no cache; the same versions:
+# `pip freeze` of the two venvs differs only by uv itself). Where uv cannot be had or fails,
+# pip installs as before
+UV     := uv>=0.5,<1
 # a timestamp and the seconds since the target started, before each part
 T0     := $(shell date +%s)
 STAMPED = @echo "[$$(date +%T), +$$(( $$(date +%s) - $(T0) )) s] $(1)"
@@ -36,10 +43,12 @@ install: $(STAMP)
 $(STAMP): pyproject.toml
 	$(call STAMPED,install ...)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -e '.[test]'
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile '$(UV)' \
+	  && $(BIN)/uv pip install --quiet --python $(BIN)/python -e '.[test]' \
+	  || $(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -e '.[test]'
 	$(call STAMPED,compiling the numba code into its cache (shimmylib.cache.warm_compiled) and the bytecode of what the tests and kernels import ...)
-	ok=0; $(BIN)/python -c "$$WARM_IMPORTS" & imports=$$!; \
-	$(BIN)/python -c "$$WARM_NUMBA" || ok=1; wait $$imports || ok=1; exit $$ok
+	ok=0; $(BIN)/python -c "$$WARM_OTHERS" & others=$$!; \
+	$(BIN)/python -c "$$WARM_KERNEL" || ok=1; wait $$others || ok=1; exit $$ok
 	touch $(STAMP)
 	$(call STAMPED,install done)
 

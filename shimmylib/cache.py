@@ -376,7 +376,14 @@ def parallel_map(func, argument_tuples, processes=None):
         return list(pool.map(_call, tasks))
 
 
-def warm_compiled():
+#: The compiled modules of :mod:`shimmylib.exact` that :func:`warm_compiled` compiles, each on its own
+#: (none calls another's functions): ``kernel`` (the exact flow's kernel and driver, about 21 s of
+#: a cold compile on the 2-core machine), ``smooth_kernel`` (the damper's DOP853, about 10 s) and
+#: ``paper`` (the paper integrator's step loop, about 1.5 s).
+COMPILED_MODULES = ("kernel", "smooth_kernel", "paper")
+
+
+def warm_compiled(*modules):
     """Compile (or load from numba's on-disk cache) the compiled code now: the exact flow's
     kernel and driver, the damper's DOP853 (:mod:`shimmylib.exact.smooth_kernel`) and the paper
     integrator's step loop (:mod:`shimmylib.exact.paper`).
@@ -385,12 +392,22 @@ def warm_compiled():
     notebook processes) so that the workers load the compiled code instead of each
     compiling it. A no-op where the kernel runs as plain Python (no numba, or
     NUMBA_DISABLE_JIT). Returns the seconds it took.
+
+    Parameters
+    ----------
+    *modules : str
+        Some of :data:`COMPILED_MODULES` (default: all), so that processes can compile them
+        side by side (``make install`` compiles ``kernel`` in one, the others in another).
     """
-    from .exact import kernel, paper, smooth_kernel
+    import importlib
+
+    unknown = [m for m in modules if m not in COMPILED_MODULES]
+    if unknown:
+        raise ValueError(f"warm_compiled: unknown module {unknown[0]!r} (one of {', '.join(COMPILED_MODULES)})")
+    from .exact import kernel
 
     t0 = time.perf_counter()
     if kernel.COMPILED:
-        kernel.warm()
-        smooth_kernel.warm()
-        paper.warm()
+        for name in modules or COMPILED_MODULES:
+            importlib.import_module(f"shimmylib.exact.{name}").warm()
     return time.perf_counter() - t0
