@@ -14,6 +14,10 @@ no worker idles at the tail:
   this run (a temporary directory, removed at the end): every number they check is
   computed in this run, each once. The unit tests run without the cache (a test that
   mutates a function must see the effect);
+* a notebook's parallel steps (``claims.prefetch``, ``cache.parallel_map``) run in its own
+  process (``SHIMMY_PROCESSES=1``, unless set): the pool's workers already keep both cores
+  busy, and more processes would only contend with them (the notebooks alone: 41-45 -> 36 s);
+  ``tests/test_cache_parallel.py`` runs those steps in processes;
 * the compiled code (the exact flow's kernel, the paper integrator's loop; ``make install``
   compiles it once into numba's cache) is compiled or loaded once by the controller, in a
   thread beside the workers' start and collection; each worker waits for that thread to
@@ -82,6 +86,9 @@ def pytest_configure(config):
     if not _controller(config):
         return
     config._shimmy_t0 = time.time()
+    from shimmylib.cache import PROCESSES_ENV
+
+    os.environ.setdefault(PROCESSES_ENV, "1")  # inherited by the workers and their notebook kernels
     if not os.environ.get(RUN_CACHE_ENV):
         path = tempfile.mkdtemp(prefix="shimmy-test-cache-")
         os.environ[RUN_CACHE_ENV] = path  # inherited by the xdist workers, started after this hook

@@ -46,6 +46,8 @@ __all__ = [
     "paper_procedure_frequency",
     "cached",
     "parallel_map",
+    "PROCESSES_ENV",
+    "default_processes",
     "warm_compiled",
 ]
 
@@ -355,6 +357,36 @@ def _call(task):
     return func(*args)
 
 
+#: The environment variable that sets how many worker processes a parallel step starts by
+#: default (:func:`parallel_map`, :func:`shimmylib.claims.prefetch`); 1 runs its calls in the
+#: calling process. ``make test`` sets it to 1: its pool of workers already keeps every core busy,
+#: and a notebook's own processes would only contend with them for the cores.
+PROCESSES_ENV = "SHIMMY_PROCESSES"
+
+
+def default_processes(tasks, at_most=None):
+    """The worker processes a parallel step of ``tasks`` calls starts when it is not told.
+
+    ``$SHIMMY_PROCESSES`` (:data:`PROCESSES_ENV`) if set, else the number of CPUs, at most
+    ``at_most``; never more than ``tasks``, at least 1.
+    """
+    text = os.environ.get(PROCESSES_ENV, "").strip()
+    if text:
+        try:
+            n = int(text)
+        except ValueError:
+            n = 0
+        if n < 1:
+            from .errors import ShimmyInputError
+
+            raise ShimmyInputError(f"{PROCESSES_ENV}: must be a whole number >= 1, got {text!r}")
+    else:
+        n = os.cpu_count() or 1
+        if at_most is not None:
+            n = min(n, at_most)
+    return max(1, min(n, tasks))
+
+
 def parallel_map(func, argument_tuples, processes=None):
     """``[func(*args) for args in argument_tuples]``, in parallel processes (each through the cache).
 
@@ -364,10 +396,11 @@ def parallel_map(func, argument_tuples, processes=None):
         A module-level function (picklable), e.g. :func:`release_grows`.
     argument_tuples : sequence of tuple
     processes : int, optional
-        Default: the number of CPUs, at most the number of calls. 1: in this process.
+        Default: :func:`default_processes` (the number of CPUs, or ``$SHIMMY_PROCESSES``), at
+        most the number of calls. 1: in this process.
     """
     tasks = [(func, tuple(a)) for a in argument_tuples]
-    processes = processes or min(len(tasks), os.cpu_count() or 1)
+    processes = processes or default_processes(len(tasks))
     if processes <= 1 or len(tasks) <= 1:
         return [_call(t) for t in tasks]
     from concurrent.futures import ProcessPoolExecutor

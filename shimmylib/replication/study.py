@@ -179,15 +179,17 @@ def prefetch(claims, studies, processes=None):
     claims : sequence of Claim
     studies : dict
     processes : int, optional
-        Worker processes (default: the number of CPUs, at most 4). 1: no pool.
+        Worker processes (default: :func:`shimmylib.cache.default_processes`: the number of
+        CPUs, at most 4, or ``$SHIMMY_PROCESSES``). 1: no pool.
 
     Returns
     -------
     int
         The number of computations done.
     """
-    import os
     from concurrent.futures import ProcessPoolExecutor
+
+    from ..cache import default_processes
 
     cyc, br = [], []
     for c in claims:
@@ -210,7 +212,7 @@ def prefetch(claims, studies, processes=None):
                         cyc.append((st, key))
     if not cyc and not br:
         return 0
-    processes = processes or min(os.cpu_count() or 1, 4)
+    processes = processes or default_processes(len(cyc) + len(br), at_most=4)
     cyc_tasks = [(st.model, st.speed(k[0]), k[1]) for st, k in cyc]
     br_tasks = [(st.model, st.speed(k[0]), st.speed(k[1]), k[2]) for st, k in br]
     if processes == 1:
