@@ -148,7 +148,8 @@ def _quadrature(u, amplitude, surfaces, n=1):
     """The nodes q0(psi) (shape (N, n_states)) and the weights w e^{-i n psi} of
     :func:`fourier_coefficient`'s split Gauss-Legendre rule (shared by the terms with the same
     switching surfaces)."""
-    breaks = np.unique(np.array([0.0, *_switching_angles(u, amplitude, surfaces), 2 * np.pi]))
+    # the sorted distinct phases (np.unique's values; a Python sort of these few is 6x faster)
+    breaks = np.array(sorted({0.0, *_switching_angles(u, amplitude, surfaces), 2 * np.pi}))
     a, b = breaks[:-1], breaks[1:]
     keep = b - a > ARC_MIN
     a, b = a[keep], b[keep]

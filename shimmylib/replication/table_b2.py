@@ -5,8 +5,10 @@ table of ``data/claims.toml``, with the paper's claims. Whether a gear is the pa
 decided by comparing its parameters with these values, never by which file was loaded.
 """
 
+import functools
 import re
 import tomllib
+from pathlib import Path
 
 from ..parameters import DATA_DIR, gear_from_mapping
 from ..units import Q_
@@ -20,16 +22,26 @@ CLAIMS_FILE = DATA_DIR / "claims.toml"
 PAPER_GEAR_RTOL = 1e-6
 
 
+@functools.lru_cache(maxsize=8)
+def _table(content):
+    """The ``[table_b2]`` table of the claims file's bytes ``content`` as (name, text) pairs,
+    parsed once per content (the file is 50 kB; :func:`is_paper_gear` is asked often)."""
+    return tuple(tomllib.loads(content.decode("utf-8"))["table_b2"].items())
+
+
+@functools.lru_cache(maxsize=8)
+def _gear(table):
+    return gear_from_mapping(dict(table), source="claims.toml [table_b2]")
+
+
 def table_b2(path=CLAIMS_FILE):
     """The ``[table_b2]`` table: parameter name -> the pint string Table B2 prints."""
-    with open(path, "rb") as fh:
-        doc = tomllib.load(fh)
-    return dict(doc["table_b2"])
+    return dict(_table(Path(path).read_bytes()))
 
 
 def table_b2_gear(path=CLAIMS_FILE):
     """Table B2 as :class:`~shimmylib.parameters.GearParameters` (SI floats)."""
-    return gear_from_mapping(table_b2(path), source="claims.toml [table_b2]")
+    return _gear(_table(Path(path).read_bytes()))
 
 
 def deviations(gear, path=CLAIMS_FILE):
