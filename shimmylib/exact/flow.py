@@ -39,6 +39,7 @@ of a periodic orbit comes out exact.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 from itertools import product
 
@@ -449,7 +450,8 @@ class _Table:
     filled by :meth:`PiecewiseAffineFlow._switch` the first time the driver meets it. Defective
     modes and modes without surfaces are rows marked ``py``: the Python segment of
     :meth:`PiecewiseAffineFlow.propagate`. The arrays are allocated once per system (and grown);
-    the rows of each speed are its :class:`_TableView`'s. Not for concurrent threads of one process.
+    the rows of each speed are its :class:`_TableView`'s. Each thread of a process has its own
+    tables (:class:`_TableView`): a table is never used by two threads at once.
     """
 
     #: rows after which a new speed starts a new table (the old one lives on with its speeds' flows)
@@ -669,7 +671,9 @@ class _TableView:
     the driver's work arrays."""
 
     def __init__(self, flow, observe_zero):
-        key = (type(flow), flow.system, bool(observe_zero))  # a subclass's rows are its own
+        # a subclass's rows are its own; so are a thread's (the rows and the work arrays are written
+        # during a propagation: threads of one process must not share them; tests/test_flow_threads.py)
+        key = (type(flow), flow.system, bool(observe_zero), threading.get_ident())
         tab = _SYSTEM_TABLES.get(key)
         if tab is None or len(tab.modes) > _Table.MAX_ROWS:
             if len(_SYSTEM_TABLES) > 16:
@@ -1432,10 +1436,11 @@ class PiecewiseAffineFlow:
         return res
 
     def _table(self, observe_zero):
-        """The compiled driver's table of this speed (shared by its flows), with or without the zero of the output."""
-        tab = self._tables.get(bool(observe_zero))
+        """The compiled driver's table of this speed (shared by its flows in this thread), with or without the zero of the output."""
+        key = (bool(observe_zero), threading.get_ident())  # each thread its own (see _TableView)
+        tab = self._tables.get(key)
         if tab is None:
-            tab = self._tables[bool(observe_zero)] = _TableView(self, observe_zero)
+            tab = self._tables[key] = _TableView(self, observe_zero)
         return tab
 
     def _drive(self, tab, md, q, t, t_end, Phi, sv, sides, events, segments, stop_on, max_events):
