@@ -29,8 +29,9 @@ endef
 export WARM_KERNEL WARM_OTHERS
 # the installer: uv (one wheel, taken by pip) resolves, downloads and unpacks the same packages
 # as pip, in parallel, in 4 s where pip takes 31 s (2-core machine, no cache; the same versions:
-# `pip freeze` of the two venvs differs only by uv itself). Where uv cannot be had or fails,
-# pip installs as before
+# `pip freeze` of the two venvs differs only by uv itself). Where uv cannot be had or fails
+# (it reads uv's settings, not pip's: a machine whose pip is told to use a mirror only), it is
+# removed and pip installs as before
 UV     := uv>=0.5,<1
 # a timestamp and the seconds since the target started, before each part
 T0     := $(shell date +%s)
@@ -45,7 +46,8 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile '$(UV)' \
 	  && $(BIN)/uv pip install --quiet --python $(BIN)/python -e '.[test]' \
-	  || $(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -e '.[test]'
+	  || { rm -f $(BIN)/uv $(BIN)/uvx; \
+	       $(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile -e '.[test]'; }
 	$(call STAMPED,compiling the numba code into its cache (shimmylib.cache.warm_compiled) and the bytecode of what the tests and kernels import ...)
 	ok=0; $(BIN)/python -c "$$WARM_OTHERS" & others=$$!; \
 	$(BIN)/python -c "$$WARM_KERNEL" || ok=1; wait $$others || ok=1; exit $$ok

@@ -359,8 +359,9 @@ def _call(task):
 
 #: The environment variable that sets how many worker processes a parallel step starts by
 #: default (:func:`parallel_map`, :func:`shimmylib.claims.prefetch`); 1 runs its calls in the
-#: calling process. ``make test`` sets it to 1: its pool of workers already keeps every core busy,
-#: and a notebook's own processes would only contend with them for the cores.
+#: calling process. The test suite (conftest.py) sets it to 1 unless it is set: the pool of
+#: ``make test`` already keeps every core busy, and a notebook's own processes would only contend
+#: with it for the cores.
 PROCESSES_ENV = "SHIMMY_PROCESSES"
 
 

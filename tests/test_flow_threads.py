@@ -1,9 +1,10 @@
 """The exact flow in concurrent threads of one process (a Dask worker with several threads, a
 user's thread pool): each thread's propagations are those of a lone thread, bit for bit.
 
-The driver's tables and work arrays are mutable (rows added on first sight, events written
-during a propagation); each thread has its own (:class:`shimmylib.exact.flow._TableView`), so
-threads that propagate the same gear at the same speeds do not write into each other's.
+The flows of one system share mutable parts (the modes built at each speed, the driver's tables
+and work arrays: rows added on first sight, events written during a propagation); a thread holds
+the system's lock while it uses them (``flow._one_thread_at_a_time``). Without it, four threads
+at the same speeds crash (IndexError, ZeroDivisionError) or, in most runs, all get other numbers.
 """
 
 import sys
@@ -68,3 +69,27 @@ def test_threads_propagating_the_same_gear_at_the_same_speeds_get_a_lone_threads
     assert sorted(results) == [0, 1, 2, 3]
     differing = [(k, r) for k, runs in results.items() for r, got in enumerate(runs) if not _equal(got, alone)]
     assert not differing, f"(thread, run) whose numbers differ from a lone thread's: {differing}"
+
+
+def test_a_shooting_evaluation_in_one_thread_is_read_in_another():
+    """Newton's evaluation in a worker thread, its events and peak read in the calling thread (as a
+    thread pool returns a problem to its caller): the same as in one thread."""
+    from shimmylib.exact.section import ShootingProblem
+
+    def evaluated(problem, x, in_thread):
+        if in_thread:
+            t = threading.Thread(target=problem.newton_eval, args=(x,))
+            t.start()
+            t.join(timeout=60)
+        else:
+            problem.newton_eval(x)
+        return problem.last_peak(), [(e.kind, e.time) for e in problem.last[1].events]
+
+    flow_mod.clear_caches()
+    p = ShootingProblem(SYSTEM, 230.0, half=True)
+    x = p.x_of(p.section_state(4e-4), np.pi / p.omega_lin)
+    alone = evaluated(p, x, False)
+    assert len(alone[1]) >= 2 and alone[0] > 0
+    flow_mod.clear_caches()
+    p = ShootingProblem(SYSTEM, 230.0, half=True)
+    assert evaluated(p, x, True) == alone

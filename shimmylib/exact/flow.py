@@ -38,6 +38,7 @@ of a periodic orbit comes out exact.
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 from dataclasses import dataclass
@@ -214,11 +215,11 @@ class _Watch:
             s.snap = s.unit is not None and s.d == 0.0 and any(tg[0] in (_COULOMB, _PEAK) for tg in s.tags)
 
     def prepare(self, md):
-        """The per-mode arrays of the kernel: C P, C q* - D, |C q* - D| + |D|."""
-        self.CP = np.ascontiguousarray(self.C @ md.P, dtype=complex)
+        """The per-mode arrays of the kernel: C P, C q* - D, |C q* - D| + |D| (C P last: it tells they are made)."""
         S0 = self.C @ md.qs - self.D
         self.S0 = np.ascontiguousarray(S0, dtype=float)
         self.absS0D = np.abs(S0) + np.abs(self.D)
+        self.CP = np.ascontiguousarray(self.C @ md.P, dtype=complex)
 
     def side_in(self, sides):
         """The kernel's side_in: the side after the last event of each surface in ``sides`` (NaN: unknown)."""
@@ -450,8 +451,8 @@ class _Table:
     filled by :meth:`PiecewiseAffineFlow._switch` the first time the driver meets it. Defective
     modes and modes without surfaces are rows marked ``py``: the Python segment of
     :meth:`PiecewiseAffineFlow.propagate`. The arrays are allocated once per system (and grown);
-    the rows of each speed are its :class:`_TableView`'s. Each thread of a process has its own
-    tables (:class:`_TableView`): a table is never used by two threads at once.
+    the rows of each speed are its :class:`_TableView`'s. Threads take turns
+    (:func:`_one_thread_at_a_time`).
     """
 
     #: rows after which a new speed starts a new table (the old one lives on with its speeds' flows)
@@ -671,9 +672,7 @@ class _TableView:
     the driver's work arrays."""
 
     def __init__(self, flow, observe_zero):
-        # a subclass's rows are its own; so are a thread's (the rows and the work arrays are written
-        # during a propagation: threads of one process must not share them; tests/test_flow_threads.py)
-        key = (type(flow), flow.system, bool(observe_zero), threading.get_ident())
+        key = (type(flow), flow.system, bool(observe_zero))  # a subclass's rows are its own
         tab = _SYSTEM_TABLES.get(key)
         if tab is None or len(tab.modes) > _Table.MAX_ROWS:
             if len(_SYSTEM_TABLES) > 16:
@@ -848,6 +847,22 @@ def _sgn(x):
 
 #: What a flow needs of a system that does not depend on the speed, by system.
 _STRUCTURE_CACHE = {}
+_STRUCTURE_LOCK = threading.Lock()
+
+
+def _one_thread_at_a_time(method):
+    """A method of a flow that uses what the flows of its system share and write: the modes built at
+    each speed, the compiled driver's tables and work arrays (rows added on first sight, events
+    written during a propagation). It runs holding the system's lock (reentrant): in threads of one
+    process (a Dask worker with several threads, a thread pool), the flows of one system take turns,
+    those of different systems run side by side (tests/test_flow_threads.py)."""
+
+    @functools.wraps(method)
+    def locked(self, *args, **kwargs):
+        with self._lock:
+            return method(self, *args, **kwargs)
+
+    return locked
 
 #: The mode tables of a flow, by (flow class, system, speed): every flow at one speed (the
 #: half- and full-period problems, a scan, each Newton step and guess) builds each mode once.
@@ -889,34 +904,46 @@ def _structure(system):
     """
     st = _STRUCTURE_CACHE.get(system)
     if st is None:
-        terms = system.nonlinearities
-        freeplay = [i for i, t in enumerate(terms) if isinstance(t, FreeplaySpring)]
-        coulomb = [i for i, t in enumerate(terms) if isinstance(t, CoulombFriction)]
-        names = {t.name: i for i, t in enumerate(terms)}
-        M = system.mass_matrix()
-        Minv = np.linalg.inv(M)
-        A0 = {}
-        for engaged in product((True, False), repeat=len(freeplay)):
-            Kt = system.stiffness_matrix(0.0)
-            for j, e in zip(freeplay, engaged):
-                if e:
-                    Kt = Kt + terms[j].engaged_stiffness()
-            A0[engaged] = -(Minv @ Kt)
-        eye = np.eye(system.n_states)
-        eye.setflags(write=False)
-        st = {"M": M, "Minv": Minv, "freeplay": freeplay, "coulomb": coulomb, "A0": A0, "eye": eye,
-              "gate": {i: names[terms[i].gated_by] for i in coulomb if terms[i].gated_by is not None},
-              "dA_dV": np.ascontiguousarray(-(Minv @ system.stiffness_derivative())),
-              # the rows of A and b the watch sets are made of (the output, the terms' states)
-              "watch_rows": sorted({system.output} | {terms[i].state for i in coulomb + freeplay})}
-        st["patterns"] = list(A0)
-        st["A0_stack"] = np.array([A0[e] for e in st["patterns"]])
-        # the surfaces of a mode off the sticking are made of those rows of A and b: with no speed in
-        # them, they are the same at every speed
-        st["speed_independent_watch"] = not np.any(st["dA_dV"][st["watch_rows"]])
-        if len(_STRUCTURE_CACHE) > 256:
-            _STRUCTURE_CACHE.clear()
-        _STRUCTURE_CACHE[system] = st
+        with _STRUCTURE_LOCK:  # one structure (and one lock) per system, whichever thread asks first
+            st = _STRUCTURE_CACHE.get(system)
+            if st is None:
+                st = _build_structure(system)
+    return st
+
+
+def _build_structure(system):
+    """:func:`_structure`'s parts of ``system``, computed."""
+    terms = system.nonlinearities
+    freeplay = [i for i, t in enumerate(terms) if isinstance(t, FreeplaySpring)]
+    coulomb = [i for i, t in enumerate(terms) if isinstance(t, CoulombFriction)]
+    names = {t.name: i for i, t in enumerate(terms)}
+    M = system.mass_matrix()
+    Minv = np.linalg.inv(M)
+    A0 = {}
+    for engaged in product((True, False), repeat=len(freeplay)):
+        Kt = system.stiffness_matrix(0.0)
+        for j, e in zip(freeplay, engaged):
+            if e:
+                Kt = Kt + terms[j].engaged_stiffness()
+        A0[engaged] = -(Minv @ Kt)
+    eye = np.eye(system.n_states)
+    eye.setflags(write=False)
+    st = {"M": M, "Minv": Minv, "freeplay": freeplay, "coulomb": coulomb, "A0": A0, "eye": eye,
+          "gate": {i: names[terms[i].gated_by] for i in coulomb if terms[i].gated_by is not None},
+          "dA_dV": np.ascontiguousarray(-(Minv @ system.stiffness_derivative())),
+          # the rows of A and b the watch sets are made of (the output, the terms' states)
+          "watch_rows": sorted({system.output} | {terms[i].state for i in coulomb + freeplay})}
+    st["patterns"] = list(A0)
+    st["A0_stack"] = np.array([A0[e] for e in st["patterns"]])
+    # the surfaces of a mode off the sticking are made of those rows of A and b: with no speed in
+    # them, they are the same at every speed
+    st["speed_independent_watch"] = not np.any(st["dA_dV"][st["watch_rows"]])
+    #: the lock a thread holds while it uses the mutable parts of the flows of this system
+    #: (:func:`_one_thread_at_a_time`)
+    st["lock"] = threading.RLock()
+    if len(_STRUCTURE_CACHE) > 256:
+        _STRUCTURE_CACHE.clear()
+    _STRUCTURE_CACHE[system] = st
     return st
 
 
@@ -1001,6 +1028,7 @@ class PiecewiseAffineFlow:
         self.n = n = system.n_states
         self.out = system.output
         st = _structure(system)
+        self._lock = st["lock"]
         self.M = st["M"]
         self.terms = system.nonlinearities
         self.freeplay, self.coulomb, self.gate = st["freeplay"], st["coulomb"], st["gate"]
@@ -1075,6 +1103,7 @@ class PiecewiseAffineFlow:
             return None, Jb[1].copy()
         return self.K + Jb[0], Jb[1].copy()
 
+    @_one_thread_at_a_time
     def mode_data(self, mode):
         md = self._modes.get(mode)
         if md is None:
@@ -1267,6 +1296,7 @@ class PiecewiseAffineFlow:
             return 1.0 if gpp > 0 else -1.0
         return 0.0
 
+    @_one_thread_at_a_time
     def next_event(self, md, q0, horizon, observe_zero, sides=None):
         """First event of the mode from q0 within ``horizon`` s: (t, surface, side) or None.
 
@@ -1369,6 +1399,7 @@ class PiecewiseAffineFlow:
         """A stuck segment that met no event: is the gear at rest for ever (from its start state)?"""
         return self._at_rest(md, q_start)
 
+    @_one_thread_at_a_time
     def propagate(self, q0, t_end, *, jacobian=False, observe_zero=False, stop_on=(), max_events=1_000_000,
                   record=True, speed_derivative=False):
         """Propagate q0 over [0, t_end] (or to the first event whose kind is in ``stop_on``).
@@ -1435,12 +1466,12 @@ class PiecewiseAffineFlow:
         res.dq_dspeed = sv
         return res
 
+    @_one_thread_at_a_time
     def _table(self, observe_zero):
-        """The compiled driver's table of this speed (shared by its flows in this thread), with or without the zero of the output."""
-        key = (bool(observe_zero), threading.get_ident())  # each thread its own (see _TableView)
-        tab = self._tables.get(key)
+        """The compiled driver's table of this speed (shared by its flows), with or without the zero of the output."""
+        tab = self._tables.get(bool(observe_zero))
         if tab is None:
-            tab = self._tables[key] = _TableView(self, observe_zero)
+            tab = self._tables[bool(observe_zero)] = _TableView(self, observe_zero)
         return tab
 
     def _drive(self, tab, md, q, t, t_end, Phi, sv, sides, events, segments, stop_on, max_events):
@@ -1496,6 +1527,7 @@ class PiecewiseAffineFlow:
         sides = T.tr_py[last][3] if last >= 0 else sides
         return md.key, q, t, sides, stopped, at_rest
 
+    @_one_thread_at_a_time
     def propagate_events(self, q0, t_end, bufs):
         """``propagate(q0, t_end, jacobian=True, record=False)`` through the compiled driver alone, with
         the events left in arrays (for a caller that reads them at most once, e.g. Newton shooting).
@@ -1557,11 +1589,13 @@ class PiecewiseAffineFlow:
             at_rest = self._rests(view.mode_of(i), q_start, q)
         return q, t, Phi, T.keys[i], T.m_A[i], T.m_b[i], n_ev, stopped, at_rest
 
+    @_one_thread_at_a_time
     def events_of(self, bufs, n_ev):
         """The SwitchEvents of the first ``n_ev`` rows of :meth:`propagate_events`'s event arrays."""
         return _switch_events(self._table(False).tab.tr_py, *bufs, n_ev)
 
     # ---- the derivative with respect to the ground speed (variational equations) ----------
+    @_one_thread_at_a_time
     def speed_derivative_data(self, md):
         """(dA/dV, db/dV, {i: dtau_i/dV}) of a mode: K(V) = K0 + V K1 enters A linearly.
 
@@ -1580,6 +1614,7 @@ class PiecewiseAffineFlow:
             md.dspeed = d
         return d
 
+    @_one_thread_at_a_time
     def _speed_step(self, md, q0, sv, dt):
         """s(dt) of s' = A s + dA/dV q + db/dV over one segment from q0, s(0) = sv, exact for an
         affine mode: in its eigenbasis (:func:`shimmylib.exact.kernel.speed_step`), or for a

@@ -878,7 +878,7 @@ def interpreted():
 def warm():
     """Compile (or load from numba's cache) every kernel function now, with its one signature.
 
-    A cold compile takes about 10 s (2-core machine); run this once before starting parallel
+    A cold compile takes about 21 s (2-core machine); run this once before starting parallel
     workers (``python -c "import shimmylib.exact.kernel as k; k.warm()"``) so that they load
     the cache (about 0.4 s each) instead of each compiling the same code.
     """

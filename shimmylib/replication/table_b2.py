@@ -30,8 +30,9 @@ def _table(content):
 
 
 @functools.lru_cache(maxsize=8)
-def _gear(table):
-    return gear_from_mapping(dict(table), source="claims.toml [table_b2]")
+def _gear(content):
+    """Table B2's gear of the claims file's bytes ``content``, made once per content."""
+    return gear_from_mapping(dict(_table(content)), source="claims.toml [table_b2]")
 
 
 def table_b2(path=CLAIMS_FILE):
@@ -41,7 +42,7 @@ def table_b2(path=CLAIMS_FILE):
 
 def table_b2_gear(path=CLAIMS_FILE):
     """Table B2 as :class:`~shimmylib.parameters.GearParameters` (SI floats)."""
-    return _gear(_table(Path(path).read_bytes()))
+    return _gear(Path(path).read_bytes())
 
 
 def deviations(gear, path=CLAIMS_FILE):
