@@ -864,6 +864,7 @@ def _one_thread_at_a_time(method):
 
     return locked
 
+
 #: The mode tables of a flow, by (flow class, system, speed): every flow at one speed (the
 #: half- and full-period problems, a scan, each Newton step and guess) builds each mode once.
 _SPEED_CACHE = {}
@@ -1527,7 +1528,6 @@ class PiecewiseAffineFlow:
         sides = T.tr_py[last][3] if last >= 0 else sides
         return md.key, q, t, sides, stopped, at_rest
 
-    @_one_thread_at_a_time
     def propagate_events(self, q0, t_end, bufs):
         """``propagate(q0, t_end, jacobian=True, record=False)`` through the compiled driver alone, with
         the events left in arrays (for a caller that reads them at most once, e.g. Newton shooting).
@@ -1540,54 +1540,55 @@ class PiecewiseAffineFlow:
         driver cannot do, or a flow that overrides the segment), and then nothing is propagated.
         :meth:`events_of` turns the arrays into SwitchEvents.
         """
-        t_end = float(t_end)
-        if type(self)._step is not PiecewiseAffineFlow._step or not t_end > 0.0:
-            return None
-        q = np.array(q0, dtype=float)
-        key = self.initial_mode(q)
-        view = self._tables.get(False) or self._table(False)
-        view.want_sv = False
-        i = view.ids.get(key)  # a row of this speed (its _Mode not needed)
-        if i is None:
-            i = view.id_of(self.mode_data(key))
-        T = view.tab
-        if T.m_py[i]:
-            return None
-        ctx = view.__dict__.get("_events_ctx")
-        if ctx is None:  # what every call passes the driver (the view's work arrays)
-            ctx = view._events_ctx = (view.side_cur, T.stop_mask(())) + view.no_seg + (view.q_start,)
-        side_cur, stop_mask, seg_t, seg_m, seg_q, q_start = ctx
-        side_cur.fill(np.nan)
-        Phi = self._eye.copy()
-        k, side, code = -1, 0.0, 0
-        t = 0.0
-        n_ev = 0
-        ev_t, ev_q, ev_tr = bufs
-        while True:
-            if n_ev:
-                ev_t, ev_q, ev_tr = bufs[0][n_ev:], bufs[1][n_ev:], bufs[2][n_ev:]
-            status, i, t, n_new, _, k, side, code, _ = drive(
-                *T.args(), i, q, t, t_end, Phi, True, _NO_Q, False, side_cur, k, side, code, stop_mask,
-                n_ev, 1_000_000, ev_t, ev_q, ev_tr, False, seg_t, seg_m, seg_q, q_start)
-            n_ev += n_new
-            if status <= _STOPPED:  # DONE, DONE_STUCK, STOPPED
-                break
-            if status == _MISS:
-                view.add_switch(i, k, side, code, q)  # then apply it: (k, side, code) pending
-            elif status == _FULL:
-                cap = 2 * len(bufs[0])
-                bufs[:] = [np.resize(bufs[0], cap), np.resize(bufs[1], (cap, self.n)), np.resize(bufs[2], cap)]
-            elif status == _NEED_DSPEED:
-                view.add_speed_data(i)
-            else:  # PYSEG
+        with self._lock:  # inline: this is the hot path (see _one_thread_at_a_time)
+            t_end = float(t_end)
+            if type(self)._step is not PiecewiseAffineFlow._step or not t_end > 0.0:
                 return None
-        stopped = None
-        at_rest = False
-        if status == _STOPPED:
-            stopped = STOP_MAX_EVENTS
-        elif status == _DONE_STUCK:
-            at_rest = self._rests(view.mode_of(i), q_start, q)
-        return q, t, Phi, T.keys[i], T.m_A[i], T.m_b[i], n_ev, stopped, at_rest
+            q = np.array(q0, dtype=float)
+            key = self.initial_mode(q)
+            view = self._tables.get(False) or self._table(False)
+            view.want_sv = False
+            i = view.ids.get(key)  # a row of this speed (its _Mode not needed)
+            if i is None:
+                i = view.id_of(self.mode_data(key))
+            T = view.tab
+            if T.m_py[i]:
+                return None
+            ctx = view.__dict__.get("_events_ctx")
+            if ctx is None:  # what every call passes the driver (the view's work arrays)
+                ctx = view._events_ctx = (view.side_cur, T.stop_mask(())) + view.no_seg + (view.q_start,)
+            side_cur, stop_mask, seg_t, seg_m, seg_q, q_start = ctx
+            side_cur.fill(np.nan)
+            Phi = self._eye.copy()
+            k, side, code = -1, 0.0, 0
+            t = 0.0
+            n_ev = 0
+            ev_t, ev_q, ev_tr = bufs
+            while True:
+                if n_ev:
+                    ev_t, ev_q, ev_tr = bufs[0][n_ev:], bufs[1][n_ev:], bufs[2][n_ev:]
+                status, i, t, n_new, _, k, side, code, _ = drive(
+                    *T.args(), i, q, t, t_end, Phi, True, _NO_Q, False, side_cur, k, side, code, stop_mask,
+                    n_ev, 1_000_000, ev_t, ev_q, ev_tr, False, seg_t, seg_m, seg_q, q_start)
+                n_ev += n_new
+                if status <= _STOPPED:  # DONE, DONE_STUCK, STOPPED
+                    break
+                if status == _MISS:
+                    view.add_switch(i, k, side, code, q)  # then apply it: (k, side, code) pending
+                elif status == _FULL:
+                    cap = 2 * len(bufs[0])
+                    bufs[:] = [np.resize(bufs[0], cap), np.resize(bufs[1], (cap, self.n)), np.resize(bufs[2], cap)]
+                elif status == _NEED_DSPEED:
+                    view.add_speed_data(i)
+                else:  # PYSEG
+                    return None
+            stopped = None
+            at_rest = False
+            if status == _STOPPED:
+                stopped = STOP_MAX_EVENTS
+            elif status == _DONE_STUCK:
+                at_rest = self._rests(view.mode_of(i), q_start, q)
+            return q, t, Phi, T.keys[i], T.m_A[i], T.m_b[i], n_ev, stopped, at_rest
 
     @_one_thread_at_a_time
     def events_of(self, bufs, n_ev):
