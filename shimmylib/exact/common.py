@@ -32,10 +32,12 @@ def oscillatory_eigenvector(system, speed, state_matrix=None, eig=None):
     else:
         A = system.state_matrix(speed) if state_matrix is None else state_matrix
         lam, vec = np.linalg.eig(A)
-    osc = np.flatnonzero(lam.imag > 1e-9)
-    if len(osc) == 0:
+    k, best = -1, 1e-9
+    for i, w in enumerate(lam.imag.tolist()):  # the first of the highest frequencies above 1e-9 rad/s
+        if w > best:
+            k, best = i, w
+    if k < 0:
         raise ShimmyInputError(f"speed: the linear gear has no oscillatory mode at {speed:g} m/s")
-    k = osc[np.argmax(lam[osc].imag)]
     u = vec[:, k] / vec[system.output, k]
     return lam[k], u
 

@@ -18,6 +18,9 @@ from .flow import FlowResult, PiecewiseAffineFlow
 
 __all__ = ["ShootingProblem", "make_flow"]
 
+#: (n, output) -> (the other states, as an index array, the flat indices of J[others, cols]) (read-only)
+_INDEX = {}
+
 
 def make_flow(system, speed):
     """The exact flow of a system: closed-form piecewise-affine, or the event-located DOP853 one."""
@@ -41,9 +44,16 @@ class ShootingProblem:
         n = system.n_states
         self.n = n
         self.out = out = system.output
-        self.others = [k for k in range(n) if k != out]
-        self._others = np.array(self.others)  # as an index array (no list conversion per residual)
-        self._diag = self._others * n + np.arange(n - 1)  # flat indices of J[others, cols]
+        index = _INDEX.get((n, out))
+        if index is None:  # the same for every problem of this size and output
+            others = [k for k in range(n) if k != out]
+            _others = np.array(others)  # as an index array (no list conversion per residual)
+            _diag = _others * n + np.arange(n - 1)  # flat indices of J[others, cols]
+            _others.setflags(write=False)
+            _diag.setflags(write=False)
+            index = _INDEX[(n, out)] = (tuple(others), _others, _diag)
+        self.others = list(index[0])
+        self._others, self._diag = index[1], index[2]
         self._linear = None
         self._pending = None  # the last Newton evaluation, not yet made a FlowResult (see `last`)
         self._tail = None  # newton_eval's constants and work arrays (set on first use)
@@ -58,7 +68,11 @@ class ShootingProblem:
             A = self.flow.linear_state_matrix()
             lam, u = oscillatory_eigenvector(self.system, self.speed, A, eig=self.flow.linear_eig())
             row, ul = A[self.out].tolist(), u.tolist()  # Python numbers: the same products, faster one by one
-            pivot = max(self.others, key=lambda j: abs(row[j] * ul[j]))
+            pivot, best = -1, None
+            for j in self.others:  # max(others, key=|row[j] u[j]|): the first of the largest
+                a = abs(row[j] * ul[j])
+                if best is None or a > best:
+                    pivot, best = j, a
             ip = self.others.index(pivot)
             shape = np.abs(u)
             self._linear = {
@@ -73,6 +87,7 @@ class ShootingProblem:
             }
             if store is not None:
                 store["section_linear_mode"] = self._linear
+        self.__dict__.update(self._linear)  # plain attributes from now on (no __getattr__)
         return self._linear
 
     _NO_A = np.zeros((0, 0))

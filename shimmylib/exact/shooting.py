@@ -102,7 +102,12 @@ def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
 def floquet_multipliers(monodromy):
     """Eigenvalues of the monodromy matrix, ordered by distance from 1 (the trivial one first)."""
     mu = np.linalg.eigvals(monodromy).tolist()  # Python numbers: the same values, faster arithmetic
-    return tuple(complex(m) for m in sorted(mu, key=lambda m: abs(m - 1.0)))
+    mu.sort(key=_distance_from_1)
+    return tuple(map(complex, mu))
+
+
+def _distance_from_1(m):
+    return abs(m - 1.0)
 
 
 def finish(problem, x, residual, full_period=False, info=True):
@@ -118,21 +123,30 @@ def finish(problem, x, residual, full_period=False, info=True):
     """
     tau = x[-1]
     T = 2 * tau if problem.half else tau
-    q0 = problem.state_of(x)
+    xl = x.tolist() if type(x) is np.ndarray else np.asarray(x, dtype=float).tolist()
+    state = [0.0] * problem.n  # state_of(x).tolist(): 0 on the output, x's others
+    for j, v in zip(problem.others, xl):
+        state[j] = v
     last = problem.last_transition()
-    if not full_period and last is not None and np.array_equal(last[0], x):
+    # the last evaluation is at x: the same array (_newton's solution; NaN-free, as array_equal wants), or equal
+    if not full_period and last is not None and ((last[0] is x and all(v == v for v in xl))
+                                                 or np.array_equal(last[0], x)):
         res = None  # the last evaluation's (its events made SwitchEvents only for the ShootingResult)
         Phi = last[1] @ last[1] if problem.half else last[1]
         amp = problem.last_peak()
     else:
-        res = problem.flow.propagate(q0, T, jacobian=True, record=False)
+        res = problem.flow.propagate(problem.state_of(x), T, jacobian=True, record=False)
         Phi = res.Phi
         peaks = [abs(e.state[problem.out]) for e in res.events if e.peak]
         amp = max(peaks) if peaks else float("nan")
     mult = floquet_multipliers(Phi)
-    stable = bool(max((abs(m) for m in mult[1:]), default=0.0) < 1.0)
-    lc = LimitCycle(speed=problem.speed, amplitude=float(amp), omega=float(2 * np.pi / T), stable=stable,
-                    method="shooting", multipliers=mult, state=tuple(q0.tolist()))
+    largest = 0.0
+    for i, m in enumerate(mult):  # max(|m| for the nontrivial ones, default 0)
+        if i:
+            a = abs(m)
+            largest = a if i == 1 or a > largest else largest
+    lc = LimitCycle(speed=problem.speed, amplitude=float(amp), omega=float(2 * np.pi / T), stable=largest < 1.0,
+                    method="shooting", multipliers=mult, state=tuple(state))
     if not info:
         return lc, None
     events = (problem.last[1] if res is None else res).events
@@ -180,13 +194,16 @@ def grazing_margins(model, events):
 def _guess_to_x(problem, guess):
     """Turn a guess (LimitCycle, (amplitude, omega), or a state) into x = (others, tau)."""
     flow = problem.flow
-    period_lin = 2 * np.pi / problem.omega_lin
+    lin = problem._linear_mode()
+    period_lin = 2 * np.pi / lin["omega_lin"]
     state = None
     omega = None
     amp = None
     n = problem.n
     out = problem.out
-    if isinstance(guess, LimitCycle):
+    if type(guess) is tuple and len(guess) == 2 and isinstance(guess[0], float) and isinstance(guess[1], float):
+        amp, omega = float(guess[0]), float(guess[1])  # (amplitude, omega) as floats: what the array gives
+    elif isinstance(guess, LimitCycle):
         amp, omega = guess.amplitude, guess.omega
         if len(guess.state) == n:
             state = np.array(guess.state, dtype=float)
