@@ -18,7 +18,8 @@ from .flow import FlowResult, PiecewiseAffineFlow
 
 __all__ = ["ShootingProblem", "make_flow"]
 
-#: (n, output) -> (the other states, as an index array, the flat indices of J[others, cols]) (read-only)
+#: (n, output) -> (the other states, as an index array, the flat indices of J[others, cols]) (read-only);
+#: (n, output, pivot's position) -> newton_tail's idx (the pivot's position and the other states)
 _INDEX = {}
 
 
@@ -221,7 +222,9 @@ class ShootingProblem:
             const = store.get(("section_tail", self.half))
             if const is None:
                 lin = self._linear_mode()
-                idx = np.array([lin["ip"]] + self.others)
+                idx = _INDEX.get((n, self.out, lin["ip"]))
+                if idx is None:  # (the kernel reads it, never writes)
+                    idx = _INDEX[(n, self.out, lin["ip"])] = np.array([lin["ip"]] + self.others)
                 consts = np.array([1.0 if self.half else -1.0, lin["gain"], lin["omega_lin"],
                                    lin["shape"][lin["pivot"]]])
                 const = store[("section_tail", self.half)] = (idx, consts, lin["shape"])

@@ -232,7 +232,13 @@ def _guess_to_x(problem, guess):
             raise ShimmyInputError(f"guess: amplitude {amp!r}; expected an angle above 0 rad")
         if not (omega is not None and omega > 0 and math.isfinite(omega)):
             omega = problem.omega_lin
-        state = problem.section_state(amp, omega)
+        # x_of(section_state(amp, omega), tau) from Python floats: the same numbers
+        q = (amp * lin["u"]).imag.tolist()
+        q[lin["pivot"]] = amp * omega / lin["gain"]
+        x = [q[j] for j in problem.others]
+        T = 2 * np.pi / omega
+        x.append(T / 2 if problem.half else T)
+        return np.array(x)
     T = 2 * np.pi / omega
     return problem.x_of(state, T / 2 if problem.half else T)
 
