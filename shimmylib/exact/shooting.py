@@ -50,7 +50,8 @@ class ShootingResult:
     monodromy : numpy.ndarray
         Full-period monodromy matrix.
     events : list of SwitchEvent
-        The events of the period (half period for the half map).
+        The events of the period (half period for the half map); from a Newton evaluation's
+        arrays they are made when first read (the same events).
     period : float
         s.
     half : bool
@@ -66,6 +67,32 @@ class ShootingResult:
 
     def __getitem__(self, key):  # the dict-style access of earlier versions
         return getattr(self, key)
+
+    @classmethod
+    def _events_later(cls, x, residual, monodromy, flow, bufs, n_ev, period, half):
+        """A result whose events are ``flow.events_of(bufs, n_ev)``, made on first read (``bufs``: the
+        caller's copies of the event arrays)."""
+        r = object.__new__(cls)
+        r.__dict__.update(x=x, residual=residual, monodromy=monodromy, period=period, half=half,
+                          _events_of=(flow, bufs, n_ev))
+        return r
+
+    def __getattr__(self, name):
+        if name == "events":
+            d = self.__dict__
+            src = d.get("_events_of")
+            if src is not None:
+                d["events"] = src[0].events_of(src[1], src[2])
+                d.pop("_events_of", None)
+            if "events" in d:  # (made here or by another thread meanwhile)
+                return d["events"]
+        raise AttributeError(name)
+
+    def __getstate__(self):  # the events made (a flow is not pickled)
+        self.events  # noqa: B018
+        d = dict(self.__dict__)
+        d.pop("_events_of", None)
+        return d
 
 
 def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
@@ -149,6 +176,11 @@ def finish(problem, x, residual, full_period=False, info=True):
                     method="shooting", multipliers=mult, state=tuple(state))
     if not info:
         return lc, None
+    pending = problem._pending
+    if res is None and pending is not None:  # the events of the last evaluation's arrays, made when read
+        n_ev = pending[6]
+        bufs = [b[:n_ev].copy() for b in problem._bufs]  # (the problem's are rewritten by its next evaluation)
+        return lc, ShootingResult._events_later(np.array(x), residual, Phi, problem.flow, bufs, n_ev, T, problem.half)
     events = (problem.last[1] if res is None else res).events
     info = ShootingResult(np.array(x), residual, Phi, events, T, problem.half)
     return lc, info
