@@ -10,13 +10,16 @@ events of an independent full propagation of the cycle, also after the problem i
 elsewhere (its event arrays rewritten) and through pickling.
 """
 
+import dataclasses
 import pickle
 
 import numpy as np
+import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from shimmylib import ShimmyModel, appendix_b, nonlinearities_from
+from shimmylib.cycles import LimitCycle
 from shimmylib.errors import ShimmyInputError
 from shimmylib.exact import shooting
 from shimmylib.exact.common import oscillatory_eigenvector
@@ -159,3 +162,15 @@ def test_finish_at_an_array_other_than_the_last_evaluation_propagates_again():
     lc_far, info_far = shooting.finish(p, x, rn, full_period=True)  # the whole period propagated
     assert "_events_of" not in info_far.__dict__ and len(info_far.events) > len(info.events)
     assert abs(lc_far.amplitude / lc.amplitude - 1) < 1e-9  # the symmetric cycle's other half (tolerance: rounding)
+
+
+def test_the_shooting_limit_cycle_is_the_dataclasss_own():
+    """finish makes its LimitCycle without the frozen dataclass's __init__: the same object."""
+    assert tuple(f.name for f in dataclasses.fields(LimitCycle)) == shooting._LC_FIELDS
+    assert not hasattr(LimitCycle, "__post_init__")
+    args = (4.5, 1e-4, 44.6, True, (1 + 0j, 0.5 + 0.1j, 0.5 - 0.1j), (0.1, 0.0, 0.2))
+    a, b = shooting._limit_cycle(*args), LimitCycle(*args[:4], "shooting", *args[4:])
+    assert a == b and hash(a) == hash(b) and repr(a) == repr(b) and vars(a) == vars(b)
+    assert pickle.loads(pickle.dumps(a)) == b
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.speed = 1.0

@@ -221,7 +221,7 @@ class ShootingProblem:
             store = getattr(self.flow, "_tables", {})  # the tail's constants: once per speed and map
             const = store.get(("section_tail", self.half))
             if const is None:
-                lin = self._linear_mode()
+                lin = self._linear or self._linear_mode()
                 idx = _INDEX.get((n, self.out, lin["ip"]))
                 if idx is None:  # (the kernel reads it, never writes)
                     idx = _INDEX[(n, self.out, lin["ip"])] = np.array([lin["ip"]] + self.others)

@@ -172,8 +172,7 @@ def finish(problem, x, residual, full_period=False, info=True):
         if i:
             a = abs(m)
             largest = a if i == 1 or a > largest else largest
-    lc = LimitCycle(speed=problem.speed, amplitude=float(amp), omega=float(2 * np.pi / T), stable=largest < 1.0,
-                    method="shooting", multipliers=mult, state=tuple(state))
+    lc = _limit_cycle(problem.speed, float(amp), float(2 * np.pi / T), largest < 1.0, mult, tuple(state))
     if not info:
         return lc, None
     pending = problem._pending
@@ -184,6 +183,18 @@ def finish(problem, x, residual, full_period=False, info=True):
     events = (problem.last[1] if res is None else res).events
     info = ShootingResult(np.array(x), residual, Phi, events, T, problem.half)
     return lc, info
+
+
+_LC_FIELDS = ("speed", "amplitude", "omega", "stable", "method", "multipliers", "state")
+
+
+def _limit_cycle(speed, amplitude, omega, stable, multipliers, state):
+    """``LimitCycle(speed=..., ..., method="shooting", ...)``: a frozen dataclass without __post_init__, its
+    fields set directly (what its __init__ does, faster; tests/test_shooting_lean.py holds the two equal)."""
+    lc = object.__new__(LimitCycle)
+    lc.__dict__.update(speed=speed, amplitude=amplitude, omega=omega, stable=stable, method="shooting",
+                       multipliers=multipliers, state=state)
+    return lc
 
 
 def grazing_margins(model, events):
