@@ -158,7 +158,7 @@ def finish(problem, x, residual, full_period=False, info=True):
     # the last evaluation is at x: the same array (_newton's solution; NaN-free, as array_equal wants), or equal
     if not full_period and last is not None and ((last[0] is x and all(v == v for v in xl))
                                                  or np.array_equal(last[0], x)):
-        res = None  # the last evaluation's (its events made SwitchEvents only for the ShootingResult)
+        res = None  # the last evaluation's (its events made SwitchEvents only when a ShootingResult's are read)
         Phi = last[1] @ last[1] if problem.half else last[1]
         amp = problem.last_peak()
     else:
