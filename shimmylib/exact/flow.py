@@ -935,6 +935,7 @@ def _build_structure(system):
           # the rows of A and b the watch sets are made of (the output, the terms' states)
           "watch_rows": sorted({system.output} | {terms[i].state for i in coulomb + freeplay})}
     st["patterns"] = list(A0)
+    st["all_engaged"] = tuple(True for _ in freeplay)
     st["A0_stack"] = np.array([A0[e] for e in st["patterns"]])
     # the surfaces of a mode off the sticking are made of those rows of A and b: with no speed in
     # them, they are the same at every speed
@@ -1033,6 +1034,7 @@ class PiecewiseAffineFlow:
         self.M = st["M"]
         self.terms = system.nonlinearities
         self.freeplay, self.coulomb, self.gate = st["freeplay"], st["coulomb"], st["gate"]
+        self._all_engaged = st["all_engaged"]  # the spring pattern of the linear analysis
         self._Minv = st["Minv"]
         #: dA/dV of every mode without a stuck term: -M^-1 K1
         self._dA_dV = st["dA_dV"]
@@ -1071,11 +1073,11 @@ class PiecewiseAffineFlow:
 
     def linear_state_matrix(self):
         """A(V) of the linear analysis (every freeplay spring engaged), as the system's state_matrix."""
-        return self._A_engaged[tuple(True for _ in self.freeplay)]
+        return self._A_engaged[self._all_engaged]
 
     def linear_eig(self):
         """``numpy.linalg.eig`` (eigenvalues, eigenvectors) of :meth:`linear_state_matrix` (computed once per speed)."""
-        return tuple(self._eig_engaged[tuple(True for _ in self.freeplay)][:2])
+        return tuple(self._eig_engaged[self._all_engaged][:2])
 
     # ---- modes ------------------------------------------------------------------------
     def active(self, mode, i):
