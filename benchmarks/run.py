@@ -5,12 +5,13 @@ For V/V0 = 0.92 with freeplay only (1e-4 rad) and with both nonlinearities (100 
 
 * **shooting** -- :func:`shimmylib.exact.periodic_orbit` from the perturbation method's
   cycle (the guess the tool itself uses), exact piecewise flow, relative residual <= 1e-10;
-  timed (best of 20) as a first solve at a new speed (mode tables forgotten: the speedup line;
+  timed (best of 60, in three batches of 20, one before each baseline run) as a first solve at a
+  new speed (mode tables forgotten: the speedup line;
   the system's knowledge of which modes and switchings it has is kept, as for any new speed of
   a known system), and again at a speed whose mode tables are built;
 * **brute force** -- ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-8, atol 1e-12) on the
   plain right-hand side of Eq. (95) (sgn(0) = 0), from the same guess on the linear mode,
-  timed best of 3, run in chunks of 20 periods until the per-cycle peak and period pass the convergence
+  timed best of 3 (each run after a batch of the shooting's), run in chunks of 20 periods until the per-cycle peak and period pass the convergence
   test of :func:`shimmylib.exact.stable_limit_cycle` at rtol 1e-5 (successive
   agreement and the geometric tail bound), peaks and zero crossings located by
   solve_ivp's events. Started *on* the exact cycle, RK45 at rtol 1e-8 drifts off it by
@@ -260,27 +261,30 @@ def main():
 
         pert = [c for c in multiple_scales.limit_cycles(model, V) if c.stable][0]
         guess = (2 * pert.amplitude, pert.omega)
-        # shooting (best of 20 timings), each as a first solve at a new speed: the flows' mode
-        # tables (shared by every flow of one system at one speed) forgotten before each, so each
-        # solve builds its modes (what is computed once per system is kept: which modes and
-        # switchings the system has, not their numbers at any speed); then again at a speed
-        # already set up
-        times, warm = [], []
-        for _ in range(20):
-            clear_caches(systems=False)
-            t = time.perf_counter()
-            lc, info = periodic_orbit(model, V, guess, full_output=True)
-            times.append(time.perf_counter() - t)
+        # shooting (best of 60 timings: 20 before each of the baseline's 3), each as a first solve at a
+        # new speed: the flows' mode tables (shared by every flow of one system at one speed) forgotten
+        # before each, so each solve builds its modes (what is computed once per system is kept: which
+        # modes and switchings the system has, not their numbers at any speed); then again at a speed
+        # already set up. Brute force from the same guess, on the linear mode (best of 3). The two are
+        # timed in turn so that both see the same states of the machine: a batch of 20 solves lasts
+        # 10 ms, a baseline run 0.5 s, and a slow moment that fell on the only batch of shooting (as
+        # before) made the ratio 690x in one run where the runs around it gave 1094x and 1273x.
+        lam, u = oscillatory_eigenvector(model, V)
+        q0 = (guess[0] * u).real
+        times, warm, t_bfs = [], [], []
+        for _ in range(3):
+            for _ in range(20):
+                clear_caches(systems=False)
+                t = time.perf_counter()
+                lc, info = periodic_orbit(model, V, guess, full_output=True)
+                times.append(time.perf_counter() - t)
+            t_bf, (amp_bf, om_bf, t_sim) = best_of(lambda: brute_force(model, V, q0, 2 * np.pi / guess[1]), 1)
+            t_bfs.append(t_bf)
         for _ in range(20):
             t = time.perf_counter()
             periodic_orbit(model, V, guess)
             warm.append(time.perf_counter() - t)
-        t_shoot, t_warm = min(times), min(warm)
-        # brute force from the same guess, on the linear mode (best of 3: the baseline's timing
-        # noise taken out as the shooting's is)
-        lam, u = oscillatory_eigenvector(model, V)
-        q0 = (guess[0] * u).real
-        t_bf, (amp_bf, om_bf, t_sim) = best_of(lambda: brute_force(model, V, q0, 2 * np.pi / guess[1]), 3)
+        t_shoot, t_warm, t_bf = min(times), min(warm), min(t_bfs)
         # reference
         t = time.perf_counter()
         amp_ref, om_ref = reference_cycle(model, V, lc)
