@@ -167,11 +167,7 @@ def finish(problem, x, residual, full_period=False, info=True):
         peaks = [abs(e.state[problem.out]) for e in res.events if e.peak]
         amp = max(peaks) if peaks else float("nan")
     mult = floquet_multipliers(Phi)
-    largest = 0.0
-    for i, m in enumerate(mult):  # max(|m| for the nontrivial ones, default 0)
-        if i:
-            a = abs(m)
-            largest = a if i == 1 or a > largest else largest
+    largest = max((abs(m) for m in mult[1:]), default=0.0)  # the nontrivial multipliers
     lc = _limit_cycle(problem.speed, float(amp), float(2 * np.pi / T), largest < 1.0, mult, tuple(state))
     if not info:
         return lc, None
