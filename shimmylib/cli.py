@@ -512,7 +512,15 @@ def _time_budget(seconds, untimed=False):
         yield  # no alarm off the main thread: the structural budgets still hold
         return
 
+    done = []
+
     def on_alarm(signum, frame):
+        if done:
+            return
+        # rung again in 50 ms until the command stops: Python ignores an exception raised in a gc
+        # callback or a __del__ ("Exception ignored in ..."), and the command would run on past its
+        # budget (tests/test_budget.py)
+        signal.setitimer(signal.ITIMER_REAL, 0.05)
         raise _TimeBudget(f"time-limit: stopped after {seconds:g} s without an answer (raise it with --time-limit S)")
 
     old = signal.signal(signal.SIGALRM, on_alarm)
@@ -520,8 +528,14 @@ def _time_budget(seconds, untimed=False):
     try:
         yield
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+        while True:  # the alarm off, even if it rings while it is being turned off
+            try:
+                done.append(True)
+                signal.setitimer(signal.ITIMER_REAL, 0)
+                signal.signal(signal.SIGALRM, old)
+                break
+            except _TimeBudget:
+                continue
 
 
 def main(argv=None, out=None):

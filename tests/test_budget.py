@@ -60,6 +60,27 @@ def test_the_time_limit_stops_a_command_with_one_line():
     assert seconds < 5
 
 
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_a_time_limit_that_rings_in_a_destructor_still_stops_the_command():
+    """Python ignores an exception raised in a __del__ or a gc callback (make test once met the alarm
+    in hypothesis's gc callback, and the command ran on to its answer): the alarm rings again."""
+    from shimmylib.cli import _time_budget, _TimeBudget
+
+    class SlowToDelete:
+        def __del__(self):
+            t = time.monotonic()
+            while time.monotonic() - t < 0.3:  # the 0.1 s alarm rings in here: it ends __del__, and is ignored
+                pass
+
+    t0 = time.monotonic()
+    with pytest.raises(_TimeBudget, match="stopped after 0.1 s"), _time_budget(0.1):
+        SlowToDelete()  # deleted at once: its __del__ runs now
+        while time.monotonic() - t0 < 3.0:  # the command's work, 3 s of it
+            pass
+    elapsed = time.monotonic() - t0
+    assert 0.1 <= elapsed < 1.0, elapsed  # stopped soon after the ignored alarm, not after the 3 s of work
+
+
 _ratio = st.one_of(
     st.floats(min_value=1e-9, max_value=1e12),
     st.sampled_from([0.0, -1.0, math.nan, math.inf, 1.0, 30.31, 1.32]),
