@@ -517,10 +517,10 @@ def _time_budget(seconds, untimed=False):
     def on_alarm(signum, frame):
         if done:
             return
-        # rung again in 50 ms until the command stops: Python ignores an exception raised in a gc
+        # rung again 1 s later until the command stops: Python ignores an exception raised in a gc
         # callback or a __del__ ("Exception ignored in ..."), and the command would run on past its
-        # budget (tests/test_budget.py)
-        signal.setitimer(signal.ITIMER_REAL, 0.05)
+        # budget (tests/test_budget.py); the second leaves a second for the clean-up on the way out
+        signal.setitimer(signal.ITIMER_REAL, 1.0)
         raise _TimeBudget(f"time-limit: stopped after {seconds:g} s without an answer (raise it with --time-limit S)")
 
     old = signal.signal(signal.SIGALRM, on_alarm)

@@ -63,7 +63,7 @@ def test_the_time_limit_stops_a_command_with_one_line():
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_a_time_limit_that_rings_in_a_destructor_still_stops_the_command():
     """Python ignores an exception raised in a __del__ or a gc callback (make test once met the alarm
-    in hypothesis's gc callback, and the command ran on to its answer): the alarm rings again."""
+    in hypothesis's gc callback, and the command ran on to its answer): the alarm rings again, 1 s later."""
     from shimmylib.cli import _time_budget, _TimeBudget
 
     class SlowToDelete:
@@ -75,10 +75,10 @@ def test_a_time_limit_that_rings_in_a_destructor_still_stops_the_command():
     t0 = time.monotonic()
     with pytest.raises(_TimeBudget, match="stopped after 0.1 s"), _time_budget(0.1):
         SlowToDelete()  # deleted at once: its __del__ runs now
-        while time.monotonic() - t0 < 3.0:  # the command's work, 3 s of it
+        while time.monotonic() - t0 < 5.0:  # the command's work, 5 s of it
             pass
     elapsed = time.monotonic() - t0
-    assert 0.1 <= elapsed < 1.0, elapsed  # stopped soon after the ignored alarm, not after the 3 s of work
+    assert 1.0 <= elapsed < 2.5, elapsed  # stopped by the alarm rung again 1 s later, not after the 5 s of work
 
 
 _ratio = st.one_of(

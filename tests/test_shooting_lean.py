@@ -113,30 +113,29 @@ def _full_propagation_events(model, V, info):
 def test_the_events_made_when_read_are_the_propagations_events():
     for (cf, fp), ratio, guess in SOLVES:
         m = _model(cf, fp)
-        if True:
-            V = ratio * V0
-            clear_caches(systems=False)
-            lc, info = shooting.periodic_orbit(m, V, guess, full_output=True)
-            assert "_events_of" in info.__dict__  # deferred (the lean path)
-            # the reference: finish from the FlowResult of residual() at the solution (its events made there)
-            p = ShootingProblem(m, V, half=info.half)
-            p.residual(info.x)
-            lc_r, info_r = shooting.finish(p, info.x, info.residual)
-            assert lc == lc_r and "_events_of" not in info_r.__dict__
-            want = _events_key(_full_propagation_events(m, V, info))
-            assert want and _events_key(info_r.events) == want
-            # a deferred result's events are the same once its problem is evaluated elsewhere
-            p2 = ShootingProblem(m, V, half=info.half)
-            x2 = info.x.copy()
-            p2.newton_eval(x2)
-            lc2, info2 = shooting.finish(p2, x2, info.residual)
-            assert lc2 == lc and "_events_of" in info2.__dict__
-            p2.newton_eval(x2 * 1.1)  # rewrites p2's event arrays
-            assert _events_key(info2.events) == want
-            assert _events_key(info.events) == want and "_events_of" not in info.__dict__
-            assert info["events"] is info.events
-            # the largest |theta| at a peak event is the cycle's amplitude
-            assert max(abs(e.state[p.out]) for e in info.events if e.peak) == lc.amplitude
+        V = ratio * V0
+        clear_caches(systems=False)
+        lc, info = shooting.periodic_orbit(m, V, guess, full_output=True)
+        assert "_events_of" in info.__dict__  # deferred (the lean path)
+        # the reference: finish from the FlowResult of residual() at the solution (its events made there)
+        p = ShootingProblem(m, V, half=info.half)
+        p.residual(info.x)
+        lc_r, info_r = shooting.finish(p, info.x, info.residual)
+        assert lc == lc_r and "_events_of" not in info_r.__dict__
+        want = _events_key(_full_propagation_events(m, V, info))
+        assert want and _events_key(info_r.events) == want
+        # a deferred result's events are the same once its problem is evaluated elsewhere
+        p2 = ShootingProblem(m, V, half=info.half)
+        x2 = info.x.copy()
+        p2.newton_eval(x2)
+        lc2, info2 = shooting.finish(p2, x2, info.residual)
+        assert lc2 == lc and "_events_of" in info2.__dict__
+        p2.newton_eval(x2 * 1.1)  # rewrites p2's event arrays
+        assert _events_key(info2.events) == want
+        assert _events_key(info.events) == want and "_events_of" not in info.__dict__
+        assert info["events"] is info.events
+        # the largest |theta| at a peak event is the cycle's amplitude
+        assert max(abs(e.state[p.out]) for e in info.events if e.peak) == lc.amplitude
 
 
 def test_a_deferred_result_pickles_with_its_events():

@@ -1595,7 +1595,12 @@ class PiecewiseAffineFlow:
     @_one_thread_at_a_time
     def events_of(self, bufs, n_ev):
         """The SwitchEvents of the first ``n_ev`` rows of :meth:`propagate_events`'s event arrays."""
-        return _switch_events(self._table(False).tab.tr_py, *bufs, n_ev)
+        return _switch_events(self.switchings(), *bufs, n_ev)
+
+    def switchings(self):
+        """The Python data of the switchings that :meth:`propagate_events`'s event arrays index (a list
+        only ever appended to: the indices of a propagation stay valid)."""
+        return self._table(False).tab.tr_py
 
     # ---- the derivative with respect to the ground speed (variational equations) ----------
     @_one_thread_at_a_time

@@ -28,7 +28,7 @@ from ..errors import ShimmyInputError
 from ..system.nonlinearities import FreeplaySpring
 from ..system.system import as_system
 from .common import amplitude_scale, check_speed, static_force
-from .flow import BAND_ENTRY, BAND_EXIT, REVERSAL, STOP_REST, ZERO_UP
+from .flow import BAND_ENTRY, BAND_EXIT, REVERSAL, STOP_REST, ZERO_UP, _switch_events
 from .scan import bracket_refine, continued_scan, reduced_map, rest_boundaries, scan_section_map
 from .section import ShootingProblem
 from .simulation import ConvergenceError
@@ -71,10 +71,11 @@ class ShootingResult:
     @classmethod
     def _events_later(cls, x, residual, monodromy, flow, bufs, n_ev, period, half):
         """A result whose events are ``flow.events_of(bufs, n_ev)``, made on first read (``bufs``: the
-        caller's copies of the event arrays)."""
+        caller's copies of the event arrays). It keeps the flow's list of switchings (only ever
+        appended to), not the flow."""
         r = object.__new__(cls)
         r.__dict__.update(x=x, residual=residual, monodromy=monodromy, period=period, half=half,
-                          _events_of=(flow, bufs, n_ev))
+                          _events_of=(flow.switchings(), bufs, n_ev))
         return r
 
     def __getattr__(self, name):
@@ -82,11 +83,11 @@ class ShootingResult:
             d = self.__dict__
             src = d.get("_events_of")
             if src is not None:
-                d["events"] = src[0].events_of(src[1], src[2])
+                d["events"] = _switch_events(src[0], *src[1], src[2])
                 d.pop("_events_of", None)
             if "events" in d:  # (made here or by another thread meanwhile)
                 return d["events"]
-        raise AttributeError(name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}", name=name, obj=self)
 
     def __getstate__(self):  # the events made (a flow is not pickled)
         self.events  # noqa: B018
