@@ -5,13 +5,14 @@ For V/V0 = 0.92 with freeplay only (1e-4 rad) and with both nonlinearities (100 
 
 * **shooting** -- :func:`shimmylib.exact.periodic_orbit` from the perturbation method's
   cycle (the guess the tool itself uses), exact piecewise flow, relative residual <= 1e-10;
-  timed (best of 60, in three batches of 20, one before each baseline run) as a first solve at a
-  new speed (mode tables forgotten: the speedup line;
+  timed in five batches of 20, one before each baseline run, as a first solve at a new speed
+  (mode tables forgotten: the speedup line is the median of the five ratios of a baseline run to
+  the best of the batch before it, robust to a slow moment of the machine on two of them;
   the system's knowledge of which modes and switchings it has is kept, as for any new speed of
   a known system), and again at a speed whose mode tables are built;
 * **brute force** -- ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-8, atol 1e-12) on the
   plain right-hand side of Eq. (95) (sgn(0) = 0), from the same guess on the linear mode,
-  timed best of 3 (each run after a batch of the shooting's), run in chunks of 20 periods until the per-cycle peak and period pass the convergence
+  timed five times (each run after a batch of the shooting's), run in chunks of 20 periods until the per-cycle peak and period pass the convergence
   test of :func:`shimmylib.exact.stable_limit_cycle` at rtol 1e-5 (successive
   agreement and the geometric tail bound), peaks and zero crossings located by
   solve_ivp's events. Started *on* the exact cycle, RK45 at rtol 1e-8 drifts off it by
@@ -231,6 +232,11 @@ class _PythonLoopFlow(PiecewiseAffineFlow):
         return PiecewiseAffineFlow._step(self, md, q, horizon, observe_zero, sides, Phi)
 
 
+#: pairs of (a batch of 20 first solves by shooting, one brute-force run) timed in turn; the
+#: speedup is the median of their ratios
+PAIRS = 5
+
+
 def best_of(f, n=3):
     """(smallest wall time of n calls, the last result)."""
     times = []
@@ -261,18 +267,18 @@ def main():
 
         pert = [c for c in multiple_scales.limit_cycles(model, V) if c.stable][0]
         guess = (2 * pert.amplitude, pert.omega)
-        # shooting (best of 60 timings: 20 before each of the baseline's 3), each as a first solve at a
+        # shooting (PAIRS batches of 20 timings, one before each of the baseline's runs), each as a first solve at a
         # new speed: the flows' mode tables (shared by every flow of one system at one speed) forgotten
         # before each, so each solve builds its modes (what is computed once per system is kept: which
         # modes and switchings the system has, not their numbers at any speed); then again at a speed
-        # already set up. Brute force from the same guess, on the linear mode (best of 3). The two are
+        # already set up. Brute force from the same guess, on the linear mode (PAIRS runs). The two are
         # timed in turn so that both see the same states of the machine: a batch of 20 solves lasts
         # 10 ms, a baseline run 0.5 s, and a slow moment that fell on the only batch of shooting (as
         # before) made the ratio 690x in one run where the runs around it gave 1094x and 1273x.
         lam, u = oscillatory_eigenvector(model, V)
         q0 = (guess[0] * u).real
         times, warm, t_bfs = [], [], []
-        for _ in range(3):
+        for _ in range(PAIRS):
             for _ in range(20):
                 clear_caches(systems=False)
                 t = time.perf_counter()
@@ -291,7 +297,11 @@ def main():
         t_ref = time.perf_counter() - t
         err_shoot = max(abs(lc.amplitude / amp_ref - 1), abs(lc.omega / om_ref - 1))
         err_bf = max(abs(amp_bf / amp_ref - 1), abs(om_bf / om_ref - 1))
-        speedup = t_bf / t_shoot
+        # the median of the paired ratios: each baseline run against the batch of shooting just
+        # before it (the same state of the machine), not the best of 60 short timings against the
+        # best of 3 long ones (which would let the short ones gain more from picking their moment)
+        pairs = sorted(t_bfs[i] / min(times[20 * i:20 * (i + 1)]) for i in range(PAIRS))
+        speedup = pairs[PAIRS // 2]
         ratio = err_bf / max(err_shoot, 1e-16)
         print(f"\n[{label}] C_cf = {cf}, theta_fp = {fp}")
         print(f"  perturbation cycle : amplitude {pert.amplitude:.6e} rad, {pert.frequency_hz:.4f} Hz "
@@ -304,7 +314,8 @@ def main():
               f"{t_bf / t_warm:.0f}x")
         print(f"  solve_ivp RK45     : {t_bf * 1e3:9.2f} ms  amplitude {amp_bf:.12e} rad, "
               f"{om_bf / (2 * np.pi):.12f} Hz ({t_sim:.1f} s simulated), error {err_bf:.1e}")
-        print(f"  speedup {speedup:.0f}x, error {ratio:.0f}x smaller"
+        print(f"  speedup {speedup:.0f}x (median of the paired ratios {', '.join(f'{r:.0f}x' for r in pairs)}), "
+              f"error {ratio:.0f}x smaller"
               + ("  (shooting error at the reference's own accuracy)" if err_shoot < 1e-12 else ""))
         assert info.residual <= 1e-10
         worst_speedup = min(worst_speedup, speedup)
