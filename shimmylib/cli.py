@@ -512,21 +512,26 @@ def _time_budget(seconds, untimed=False):
         yield  # no alarm off the main thread: the structural budgets still hold
         return
 
-    done = []
+    done, rang = [], []
+    message = f"time-limit: stopped after {seconds:g} s without an answer (raise it with --time-limit S)"
 
     def on_alarm(signum, frame):
         if done:
             return
-        # rung again 1 s later until the command stops: Python ignores an exception raised in a gc
-        # callback or a __del__ ("Exception ignored in ..."), and the command would run on past its
-        # budget (tests/test_budget.py); the second leaves a second for the clean-up on the way out
+        # Python ignores an exception raised in a gc callback or a __del__ ("Exception ignored in
+        # ..."), and the command would run on past its budget (tests/test_budget.py): the ring is
+        # remembered, so a command that then ends still ends with this error, and the alarm rings
+        # again 1 s later until the command stops (a second for the clean-up on the way out)
+        rang.append(True)
         signal.setitimer(signal.ITIMER_REAL, 1.0)
-        raise _TimeBudget(f"time-limit: stopped after {seconds:g} s without an answer (raise it with --time-limit S)")
+        raise _TimeBudget(message)
 
     old = signal.signal(signal.SIGALRM, on_alarm)
     signal.setitimer(signal.ITIMER_REAL, min(seconds, 1e9))
     try:
         yield
+        if rang:  # the ring was swallowed on the way: the answer came after the budget
+            raise _TimeBudget(message)
     finally:
         while True:  # the alarm off, even if it rings while it is being turned off
             try:

@@ -81,6 +81,26 @@ def test_a_time_limit_that_rings_in_a_destructor_still_stops_the_command():
     assert 1.0 <= elapsed < 2.5, elapsed  # stopped by the alarm rung again 1 s later, not after the 5 s of work
 
 
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_a_command_that_ends_after_a_swallowed_ring_still_ends_with_the_time_limit():
+    """The CI run of 2026-12-15 met this: the 0.05 s alarm rang in hypothesis's gc callback, was
+    ignored there, and the branch ended (exit 0) before the ring 1 s later."""
+    from shimmylib.cli import _time_budget, _TimeBudget
+
+    class SlowToDelete:
+        def __del__(self):
+            t = time.monotonic()
+            while time.monotonic() - t < 0.3:  # the 0.1 s alarm rings in here, and is ignored
+                pass
+
+    t0 = time.monotonic()
+    with pytest.raises(_TimeBudget, match="stopped after 0.1 s"), _time_budget(0.1):
+        SlowToDelete()
+        while time.monotonic() - t0 < 0.5:  # the rest of the work ends before the ring 1 s later
+            pass
+    assert 0.5 <= time.monotonic() - t0 < 1.0
+
+
 _ratio = st.one_of(
     st.floats(min_value=1e-9, max_value=1e12),
     st.sampled_from([0.0, -1.0, math.nan, math.inf, 1.0, 30.31, 1.32]),
