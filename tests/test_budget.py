@@ -98,7 +98,7 @@ def test_a_command_that_ends_after_a_swallowed_ring_still_ends_with_the_time_lim
         SlowToDelete()
         while time.monotonic() - t0 < 0.5:  # the rest of the work ends before the ring 1 s later
             pass
-    assert 0.5 <= time.monotonic() - t0 < 1.0
+    assert 0.5 <= time.monotonic() - t0 < 1.1  # before the ring 1 s after the first (0.1 s): the remembered ring ended it
 
 
 _ratio = st.one_of(
