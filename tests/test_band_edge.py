@@ -10,7 +10,7 @@ from shimmylib import ShimmyModel, api, appendix_b, nonlinearities_from
 from shimmylib import harmonic_balance as hb
 from shimmylib import multiple_scales as ms
 from shimmylib.exact.simulation import simulate
-from shimmylib.exact.tolerances import BAND_EDGE_RTOL
+from shimmylib.exact.tolerances import BAND_EDGE_RTOL, ROUNDING_NOISE
 
 V0 = 4.985013233598139
 FP = 1e-4
@@ -40,7 +40,13 @@ def test_exact_integration_comes_to_rest_stuck_at_the_band_edge(absurd, q0):
     assert r.at_rest and r.events[-1].kind == "stick"
     theta_dot, theta, _ = r.states[-1]
     assert theta_dot == 0.0
-    assert abs(abs(theta) / FP - 1) < 1e-6  # on the band edge (the friction engages just outside it)
+    # on the band edge (the friction engages just outside it; the overshoot at the last crossing,
+    # I theta_dot^2 / (2 C_cf), is below 1e-14 rad), to the rounding of the closed form: its particular
+    # solution lies at the friction's static deflection C_cf / k_theta = 4.04e5 rad, one ulp of which
+    # is 9e-11 rad (measured: 5e-11 and 1.2e-10 rad; 1e-12 rad at C_cf = 1e10 lbf*in). A bound of 1e-6
+    # relative, 1e-10 rad, held on one CPU and failed on another (AMD EPYC, 2026-12-24)
+    static_deflection = absurd.nonlinear.coulomb_friction / absurd.gear.torsional_stiffness
+    assert abs(abs(theta) - FP) <= ROUNDING_NOISE * static_deflection  # 9e-9 rad, 9e-5 of theta_fp
 
 
 def test_an_ordinary_gear_has_no_band_edge_stop(case_model):
