@@ -23,6 +23,12 @@ Budgets
     ``MAX_INTEGRATION_STEPS`` sampling steps is refused up front (shooting still answers).
 ``Events``
     A propagation stops after ``max_events`` switchings.
+``MAX_SMOOTH_STEPS`` (a gear with an orifice damper: its DOP853 flow)
+    One segment of the damper's flow (between two switchings, at most half a period of the
+    output angle) stops after this many DOP853 steps, accepted or rejected, with a one-line
+    error. Its compiled loop does not return to Python while it runs, so the time limit
+    below cannot stop it; the paper's gear with the damper takes at most 66 steps a segment
+    (the damper tests).
 ``time_limit`` (the command line's ``--time-limit``)
     A wall-clock budget for the whole command (default :data:`DEFAULT_TIME_LIMIT`), the
     last guard: the command stops with one line saying so.
@@ -43,6 +49,7 @@ __all__ = [
     "MAX_STEPS_PER_PERIOD",
     "MAX_INTEGRATION_STEPS",
     "INTEGRATION_PERIODS",
+    "MAX_SMOOTH_STEPS",
     "DEFAULT_TIME_LIMIT",
     "BudgetExceeded",
     "exact_steps_per_period",
@@ -58,6 +65,9 @@ MAX_INTEGRATION_STEPS = 2e6
 
 #: Periods a long integration may run (:func:`shimmylib.integration.stable_limit_cycle`).
 INTEGRATION_PERIODS = 4000
+
+#: DOP853 steps (accepted and rejected) of one segment of a damper's flow (a second or two).
+MAX_SMOOTH_STEPS = 1_000_000
 
 #: Wall-clock budget of one command line call, s.
 DEFAULT_TIME_LIMIT = 600.0

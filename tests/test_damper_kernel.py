@@ -165,3 +165,37 @@ def test_a_step_too_small_is_a_convergence_error_not_a_state(flow, monkeypatch):
     monkeypatch.setattr(smooth_kernel, "integrate", too_small)
     with pytest.raises(ConvergenceError, match="the step fell below"):
         flow.propagate(Q0, 0.05)
+
+
+def test_a_segment_past_its_step_budget_stops_with_one_line(flow, monkeypatch, capsys):
+    """A compiled DOP853 loop is not stopped by the command's time limit (the alarm's handler runs only
+    when it returns): each segment has a budget of steps, budget.MAX_SMOOTH_STEPS. The segment of
+    0.05 s (the test above) takes a known number of steps; a budget one below it stops the segment
+    with a ConvergenceError there, a budget equal to it does not, and the command line says it in one line."""
+    from shimmylib import budget
+    from shimmylib.cli import main
+    from shimmylib.exact import ConvergenceError
+
+    flow.rtol = 1e-11
+    real, per_segment = smooth_kernel.integrate, []
+
+    def counted(*args):
+        result = real(*args)
+        per_segment.append(int(args[-2][1] + args[-2][2]))  # stats: accepted and rejected steps
+        return result
+
+    monkeypatch.setattr(smooth_kernel, "integrate", counted)
+    r = flow.propagate(Q0, 0.05)
+    monkeypatch.setattr(smooth_kernel, "integrate", real)
+    steps = max(per_segment)
+    assert 5 < steps < budget.MAX_SMOOTH_STEPS / 1000, per_segment  # the stated budget is far above the gear's need
+    monkeypatch.setattr(budget, "MAX_SMOOTH_STEPS", steps)
+    assert np.array_equal(flow.propagate(Q0, 0.05).q, r.q)  # at the budget: the same numbers
+    monkeypatch.setattr(budget, "MAX_SMOOTH_STEPS", steps - 1)
+    with pytest.raises(ConvergenceError, match=f"{steps - 1:.3g} steps reached t = .* s of a .* s segment"):
+        flow.propagate(Q0, 0.05)
+    monkeypatch.setattr(budget, "MAX_SMOOTH_STEPS", 5)
+    code = main(["limit-cycles", "--params", "tests/data/appendix_b_state_space_damper.toml", "--speed-ratio", "1.2",
+                 "--method", "shooting"])
+    err = capsys.readouterr().err
+    assert code == 1 and err.count("\n") == 1 and "the budget shimmylib.budget.MAX_SMOOTH_STEPS" in err, err

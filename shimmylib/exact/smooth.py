@@ -17,6 +17,7 @@ continuation run unchanged on it.
 
 import numpy as np
 
+from .. import budget
 from ..system.nonlinearities import STUCK, QuadraticDamper
 from . import smooth_kernel
 from .flow import _EXIT, _PEAK, PiecewiseAffineFlow
@@ -165,7 +166,7 @@ class SmoothFlow(PiecewiseAffineFlow):
         status, k, t, side = smooth_kernel.integrate(*self._field_arrays(md), *self._dampers, q0, bool(jacobian),
                                                      float(horizon), float(self.rtol), atol, float(self.atol),
                                                      *ev, side_in, smooth_kernel.TABLEAU, smooth_kernel.POWERS, x,
-                                                     self.stats)
+                                                     self.stats, int(budget.MAX_SMOOTH_STEPS))
         if status == smooth_kernel.SIGN_ERROR:  # as scipy's brentq in solve_ivp
             raise ValueError("f(a) and f(b) must have different signs")
         if status == smooth_kernel.NO_CONVERGENCE:
@@ -173,6 +174,9 @@ class SmoothFlow(PiecewiseAffineFlow):
         if status == smooth_kernel.STEP_TOO_SMALL:  # solve_ivp's status -1, which the old path ignored
             raise ConvergenceError(f"DOP853 (damper flow): the step fell below the spacing of floats at t = {t:.6g} s "
                                    f"of a {horizon:.6g} s segment")
+        if status == smooth_kernel.TOO_MANY_STEPS:
+            raise ConvergenceError(f"DOP853 (damper flow): {budget.MAX_SMOOTH_STEPS:.3g} steps reached t = {t:.6g} s of a "
+                                   f"{horizon:.6g} s segment (the budget shimmylib.budget.MAX_SMOOTH_STEPS)")
         return status, (surfaces[k] if status == smooth_kernel.EVENT else None), t, side, x
 
     def _segment(self, md, q0, horizon, observe_zero, sides, jacobian):

@@ -60,7 +60,7 @@ import numpy as np
 from scipy.integrate._ivp import dop853_coefficients as _dop
 
 __all__ = ["COMPILED", "integrate", "field", "smooth_force", "warm", "TABLEAU", "POWERS", "OK", "EVENT", "STEP_TOO_SMALL",
-           "SIGN_ERROR", "NO_CONVERGENCE", "SURFACE", "EXIT", "RATE"]
+           "SIGN_ERROR", "NO_CONVERGENCE", "TOO_MANY_STEPS", "SURFACE", "EXIT", "RATE"]
 
 try:  # numba is a dependency; the fallback keeps the package importable without it
     import numba
@@ -78,7 +78,7 @@ except ImportError:  # pragma: no cover
 #: Status codes of :func:`integrate`: reached the horizon; stopped on an event; scipy's
 #: "Required step size is less than spacing between numbers"; brentq's "f(a) and f(b) must
 #: have different signs"; brentq's "Failed to converge after 100 iterations".
-OK, EVENT, STEP_TOO_SMALL, SIGN_ERROR, NO_CONVERGENCE = 0, 1, -1, -2, -3
+OK, EVENT, STEP_TOO_SMALL, SIGN_ERROR, NO_CONVERGENCE, TOO_MANY_STEPS = 0, 1, -1, -2, -3, -4
 
 # scipy's DOP853 tableau (rk.py: DOP853.A, B, C, E3, E5, D, A_EXTRA, C_EXTRA)
 _NS = _dop.N_STAGES  # 12 stages
@@ -281,7 +281,7 @@ def _rms(v):
 
 @_jit
 def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol_phi,
-              etype, EC, Ec0, ER, Ed, out_row, SC, SD, fixed, side_in, tableau, powers, out, stats):
+              etype, EC, Ec0, ER, Ed, out_row, SC, SD, fixed, side_in, tableau, powers, out, stats, max_steps):
     """DOP853 from (q0, I) over [0, horizon] in one mode, to its first event (solve_ivp's).
 
     Parameters
@@ -315,6 +315,9 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
         The state at the end (n, or n + n*n with Phi row by row), written.
     stats : numpy.ndarray
         (function evaluations, accepted steps, rejected steps), written (int64).
+    max_steps : int
+        The budget of steps tried (accepted and rejected): past it, :data:`TOO_MANY_STEPS`
+        (solve_ivp has none; a compiled loop is not stopped by the command's time limit).
 
     Returns
     -------
@@ -430,6 +433,10 @@ def integrate(A, b, P, drow, dstate, dcoef, q0, jac, horizon, rtol, atol_q, atol
         h = 0.0
         t_new = t
         while not accepted:
+            if naccept + nreject >= max_steps:
+                out[:] = y
+                stats[0], stats[1], stats[2] = nfev, naccept, nreject
+                return TOO_MANY_STEPS, -1, t, 0.0
             if h_abs < min_step:
                 out[:] = y
                 stats[0], stats[1], stats[2] = nfev, naccept, nreject
@@ -564,7 +571,7 @@ def warm():
     out = np.empty(n + n * n)
     integrate(A, b, P, drow, dstate, dcoef, q0, True, 1.0, 1e-6, 1e-9, 1e-9, np.zeros(1, dtype=np.int64), EC,
               np.zeros(1), np.zeros((1, n)), np.zeros(1), 0, EC, np.zeros(1), np.zeros(1), np.full(1, np.nan), TABLEAU, POWERS,
-              out, np.zeros(3, dtype=np.int64))
+              out, np.zeros(3, dtype=np.int64), 1000)
     field(q0, A, b, P, drow, dstate, dcoef, out[:n])
     smooth_force(q0, drow, dstate, dcoef, out[:n])
     return time.perf_counter() - t0
