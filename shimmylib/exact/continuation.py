@@ -49,6 +49,8 @@ class _Continuation:
 
     #: dR/dV by the variational equations (False: the central difference, as for another parameter)
     variational = True
+    #: the accuracy of the last residual (relative, as R): 0 on the exact flow (see :meth:`residual`)
+    accuracy = 0.0
 
     def __init__(self, system, v0, omega0, shape0, p0, fd_rel=1e-7, half=True, parameter=None, speed=None):
         self.system = system
@@ -109,7 +111,13 @@ class _Continuation:
         w = x[self.ip]
         p = self.problem(z[self.n])
         variational = jacobian and self.variational and self.parameter is None and p.system.piecewise_affine
+        steps = getattr(p.flow, "steps_taken", None)
         R, J, res = p.residual(x, jacobian=jacobian, speed_derivative=variational)
+        # the accuracy of R: a smooth term's DOP853 flow (rtol 1e-11) holds R to about 1e-10 at best (its
+        # local errors add up over the steps), not to BRANCH_TOL (the damper gear at c = 5-20
+        # lbf*in*s^2/rad^2 stalled at 2e-11 to 1.4e-10 and the continuation failed at 0.90 V0);
+        # the exact flow's R is exact to rounding (0)
+        self.accuracy = 0.0 if steps is None else p.flow.accuracy(p.flow.steps_taken - steps)
         c = self.rscale(w)
         Rs = R / c
         if not jacobian:
@@ -143,20 +151,22 @@ class _Continuation:
         return t / np.linalg.norm(t)
 
     def correct(self, z_pred, t, tol=BRANCH_TOL, max_iter=10, fixed_v=None):
-        """Newton on [R(z); t.(z - z_pred)] = 0 (or on R with the parameter fixed)."""
+        """Newton on [R(z); t.(z - z_pred)] = 0 (or on R with the parameter fixed), to |R| <= tol or to
+        the accuracy of R (:attr:`accuracy`, a smooth flow's) where that is larger."""
         z = z_pred.copy()
         last = math.inf
         k_v = self.n
         for k in range(max_iter):
             R, J, res = self.residual(z)
             rn = float(np.max(np.abs(R)))
+            tol_k = max(tol, self.accuracy)
             if fixed_v is None:
                 F = np.append(R, t @ (z - z_pred))
                 A = np.vstack([J, t])
             else:
                 F = np.append(R, z[k_v] - fixed_v)
                 A = np.vstack([J, np.eye(self.n + 1)[k_v]])
-            if rn <= tol and abs(F[-1]) <= 1e-12:
+            if rn <= tol_k and abs(F[-1]) <= 1e-12:
                 return z, J, k
             if k >= 3 and rn > 0.5 * last:
                 return None, None, k
@@ -169,7 +179,7 @@ class _Continuation:
                 return None, None, k
             z = z + dz
         R, J, res = self.residual(z)
-        if float(np.max(np.abs(R))) <= tol:
+        if float(np.max(np.abs(R))) <= max(tol, self.accuracy):
             return z, J, max_iter
         return None, None, max_iter
 

@@ -54,6 +54,8 @@ class SmoothFlow(PiecewiseAffineFlow):
                            np.zeros(0), np.zeros(0))
         #: the kernel's counts of its last integration: function evaluations, accepted and rejected steps
         self.stats = np.zeros(3, dtype=np.int64)
+        #: DOP853 steps (accepted and rejected) of every integration of this flow so far
+        self.steps_taken = 0
         self.Minv = np.linalg.inv(self.M)
         self.rtol = rtol
         self.atol = atol
@@ -167,6 +169,7 @@ class SmoothFlow(PiecewiseAffineFlow):
                                                      float(horizon), float(self.rtol), atol, float(self.atol),
                                                      *ev, side_in, smooth_kernel.TABLEAU, smooth_kernel.POWERS, x,
                                                      self.stats, int(budget.MAX_SMOOTH_STEPS))
+        self.steps_taken += int(self.stats[1] + self.stats[2])
         if status == smooth_kernel.SIGN_ERROR:  # as scipy's brentq in solve_ivp
             raise ValueError("f(a) and f(b) must have different signs")
         if status == smooth_kernel.NO_CONVERGENCE:
@@ -178,6 +181,13 @@ class SmoothFlow(PiecewiseAffineFlow):
             raise ConvergenceError(f"DOP853 (damper flow): {budget.MAX_SMOOTH_STEPS:.3g} steps reached t = {t:.6g} s of a "
                                    f"{horizon:.6g} s segment (the budget shimmylib.budget.MAX_SMOOTH_STEPS)")
         return status, (surfaces[k] if status == smooth_kernel.EVENT else None), t, side, x
+
+    def accuracy(self, steps):
+        """The relative accuracy of a propagation of ``steps`` DOP853 steps: each step's local error
+        is held to ``rtol |q| + atol`` (relative to the state's size), and over the steps of one
+        propagation those add up at most (a shooting residual computed from it cannot be trusted
+        below this)."""
+        return steps * (self.rtol + self.atol)
 
     def _segment(self, md, q0, horizon, observe_zero, sides, jacobian):
         """Integrate the mode from q0 up to its first event or the horizon: ((t, surface, side) or
