@@ -1,9 +1,11 @@
 """Fold-of-cycles curves of the exact gear: an augmented shooting system continued in (V, p).
 
 A symmetric cycle of Eq. (95) is a zero of the half-period shooting residual
-``R(x; V, p) = phi_{T/2}(q0) + q0`` with x = (w, y0, T/2), q0 = (w, 0, y0) (see
-:mod:`shimmylib.orbits`; the Jacobian dR/dx is exact, from the piecewise-exact flow with
-saltation matrices). A fold of cycles in V (a turning point) is a cycle where dR/dx is
+``R(x; V, p) = phi_{T/2}(q0) + q0`` with x = (the states other than the output angle at
+its zero crossing, T/2), e.g. x = (w, y0, T/2), q0 = (w, 0, y0) for the Appendix A gear (see
+:class:`shimmylib.exact.section.ShootingProblem`, which sets the layout for any gear: w is
+its pivot; the Jacobian dR/dx is exact, from the piecewise-exact flow with saltation
+matrices). A fold of cycles in V (a turning point) is a cycle where dR/dx is
 singular, i.e. where the tangent of the branch has no V component. Here that condition is
 the minimally augmented scalar g of the bordered system
 
@@ -11,9 +13,10 @@ the minimally augmented scalar g of the bordered system
     [ c^T    0 ] [ g ] = [1],        g(x; V, p) = 0  <=>  det dR/dx = 0,
 
 with b, c the left and right singular vectors of dR/dx at the last point (refreshed along
-the curve). F = (R, g) = 0 is four equations in five unknowns (x, V, p): its zero set is the
-fold curve, continued by pseudo-arclength in the scaled unknowns
-z = (ln w, y0 / (w ys), T omega0 / 2 pi, V / V0, p / p_unit), with a tangent predictor
+the curve). F = (R, g) = 0 is n + 1 equations in n + 2 unknowns (x, V, p) for n states: its
+zero set is the fold curve, continued by pseudo-arclength in the scaled unknowns
+z = (ln w, each other state / (w s), T omega0 / 2 pi, V / V0, p / p_unit) (s: its size relative
+to the pivot on the linear mode at V0), with a tangent predictor
 (the null vector of dF/dz) and a chord-Newton corrector on the normal hyperplane. It is
 not a sweep of one-parameter branches: each point is one solve of F = 0.
 
@@ -38,8 +41,8 @@ from ..errors import ShimmyInputError
 from ..exact.section import ShootingProblem
 from ..exact.shooting import finish
 from ..integration import ConvergenceError
-from ..model import RATE, TYRE
 from ..orbits import continue_branch, grazing_margins
+from ..system import FreeplaySpring, as_system
 from .curves import (
     FoldEnd,
     MapCurve,
@@ -71,8 +74,14 @@ class FoldShooting:
         self.ps = ps
         crit = linear_shimmy_speed(model)
         self.v0, self.omega0 = crit.speed, crit.omega
-        p0 = ShootingProblem(model, self.v0, half=True)
-        self.ys = p0.shape[TYRE] / p0.shape[RATE]
+        p0 = self.reference = ShootingProblem(model, self.v0, half=True)
+        #: the layout of x (the section's): the pivot's place, the other states' places, n unknowns
+        self.ip, self.rest, self.n = p0.ip, list(p0.rest), p0.n
+        #: the places in z of V / V0 and of p / ps
+        self.kv, self.kp = self.n, self.n + 1
+        #: each state's size relative to the pivot on the linear mode at V0 (the residual's scale)
+        self.rel = p0.shape / p0.shape[p0.pivot]
+        self.srest = self.rel[[p0.others[k] for k in self.rest]]
         self.tau_unit = math.pi / self.omega0
         self.fd = fd_rel
         self._models = {}
@@ -99,31 +108,49 @@ class FoldShooting:
 
     # ---- scaled residual --------------------------------------------------------------
     def x_of(self, z):
-        w = math.exp(z[0])
-        return np.array([w, z[1] * w * self.ys, z[2] * self.tau_unit])
+        w = math.exp(z[self.ip])
+        x = np.empty(self.n)
+        x[self.ip] = w
+        x[self.rest] = z[self.rest] * w * self.srest
+        x[-1] = z[self.n - 1] * self.tau_unit
+        return x
 
     def z_of(self, x, speed, p):
-        w = x[0]
-        return np.array([math.log(w), x[1] / (w * self.ys), x[2] / self.tau_unit, speed / self.v0, p / self.ps])
+        w = x[self.ip]
+        z = np.empty(self.n + 2)
+        z[self.ip] = math.log(w)
+        z[self.rest] = x[self.rest] / (w * self.srest)
+        z[self.n - 1] = x[-1] / self.tau_unit
+        z[self.kv], z[self.kp] = speed / self.v0, p / self.ps
+        return z
+
+    def x_from_state(self, q0, half_period):
+        """x of a state on the section and the half period (the section's layout)."""
+        return self.reference.x_of(q0, half_period)
 
     def _scale(self, w):
-        return w * np.array([1.0, 1.0 / self.omega0, self.ys])
+        return w * self.rel
 
     def R_Jx(self, z):
-        """Scaled R (3,) and its exact Jacobian in z[:3] (3, 3)."""
+        """Scaled R (n,) and its exact Jacobian in z[:n] (n, n)."""
         x = self.x_of(z)
-        w = x[0]
-        R, J, _ = self.problem(z[3], z[4]).residual(x, jacobian=True)
+        w = x[self.ip]
+        R, J, _ = self.problem(z[self.kv], z[self.kp]).residual(x, jacobian=True)
         c = self._scale(w)
         Rs = R / c
-        dx_dz = np.array([[w, 0.0, 0.0], [x[1], w * self.ys, 0.0], [0.0, 0.0, self.tau_unit]])
+        dx_dz = np.zeros((self.n, self.n))
+        dx_dz[self.ip, self.ip] = w
+        for k, s_k in zip(self.rest, self.srest):
+            dx_dz[k, self.ip] = x[k]
+            dx_dz[k, k] = w * s_k
+        dx_dz[-1, -1] = self.tau_unit
         Jz = (J @ dx_dz) / c[:, None]
-        Jz[:, 0] -= Rs
+        Jz[:, self.ip] -= Rs
         return Rs, Jz
 
     def R_only(self, z):
         x = self.x_of(z)
-        return self.problem(z[3], z[4]).residual(x, jacobian=False)[0] / self._scale(x[0])
+        return self.problem(z[self.kv], z[self.kp]).residual(x, jacobian=False)[0] / self._scale(x[self.ip])
 
     def border(self, Jx):
         """Take b, c from the singular vectors of the smallest singular value of Jx."""
@@ -132,39 +159,44 @@ class FoldShooting:
 
     def g(self, Jx):
         """The bordered scalar g: zero where Jx is singular."""
-        A = np.zeros((4, 4))
-        A[:3, :3] = Jx
-        A[:3, 3] = self.b
-        A[3, :3] = self.c
-        return float(np.linalg.solve(A, np.array([0.0, 0.0, 0.0, 1.0]))[3])
+        n = self.n
+        A = np.zeros((n + 1, n + 1))
+        A[:n, :n] = Jx
+        A[:n, n] = self.b
+        A[n, :n] = self.c
+        e = np.zeros(n + 1)
+        e[n] = 1.0
+        return float(np.linalg.solve(A, e)[n])
 
     def F(self, z):
         Rs, Jx = self.R_Jx(z)
         return np.append(Rs, self.g(Jx)), Jx
 
     def jacobian(self, z, F0=None, Jx0=None, h=1e-6):
-        """dF/dz (4, 5): exact in z[:3] for R, central differences in V and p, forward for g."""
+        """dF/dz (n + 1, n + 2): exact in z[:n] for R, central differences in V and p, forward for g."""
+        n = self.n
         if F0 is None:
             F0, Jx0 = self.F(z)
-        J = np.zeros((4, 5))
-        J[:3, :3] = Jx0
-        for k in (3, 4):
+        J = np.zeros((n + 1, n + 2))
+        J[:n, :n] = Jx0
+        for k in (self.kv, self.kp):
             step = self.fd * max(abs(z[k]), 1.0)
             zp, zm = z.copy(), z.copy()
             zp[k] += step
             zm[k] -= step
-            J[:3, k] = (self.R_only(zp) - self.R_only(zm)) / (2 * step)
-        for k in range(5):
+            J[:n, k] = (self.R_only(zp) - self.R_only(zm)) / (2 * step)
+        for k in range(n + 2):
             step = h * max(abs(z[k]), 1.0)
             zk = z.copy()
             zk[k] += step
-            J[3, k] = (self.g(self.R_Jx(zk)[1]) - F0[3]) / step
+            J[n, k] = (self.g(self.R_Jx(zk)[1]) - F0[n]) / step
         return J
 
     def correct(self, z_pred, t=None, fixed=None, J=None, tol=1e-11, max_iter=14):
         """Chord Newton on [F(z); t.(z - z_pred)] = 0 (or z[fixed] held); returns (z, J) or None."""
+        n = self.n
         z = z_pred.copy()
-        row = np.eye(5)[fixed] if fixed is not None else t
+        row = np.eye(n + 2)[fixed] if fixed is not None else t
         try:
             F, Jx = self.F(z)
             if J is None:
@@ -172,31 +204,31 @@ class FoldShooting:
             last = math.inf
             for _ in range(max_iter):
                 E = np.append(F, row @ (z - z_pred))
-                norm = float(np.max(np.abs(E[:3])))
-                if norm < tol and abs(E[3]) < 1e-10 and abs(E[4]) < 1e-12:
+                norm = float(np.max(np.abs(E[:n])))
+                if norm < tol and abs(E[n]) < 1e-10 and abs(E[n + 1]) < 1e-12:
                     return z, J
                 if norm > 0.25 * last:
                     J = self.jacobian(z, F, Jx)
                 last = norm
                 dz = np.linalg.solve(np.vstack([J, row]), -E)
-                if np.max(np.abs(dz[:4])) > 0.3:
+                if np.max(np.abs(dz[:n + 1])) > 0.3:
                     return None
                 z = z + dz
-                if not (z[0] < 50 and z[2] > 0 and z[3] > 0):
+                if not (z[self.ip] < 50 and z[n - 1] > 0 and z[self.kv] > 0):
                     return None
                 F, Jx = self.F(z)
         except (np.linalg.LinAlgError, ConvergenceError, FloatingPointError, ValueError):
             return None
-        if float(np.max(np.abs(F[:3]))) < 10 * tol and abs(F[3]) < 1e-9:
+        if float(np.max(np.abs(F[:n]))) < 10 * tol and abs(F[n]) < 1e-9:
             return z, J
         return None
 
     def cycle(self, z):
         """The LimitCycle at z (amplitude, frequency, multipliers) and its grazing margins."""
-        pr = self.problem(z[3], z[4])
+        pr = self.problem(z[self.kv], z[self.kp])
         x = self.x_of(z)
         R, _, _ = pr.residual(x, jacobian=True)
-        lc, info = finish(pr, x, float(np.max(np.abs(R) / pr.scales(x[0]))))
+        lc, info = finish(pr, x, float(np.max(np.abs(R) / pr.scales(x[self.ip]))))
         return lc, grazing_margins(pr.model, info["events"])
 
 
@@ -228,11 +260,10 @@ def _seed(model, fs, p, v_hi_ratio):
     out = []
     for tp in br.turning_points:
         near = min(br.points, key=lambda c: abs(c.speed - tp.speed) / fs.v0 + abs(math.log(c.amplitude / tp.amplitude)))
-        q0 = np.array(near.state)
-        z0 = fs.z_of(np.array([q0[RATE], q0[TYRE], near.period / 2]), near.speed, p)
+        z0 = fs.z_of(fs.x_from_state(near.state, near.period / 2), near.speed, p)
         _, Jx = fs.R_Jx(z0)
         fs.border(Jx)
-        res = fs.correct(z0, fixed=4)
+        res = fs.correct(z0, fixed=fs.kp)
         if res is not None:
             out.append(res)
     return out
@@ -271,7 +302,7 @@ def exact_fold_curves(model, name, value_from, value_to, *, seeds=None, ds=0.05,
     base = parameter_value(model, name)
     ps = max(abs(p_lo), abs(p_hi), abs(base)) or 1.0
     fs = FoldShooting(model, name, ps)
-    fp = model.nonlinear.freeplay
+    fp = max((t.half_width for t in as_system(model).terms_of(FreeplaySpring)), default=0.0)
     amp_max = amplitude_max if amplitude_max is not None else (300 * fp if fp > 0 else 1.0)
     if seeds is None:  # from the middle outward
         grid = np.linspace(p_lo, p_hi, 5)
@@ -290,7 +321,7 @@ def exact_fold_curves(model, name, value_from, value_to, *, seeds=None, ds=0.05,
                 pieces.append(pts)
                 reasons.append(reason)
             pts = pieces[0][::-1] + pieces[1][1:]
-            points = [MapPoint(speed=float(lc.speed), value=float(z[4] * ps), amplitude=float(lc.amplitude),
+            points = [MapPoint(speed=float(lc.speed), value=float(z[fs.kp] * ps), amplitude=float(lc.amplitude),
                                omega=float(lc.omega), state=tuple(float(v) for v in fs.x_of(z))) for z, lc in pts]
             curve = MapCurve("fold", name, "shooting", points, "; ".join(reasons))
             curves.append(curve)
@@ -312,8 +343,9 @@ def _end(model, name, curve):
 
 
 def _continue(fs, z, J, direction, p_lo, p_hi, ds, max_points, amp_max, speed_max_ratio, stations, graze_tol):
+    kv, kp = fs.kv, fs.kp
     t = _tangent(J)
-    if t[4] * direction < 0:
+    if t[kp] * direction < 0:
         t = -t
     lc, _ = fs.cycle(z)
     pts = [(z.copy(), lc)]
@@ -323,22 +355,22 @@ def _continue(fs, z, J, direction, p_lo, p_hi, ds, max_points, amp_max, speed_ma
         if out is None:
             h *= 0.5
             if h < 1e-5:
-                why = critical_speed_end(fs.model, fs.name, z[4] * fs.ps, ds * t[4] * fs.ps)
-                return pts, why or f"corrector failed at p = {z[4] * fs.ps:.6g}, V/V0 = {z[3]:.6g}"
+                why = critical_speed_end(fs.model, fs.name, z[kp] * fs.ps, ds * t[kp] * fs.ps)
+                return pts, why or f"corrector failed at p = {z[kp] * fs.ps:.6g}, V/V0 = {z[kv]:.6g}"
             continue
         zn, Jn = out
         edge = None
-        if not (p_lo <= zn[4] <= p_hi):
-            edge = p_hi if zn[4] > p_hi else p_lo
-        for st in sorted((q for q in stations if min(z[4], zn[4]) < q < max(z[4], zn[4])), key=lambda q: abs(q - z[4])):
-            land = fs.correct(z + (st - z[4]) / (zn[4] - z[4]) * (zn - z), fixed=4, J=Jn)
+        if not (p_lo <= zn[kp] <= p_hi):
+            edge = p_hi if zn[kp] > p_hi else p_lo
+        for st in sorted((q for q in stations if min(z[kp], zn[kp]) < q < max(z[kp], zn[kp])), key=lambda q: abs(q - z[kp])):
+            land = fs.correct(z + (st - z[kp]) / (zn[kp] - z[kp]) * (zn - z), fixed=kp, J=Jn)
             if land is not None:
-                land[0][4] = st
+                land[0][kp] = st
                 pts.append((land[0], fs.cycle(land[0])[0]))
         if edge is not None:
-            land = fs.correct(z + (edge - z[4]) / (zn[4] - z[4]) * (zn - z), fixed=4, J=Jn)
-            if land is not None and abs(land[0][4] - z[4]) > 1e-14:
-                land[0][4] = edge
+            land = fs.correct(z + (edge - z[kp]) / (zn[kp] - z[kp]) * (zn - z), fixed=kp, J=Jn)
+            if land is not None and abs(land[0][kp] - z[kp]) > 1e-14:
+                land[0][kp] = edge
                 pts.append((land[0], fs.cycle(land[0])[0]))
             return pts, f"parameter range edge ({edge * fs.ps:.6g} SI)"
         lc, margins = fs.cycle(zn)
@@ -347,13 +379,13 @@ def _continue(fs, z, J, direction, p_lo, p_hi, ds, max_points, amp_max, speed_ma
         z, J, t = zn, Jn, _tangent(Jn, t)
         pts.append((z.copy(), lc))
         if lc.amplitude >= amp_max:
-            return pts, (f"amplitude without bound: last point {lc.amplitude:.3g} rad at V/V0 = {z[3]:.6g}, "
-                         f"p = {z[4] * fs.ps:.6g}")
+            return pts, (f"amplitude without bound: last point {lc.amplitude:.3g} rad at V/V0 = {z[kv]:.6g}, "
+                         f"p = {z[kp] * fs.ps:.6g}")
         if margins["band"] < graze_tol:
-            return pts, f"grazing the freeplay band at V/V0 = {z[3]:.6g}, p = {z[4] * fs.ps:.6g}"
+            return pts, f"grazing the freeplay band at V/V0 = {z[kv]:.6g}, p = {z[kp] * fs.ps:.6g}"
         if margins["stick"] < graze_tol:
-            return pts, f"onset of sticking at V/V0 = {z[3]:.6g}, p = {z[4] * fs.ps:.6g}"
-        if z[3] > speed_max_ratio:
+            return pts, f"onset of sticking at V/V0 = {z[kv]:.6g}, p = {z[kp] * fs.ps:.6g}"
+        if z[kv] > speed_max_ratio:
             return pts, f"speed beyond {speed_max_ratio:g} V0"
         h = min(8 * ds, 1.4 * h)
     return pts, f"max_points reached ({max_points})"
@@ -399,7 +431,7 @@ def fold_at(model, name, value, near):
     except (ConvergenceError, ValueError, np.linalg.LinAlgError):
         return None
     fs.border(Jx)
-    out = fs.correct(z0, fixed=4)
+    out = fs.correct(z0, fixed=fs.kp)
     if out is None:
         return None
     z = out[0]

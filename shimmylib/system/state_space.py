@@ -101,8 +101,13 @@ class _StateSpaceSource:
     def parameters(self):
         return {k: float(getattr(t, f)) for k, (t, f, _) in self._names().items()}
 
-    def rebuild(self, system, name, value):
+    def rebuild(self, system, name, value, validate=True):
+        """The system with entry field ``name`` set to the SI float ``value``; ``validate=False`` clips
+        it at 0 (finite differences just past a bound, inside the numerics only), as
+        :meth:`ShimmySystem.with_parameter` does for a term's field."""
         t, f, _ = self._names()[name]
+        if not validate:
+            value = max(value, 0.0)
         if value < 0:
             raise ShimmyInputError(f"{name}: got {value!r}; expected a value of at least 0")
         entries = tuple(replace(e, **{f: value}) if e.name == t.name else e for e in self.entries)
