@@ -620,7 +620,8 @@ def stability_map(system, parameter, value_from, value_to, method=DEFAULT_METHOD
     ----------
     system : ShimmyModel
     parameter : str
-        Any named parameter (``coulomb_friction``, ``freeplay``, ``torsional_damping``, ...).
+        Any named parameter (``coulomb_friction``, ``freeplay``, ``torsional_damping``, ...,
+        ``<entry>.<field>`` of a term of the gear, e.g. ``damper.coefficient``).
     value_from, value_to : float or str or pint.Quantity
         The range: SI floats, or quantities (``"20 lbf*in"``).
     method : {"perturbation", "shooting"}
@@ -638,7 +639,7 @@ def stability_map(system, parameter, value_from, value_to, method=DEFAULT_METHOD
     def value(v, name):
         if isinstance(v, (int, float)) and not isinstance(v, bool):
             return float(v)
-        return parameter_to_si(parameter, v) if name else v
+        return parameter_to_si(parameter, v, system) if name else v
 
     return _stability_map(system, parameter, value(value_from, "from"), value(value_to, "to"), method, **options)
 

@@ -402,13 +402,12 @@ def _unit_of(text, name):
 
 
 def _map(args, out):
-    from .maps import parameter_kind, parameter_to_si
+    from .maps import parameter_to_si
 
-    parameter_kind(args.vary)
-    lo = parameter_to_si(args.vary, args.value_from)
-    hi = parameter_to_si(args.vary, args.value_to)
-    unit = _unit_of(args.value_from, "from")
     ctx = _Context(args)
+    lo = parameter_to_si(args.vary, args.value_from, ctx.model)
+    hi = parameter_to_si(args.vary, args.value_to, ctx.model)
+    unit = _unit_of(args.value_from, "from")
     if ctx.v0 is None:
         raise ShimmyInputError(f"params: {ctx.no_v0()}; a map is drawn against V/V0")
     result = api.stability_map(ctx.model, args.vary, lo, hi, method=args.method)

@@ -444,22 +444,13 @@ def design_limit(model, name, max_speed, value_from, value_to, method="perturbat
 
 
 def parameter_si(model, name, value):
-    """The SI float of a value (float, pint string or Quantity) of any named parameter of ``model``."""
-    from .system.system import as_system
-    from .units import quantity
-
+    """The SI float of a value (float, pint string or Quantity) of any named parameter of ``model``
+    (:func:`shimmylib.maps.curves.parameter_to_si`)."""
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
-    if name in PARAMETER_KINDS:
-        from .maps import parameter_to_si
+    from .maps import parameter_to_si
 
-        return parameter_to_si(name, value)
-    unit = as_system(model).parameter_unit(name)  # names the parameter if it is unknown
-    q = quantity(value, name)
-    try:
-        return float(q.to(unit).magnitude)
-    except Exception:
-        raise ShimmyInputError(f"{name}: got '{value}'; expected a quantity in units of {_pretty(unit)}") from None
+    return parameter_to_si(name, value, model)
 
 
 def _pretty(unit):

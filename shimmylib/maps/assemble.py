@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..errors import ShimmyInputError
 from ..linear import DEFAULT_SPEED_RANGE
-from .curves import StabilityMap, linear_shimmy_speed, parameter_kind
+from .curves import StabilityMap, linear_shimmy_speed, parameter_unit
 from .events import exact_event_curves
 from .exact import exact_fold_curves
 from .harmonic import harmonic_balance_fold_curves
@@ -26,7 +26,8 @@ def stability_map(model, name, value_from, value_to, method="perturbation", *, s
     model : ShimmyModel
         The gear and its nonlinear terms; ``name`` is varied from it.
     name : str
-        Any named parameter (``coulomb_friction``, ``freeplay``, ``torsional_damping``, ...).
+        Any named parameter (``coulomb_friction``, ``freeplay``, ``torsional_damping``, ...,
+        ``<entry>.<field>`` of a term, e.g. ``damper.coefficient``).
     value_from, value_to : float
         The range, SI (either order; equal values give the map at one value).
     method : {"perturbation", "shooting", "harmonic-balance"}
@@ -47,7 +48,7 @@ def stability_map(model, name, value_from, value_to, method="perturbation", *, s
         grazing and sticking curves) and fold ends;
         no fold curve in the range is an answer (an empty list), not an error.
     """
-    parameter_kind(name)
+    si_unit = parameter_unit(name, model)
     if method not in MAP_METHODS:
         raise ShimmyInputError(f"method: got {method!r}; expected one of {', '.join(MAP_METHODS)} for a map")
     lo, hi = sorted((float(value_from), float(value_to)))
@@ -64,4 +65,4 @@ def stability_map(model, name, value_from, value_to, method="perturbation", *, s
                                         **options)
         if events:  # the grazing and sticking curves (issue 9, item 4)
             folds = folds + exact_event_curves(model, name, lo, hi, stations=stations)
-    return StabilityMap(parameter=name, reference_speed=v0, curves=curves + folds, fold_ends=ends)
+    return StabilityMap(parameter=name, reference_speed=v0, curves=curves + folds, fold_ends=ends, si_unit=si_unit)

@@ -2,7 +2,8 @@
 
 A map lives in the plane (V, p) of ground speed and one named parameter ``p`` of the gear
 (a field of :class:`~shimmylib.parameters.GearParameters` such as ``torsional_damping``)
-or of its nonlinear terms (``coulomb_friction``, ``freeplay``). Inside, every value is an
+or of its nonlinear terms (``coulomb_friction``, ``freeplay``, or ``<entry>.<field>`` of any
+term of a user's gear, e.g. ``damper.coefficient``, in the units its gear file implies). Inside, every value is an
 SI float; the JSON form of :meth:`StabilityMap.as_dict` gives ``value`` in any unit.
 """
 
@@ -22,6 +23,7 @@ __all__ = [
     "FoldEnd",
     "StabilityMap",
     "parameter_kind",
+    "parameter_unit",
     "parameter_value",
     "parameter_to_si",
     "with_parameter",
@@ -61,28 +63,64 @@ _NONLINEAR = ("coulomb_friction", "freeplay")
 CURVE_KINDS = ("hopf", "fold", "grazing", "sticking")
 
 
-def parameter_kind(name):
-    """The kind of quantity of a named parameter (``"torque"`` for ``coulomb_friction``).
+def parameter_kind(name, model=None):
+    """The kind of quantity of a named parameter (``"torque"`` for ``coulomb_friction``); None for
+    another named parameter of ``model`` (``<entry>.<field>``: its unit is :func:`parameter_unit`).
 
     Raises
     ------
     ShimmyInputError
         For a name that is not a parameter of the gear or of its nonlinear terms.
     """
-    if name not in PARAMETER_KINDS:
-        raise ShimmyInputError(f"vary: unknown parameter '{name}'; expected one of {', '.join(PARAMETER_KINDS)}")
-    return PARAMETER_KINDS[name]
+    if name in PARAMETER_KINDS:
+        return PARAMETER_KINDS[name]
+    if model is not None and "." in name:
+        from ..system.system import as_system
+
+        as_system(model).parameter_unit(name)  # the system names what is wrong with an unknown entry or field
+        return None
+    raise ShimmyInputError(f"vary: unknown parameter '{name}'; expected one of {', '.join(PARAMETER_KINDS)}"
+                           + ("" if model is None else " or <entry>.<field> of a term of the gear"))
 
 
-def parameter_to_si(name, value):
-    """A pint string or Quantity of parameter ``name`` as an SI float, checked for dimension and range."""
-    positive, minimum = _RANGE[name] if name in _RANGE else (False, None)
-    return to_si(value, parameter_kind(name), name, minimum=minimum, strictly_positive=positive)
+def parameter_unit(name, model=None):
+    """The SI unit (a pint string) of a named parameter: of its kind, or as the system gives it."""
+    kind = parameter_kind(name, model)
+    if kind is not None:
+        return DIMENSIONS[kind][0]
+    from ..system.system import as_system
+
+    return as_system(model).parameter_unit(name)
+
+
+def parameter_to_si(name, value, model=None):
+    """A pint string or Quantity of parameter ``name`` as an SI float, checked for dimension and range
+    (a term's field of ``model``: at least 0)."""
+    kind = parameter_kind(name, model)
+    if kind is not None:
+        positive, minimum = _RANGE[name] if name in _RANGE else (False, None)
+        return to_si(value, kind, name, minimum=minimum, strictly_positive=positive)
+    from ..units import quantity
+
+    unit = parameter_unit(name, model)
+    try:
+        v = float(quantity(value, name).to(unit).magnitude)
+    except ShimmyInputError:
+        raise
+    except Exception:
+        raise ShimmyInputError(f"{name}: got '{value}'; expected a quantity in units of "
+                               f"{format(Q_(1.0, unit).units, '~C')}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise ShimmyInputError(f"{name}: got '{value}'; expected a finite value of at least 0")
+    return v
 
 
 def parameter_value(model, name):
     """The SI value of parameter ``name`` in ``model``."""
-    parameter_kind(name)
+    if parameter_kind(name, model) is None:
+        from ..system.system import as_system
+
+        return float(as_system(model).parameters[name])
     if name in _NONLINEAR:
         return float(getattr(model.nonlinear, name))
     return float(getattr(model.gear, name))
@@ -104,9 +142,12 @@ def with_parameter(model, name, value, *, validate=True):
     ShimmyInputError
         For an unknown name, or a value outside the parameter's physical range.
     """
-    parameter_kind(name)
-    positive, minimum = _RANGE[name]
     v = float(value)
+    if parameter_kind(name, model) is None:  # a term's field: at least 0 (the system clips it with validate=False)
+        if validate and not (math.isfinite(v) and v >= 0):
+            raise ShimmyInputError(f"{name}: got {v!r}; expected a finite value of at least 0")
+        return model.with_parameter(name, v, validate=validate)
+    positive, minimum = _RANGE[name]
     if validate and (not math.isfinite(v) or (positive and not v > 0) or (minimum is not None and v < minimum)):
         need = "greater than zero" if positive else f"at least {minimum:g}" if minimum is not None else "finite"
         raise ShimmyInputError(f"{name}: got {v!r} {DIMENSIONS[PARAMETER_KINDS[name]][0]}; expected a value {need}")
@@ -166,9 +207,10 @@ class MapCurve:
         """The points of the curve at parameter ``value`` exactly (see the ``stations`` options)."""
         return [p for p in self.points if abs(p.value - value) <= rtol * max(abs(value), 1e-300)]
 
-    def as_dict(self, reference_speed, unit=None):
-        """``{"kind", "points": [{"speed_ratio", "value", "amplitude_rad"}]}``, ``value`` in ``unit``."""
-        conv = _converter(self.parameter, unit)
+    def as_dict(self, reference_speed, unit=None, si_unit=None):
+        """``{"kind", "points": [{"speed_ratio", "value", "amplitude_rad"}]}``, ``value`` in ``unit``
+        (from ``si_unit``, default the SI unit of the parameter's kind)."""
+        conv = _converter(self.parameter, unit, si_unit)
         return {
             "kind": self.kind,
             "method": self.method,
@@ -200,29 +242,33 @@ class StabilityMap:
         V0 of the gear as given (m/s); speed ratios in the JSON form are V / this.
     curves : list of MapCurve
     fold_ends : list of FoldEnd
+    si_unit : str
+        The SI unit of the values (:func:`parameter_unit`; empty: that of the parameter's kind).
     """
 
     parameter: str
     reference_speed: float
     curves: list = field(default_factory=list)
     fold_ends: list = field(default_factory=list)
+    si_unit: str = ""
 
     def as_dict(self, unit=None):
         """The JSON contract of ``shimmy map`` (issue 9), ``value`` in ``unit`` (default SI)."""
-        unit = unit or DIMENSIONS[parameter_kind(self.parameter)][0]
-        conv = _converter(self.parameter, unit)
+        si = self.si_unit or DIMENSIONS[parameter_kind(self.parameter)][0]
+        unit = unit or si
+        conv = _converter(self.parameter, unit, si)
         return {
             "parameter": self.parameter,
             "unit": unit,
-            "curves": [c.as_dict(self.reference_speed, unit) for c in self.curves],
+            "curves": [c.as_dict(self.reference_speed, unit, si) for c in self.curves],
             "fold_ends": [{"speed_ratio": e.speed / self.reference_speed, "value": conv(e.value)} for e in self.fold_ends],
         }
 
 
-def _converter(name, unit):
+def _converter(name, unit, si=None):
     if unit is None:
         return float
-    si = DIMENSIONS[parameter_kind(name)][0]
+    si = si or DIMENSIONS[parameter_kind(name)][0]
     factor = float(Q_(1.0, si).to(unit).magnitude)
     return lambda v: float(v) * factor
 

@@ -362,7 +362,9 @@ def _continue(fs, z, J, direction, p_lo, p_hi, ds, max_points, amp_max, speed_ma
         edge = None
         if not (p_lo <= zn[kp] <= p_hi):
             edge = p_hi if zn[kp] > p_hi else p_lo
-        for st in sorted((q for q in stations if min(z[kp], zn[kp]) < q < max(z[kp], zn[kp])), key=lambda q: abs(q - z[kp])):
+        # (a station the last point already is, to rounding, is not landed on again: a seed there)
+        between = (q for q in stations if min(z[kp], zn[kp]) < q < max(z[kp], zn[kp]) and abs(q - z[kp]) > 1e-12 * abs(q))
+        for st in sorted(between, key=lambda q: abs(q - z[kp])):
             land = fs.correct(z + (st - z[kp]) / (zn[kp] - z[kp]) * (zn - z), fixed=kp, J=Jn)
             if land is not None:
                 land[0][kp] = st
