@@ -1041,6 +1041,8 @@ class PiecewiseAffineFlow:
         self._eye = st["eye"]
         self._watch_rows = st["watch_rows"]
         self.speed_independent_watch = st["speed_independent_watch"]
+        #: what initial_mode reads of the terms (:meth:`_mode_plan`; None: made on first use, or the general path)
+        self._plan = st.get(("mode_plan", type(self))) or None
         key = (type(self), system, self.speed)
         tables = _SPEED_CACHE.get(key)
         if tables is None:
@@ -1239,7 +1241,79 @@ class PiecewiseAffineFlow:
         return st[i]
 
     def initial_mode(self, q):
-        """The mode of a state q (Filippov convention where a Coulomb state is 0)."""
+        """The mode of a state q (Filippov convention where a Coulomb state is 0).
+
+        Off the band edges, what :meth:`_initial_mode_general` computes, from the terms' numbers read
+        once per system (:meth:`_mode_plan`): each freeplay region by value (the band edges and their
+        tolerances as :meth:`FreeplaySpring.region` and :meth:`region_tol` give them), the gating
+        (Eq. 99) and, where a Coulomb state is 0, its static force. On an edge (the direction of the
+        motion decides the region) the general algorithm.
+        """
+        plan = self._plan
+        if plan is None or plan[0] != REGION_TOL:  # (a changed REGION_TOL: made again)
+            plan = self._mode_plan()
+            if plan is None:
+                return self._initial_mode_general(q)
+        _, n_terms, coulomb, freeplay = plan
+        v = np.asarray(q, dtype=float).tolist()  # the same numbers as Python floats (faster to read one by one)
+        mode = [0] * n_terms
+        for i, s, _, _ in coulomb:
+            x = v[s]
+            mode[i] = 1 if x > 0 else (-1 if x < 0 else 0)  # int(_sgn(x))
+        regions = []
+        for j, s, h, tol, up, down in freeplay:
+            x = v[s]
+            mode[j] = 1 if x > h else (-1 if x < -h else 0)  # provisional (regions by value)
+            # region(x, +1, tol), equal to region(x, -1, tol) off the edges; on an edge: the general algorithm
+            if x > up:
+                regions.append(1)
+            elif x < down:
+                regions.append(-1)
+            elif abs(x - h) <= tol or abs(x + h) <= tol:
+                return self._initial_mode_general(q)
+            else:
+                regions.append(0)
+        for i, _, g, _ in coulomb:  # the provisional gating, as the general algorithm's
+            if g is not None and mode[g] == 0:
+                mode[i] = 0
+        for f, r in zip(freeplay, regions):
+            mode[f[0]] = r
+        for i, s, g, t in coulomb:
+            if g is not None and mode[g] == 0:  # not active (Eq. 99)
+                mode[i] = 0
+            elif v[s] == 0.0:
+                mode[i] = 0
+                T = self.static_force(tuple(mode), i, q)
+                mode[i] = STUCK if t.sticks(T) else t.slip_mode(T)
+        return tuple(mode)
+
+    def _mode_plan(self):
+        """What :meth:`initial_mode` reads of the terms, once per system and class: (REGION_TOL, number
+        of terms, [(Coulomb term, its state, its gate's term or None, the term)], [(freeplay term, its
+        state, h, tol, h + tol, -h - tol)]); None where a subclass or a term redefines what it stands for
+        (:meth:`active`, :meth:`region_tol`, :meth:`FreeplaySpring.region`): the general algorithm."""
+        cls = type(self)
+        key = ("mode_plan", cls)
+        st = _structure(self.system)
+        plan = st.get(key)
+        if plan is None or (plan and plan[0] != REGION_TOL):
+            terms = self.terms
+            plan = False
+            if (cls.active is PiecewiseAffineFlow.active and cls.region_tol is PiecewiseAffineFlow.region_tol
+                    and all(type(terms[j]).region is FreeplaySpring.region for j in self.freeplay)):
+                coulomb = [(i, terms[i].state, self.gate.get(i), terms[i]) for i in self.coulomb]
+                freeplay = []
+                for j in self.freeplay:
+                    h = terms[j].half_width
+                    tol = self.region_tol(j)
+                    freeplay.append((j, terms[j].state, h, tol, h + tol, -h - tol))
+                plan = (REGION_TOL, len(terms), coulomb, freeplay)
+            st[key] = plan
+        self._plan = plan or None
+        return self._plan
+
+    def _initial_mode_general(self, q):
+        """The mode of a state q: the algorithm (the provisional mode's field on a band edge)."""
         terms = self.terms
         v = np.asarray(q, dtype=float).tolist()  # the same numbers as Python floats (faster to read one by one)
         mode = [0] * len(terms)
