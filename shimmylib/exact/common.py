@@ -1,6 +1,7 @@
 """Small pieces every exact method shares: input checks, the linear mode, the amplitude scale,
-the static force, the convergence test."""
+the static force, the convergence test, numpy's small linear algebra without its wrappers."""
 
+import cmath
 import math
 
 import numpy as np
@@ -128,3 +129,103 @@ def converged(x, rtol):
     if rho >= 1.0:
         return True
     return bool(d[-1] * rho / (1 - rho) <= rtol * ref[-1])
+
+
+# ---- numpy.linalg on small float arrays, without the wrappers ------------------------------
+# numpy.linalg.eig, eigvals, solve and inv call one gufunc of numpy.linalg._umath_linalg each; on the
+# 3x3 matrices of the exact flow their checks and conversions cost more than LAPACK (eig of a
+# stack of two: 14 us, of which 7 the gufunc). Here the same gufunc with the same signature, under
+# an errstate that ignores the floating-point flags (numpy's wrapper turns them into its
+# LinAlgError): the same numbers, bit for bit, and the same result types. Where numpy's checks
+# or errors matter (a non-finite entry, a singular matrix, a LAPACK failure: the gufunc's NaN
+# output) or numpy's private parts are not there, numpy's own function gives the answer.
+try:
+    from numpy._core.umath import _extobj_contextvar as _EXTOBJ
+    from numpy.linalg import _umath_linalg as _GUFUNCS
+
+    with np.errstate(all="ignore"):
+        _IGNORE = _EXTOBJ.get()
+    _LEAN = all(hasattr(_GUFUNCS, f) for f in ("eig", "eigvals", "solve", "solve1", "inv"))
+except (ImportError, AttributeError):  # pragma: no cover - another numpy: its functions
+    _LEAN = False
+
+_F8, _C16 = np.dtype(np.float64), np.dtype(np.complex128)
+
+
+def _finite_sum(a):
+    """The sum of a's entries is finite (so is every entry; an overflow says no: numpy's path)."""
+    return cmath.isfinite(sum(a.ravel().tolist()))
+
+
+def eig(a):
+    """``numpy.linalg.eig(a)`` of a float64 array (or stack) of square matrices: (w, v), real when
+    every eigenvalue of the stack is (numpy's rule), the same bits."""
+    if _LEAN and type(a) is np.ndarray and a.dtype == _F8 and a.ndim >= 2 and a.shape[-1] == a.shape[-2] \
+            and a.size and _finite_sum(a):
+        token = _EXTOBJ.set(_IGNORE)
+        try:
+            w, v = _GUFUNCS.eig(a, signature="d->DD")
+        finally:
+            _EXTOBJ.reset(token)
+        if _finite_sum(w):
+            if not w.imag.any():  # numpy: all(w.imag == 0.0)
+                return w.real, v.real
+            return w, v
+    return tuple(np.linalg.eig(a))
+
+
+def eigvals(a):
+    """``numpy.linalg.eigvals(a)`` of a float64 square matrix (or stack): the same bits and type."""
+    if _LEAN and type(a) is np.ndarray and a.dtype == _F8 and a.ndim >= 2 and a.shape[-1] == a.shape[-2] \
+            and a.size and _finite_sum(a):
+        token = _EXTOBJ.set(_IGNORE)
+        try:
+            w = _GUFUNCS.eigvals(a, signature="d->D")
+        finally:
+            _EXTOBJ.reset(token)
+        if _finite_sum(w):
+            return w if w.imag.any() else w.real  # numpy: all(w.imag == 0) gives the real part
+    return np.linalg.eigvals(a)
+
+
+def solve(a, b):
+    """``numpy.linalg.solve(a, b)`` for float64 arrays with b of a's number of dimensions (matrix
+    right-hand sides, stacked as a): the same bits."""
+    if _LEAN and type(a) is np.ndarray and type(b) is np.ndarray and a.dtype == _F8 and b.dtype == _F8 \
+            and a.ndim >= 2 and b.ndim == a.ndim and a.shape[-1] == a.shape[-2] and a.size and b.size:
+        token = _EXTOBJ.set(_IGNORE)
+        try:
+            r = _GUFUNCS.solve(a, b, signature="dd->d")
+        finally:
+            _EXTOBJ.reset(token)
+        if _finite_sum(r):  # (NaN: singular, or a non-finite entry: numpy's answer or error)
+            return r
+    return np.linalg.solve(a, b)
+
+
+def inv(a):
+    """``numpy.linalg.inv(a)`` of a float64 or complex128 square matrix (or stack): the same bits."""
+    if _LEAN and type(a) is np.ndarray and a.dtype in (_F8, _C16) and a.ndim >= 2 and a.shape[-1] == a.shape[-2] \
+            and a.size:
+        token = _EXTOBJ.set(_IGNORE)
+        try:
+            r = _GUFUNCS.inv(a, signature="d->d" if a.dtype == _F8 else "D->D")
+        finally:
+            _EXTOBJ.reset(token)
+        if _finite_sum(r):
+            return r
+    return np.linalg.inv(a)
+
+
+def solve1(a, b):
+    """``numpy.linalg.solve(a, b)`` for a float64 square matrix a and vector b: the same bits."""
+    if _LEAN and type(a) is np.ndarray and type(b) is np.ndarray and a.dtype == _F8 and b.dtype == _F8 \
+            and a.ndim == 2 and b.ndim == 1 and a.shape[0] == a.shape[1] == b.shape[0] and a.size:
+        token = _EXTOBJ.set(_IGNORE)
+        try:
+            r = _GUFUNCS.solve1(a, b, signature="dd->d")
+        finally:
+            _EXTOBJ.reset(token)
+        if _finite_sum(r):
+            return r
+    return np.linalg.solve(a, b)

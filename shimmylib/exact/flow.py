@@ -50,6 +50,7 @@ import scipy.linalg
 from ..errors import ShimmyInputError
 from ..system.nonlinearities import STUCK, CoulombFriction, FreeplaySpring
 from ..system.system import as_system
+from . import common as _la
 from . import kernel as _kernel
 from .kernel import drive, fill_row, saltate, segment, segment_row, speed_step, speed_step_row
 from .tolerances import (
@@ -300,10 +301,10 @@ class _Mode:
         if shared is not None:
             self.augmented = False
         elif eig is None:  # a stuck mode: singular (its pinned rows are 0), so augmented; the eigenvalues decide
-            la = np.abs(np.linalg.eigvals(A))
+            la = np.abs(_la.eigvals(A))
             self.augmented = bool(la.min() <= la.max() / SINGULAR_COND)
             if not self.augmented:
-                lam, P = np.linalg.eig(A)
+                lam, P = _la.eig(A)
         else:
             lam, P = eig[:2]
             la = np.abs(lam)
@@ -311,7 +312,7 @@ class _Mode:
         #: the eigendecomposition is its spring pattern's (shared by the modes of one A)
         self.shared_eig = shared is not None
         if shared is not None:
-            self.qs = -np.linalg.solve(A, b)
+            self.qs = -_la.solve1(A, b)
             self.lam, self.P, self.Pinv, self.abslam, self.lam_max, self.abs_max = shared
             self.Pin = self.Pinv
             self.defective = False
@@ -321,13 +322,13 @@ class _Mode:
             self.h = None
             return
         if not self.augmented:
-            self.qs = -np.linalg.solve(A, b)
+            self.qs = -_la.solve1(A, b)
             self.lam = lam.astype(complex)
             self.P = P.astype(complex)
             if eig is not None and eig[2] is not None:
                 self.Pinv = eig[2]
             else:
-                self.Pinv = np.linalg.inv(self.P)
+                self.Pinv = _la.inv(self.P)
                 if eig is not None:
                     eig[2] = self.Pinv
             self.Pin = self.Pinv
@@ -703,7 +704,7 @@ class _TableView:
         # every pattern has its eigendecomposition: every row in batched calls (equal to one at a time)
         keys, template, pattern, b, C, D, single, rule1, switches, py = tab.recipe_stack(flow)
         A, lam, P, Pinv, abslam, lam_max, h, grid, gexp = stacks
-        qs = np.ascontiguousarray(-np.linalg.solve(A[pattern], b[:, :, None])[:, :, 0])
+        qs = np.ascontiguousarray(-_la.solve(A[pattern], b[:, :, None])[:, :, 0])
         CP = C @ P[pattern]
         S0 = (C @ qs[:, :, None])[:, :, 0] - D
         g, C1, D1 = single
@@ -821,7 +822,7 @@ def stuck_field(M, K, b, stuck):
     rhs[:, :n] = K
     rhs[:, pinned] = 0.0
     rhs[:, n] = b
-    A, bs, tau, tau0 = _kernel.stuck_split(np.linalg.solve(aug, rhs), free, PARALLEL_TOL)
+    A, bs, tau, tau0 = _kernel.stuck_split(_la.solve(aug, rhs), free, PARALLEL_TOL)
     return A, bs, list(zip(tau, tau0.tolist()))
 
 
@@ -968,7 +969,7 @@ def _pattern_eigs(patterns, lams, Ps):
     if ok:
         Pc = (Ps if every else Ps[ok]).astype(complex)
         try:
-            Pinv = np.linalg.inv(Pc)
+            Pinv = _la.inv(Pc)
         except np.linalg.LinAlgError:
             ok, every = [], False
     if ok:
@@ -1048,7 +1049,7 @@ class PiecewiseAffineFlow:
         if tables is None:
             patterns = st["patterns"]
             stack = st["A0_stack"] + self.speed * self._dA_dV
-            lams, Ps = np.linalg.eig(stack)  # every pattern's eigendecomposition in one call
+            lams, Ps = _la.eig(stack)  # every pattern's eigendecomposition in one call
             A_engaged = {e: stack[k] for k, e in enumerate(patterns)}
             eig_engaged, stacks, h = _pattern_eigs(patterns, lams, Ps)
             if stacks is not None:

@@ -27,7 +27,7 @@ from ..cycles import LimitCycle
 from ..errors import ShimmyInputError
 from ..system.nonlinearities import FreeplaySpring
 from ..system.system import as_system
-from .common import amplitude_scale, check_speed, static_force
+from .common import amplitude_scale, check_speed, eigvals, static_force
 from .flow import BAND_ENTRY, BAND_EXIT, REVERSAL, STOP_REST, ZERO_UP, _switch_events
 from .scan import bracket_refine, continued_scan, reduced_map, rest_boundaries, scan_section_map
 from .section import ShootingProblem
@@ -129,7 +129,7 @@ def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
 
 def floquet_multipliers(monodromy):
     """Eigenvalues of the monodromy matrix, ordered by distance from 1 (the trivial one first)."""
-    mu = np.linalg.eigvals(monodromy).tolist()  # Python numbers: the same values, faster arithmetic
+    mu = eigvals(monodromy).tolist()  # (numpy.linalg.eigvals, bit for bit) Python numbers: the same values, faster arithmetic
     mu.sort(key=_distance_from_1)
     return tuple(map(complex, mu))
 
