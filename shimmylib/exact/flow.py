@@ -820,8 +820,9 @@ def stuck_field(M, K, b, stuck):
     pinned, free, aug = parts
     rhs = np.empty((n, n + 1))
     rhs[:, :n] = K
-    rhs[:, pinned] = 0.0
     rhs[:, n] = b
+    for k in pinned:  # (a column at a time: faster than an index list on these sizes)
+        rhs[:, k] = 0.0
     A, bs, tau, tau0 = _kernel.stuck_split(_la.solve(aug, rhs), free, PARALLEL_TOL)
     return A, bs, list(zip(tau, tau0.tolist()))
 
