@@ -441,6 +441,16 @@ _KIND_CODES = (REVERSAL, STICK, UNSTICK, EXTREMUM, GRAZE, BAND_EXIT, BAND_ENTRY,
 _KIND_INDEX = {k: i for i, k in enumerate(_KIND_CODES)}
 
 
+#: The row arrays of a :class:`_Table` the compiled driver (:func:`shimmylib.exact.kernel.drive`) takes, in
+#: its order: each group (of one shape and dtype) is one array whose rows are the group's ``m_*`` arrays
+#: (views of it), so that the driver unboxes 18 arrays per call instead of 35 (the numba dispatcher
+#: takes about 50 ns an array); the other functions of the kernel take the ``m_*`` views themselves.
+_DRIVE_PACKS = (("py", "aug", "stuck", "hassv"), ("ne", "ms"), ("lammax", "h"), ("lam",), ("abslam",), ("P",),
+                ("Pinv",), ("qs", "b", "bp"), ("fixed",), ("grid",), ("gexp",), ("A", "Ap"), ("CP",),
+                ("S0", "absS0D", "fixside", "rtau0", "rlevel", "rs"), ("track", "hasdc"), ("rule", "runit"),
+                ("C", "rtau", "dcq"), ("rgate",))
+
+
 class _Table:
     """The modes and switchings of one system's flows (with or without the zero of the output) as
     the arrays of the compiled driver :func:`shimmylib.exact.kernel.drive`, filled on first sight.
@@ -508,15 +518,26 @@ class _Table:
                 ("hassv", (), bool, False), ("Ap", (n, n), float, 0), ("bp", (n,), float, 0),
                 ("hasdc", (S,), bool, False), ("dcq", (S, n), float, 0),
                 ("tr_id", (S, 2, self.O), np.int64, -1)]
-        for name, shape, dtype, fill in spec:
-            new = np.zeros((cap,) + shape, dtype=dtype)
-            if fill:
-                new.fill(fill)
-            if self.cap:
-                new[: self.cap] = getattr(self, "m_" + name)
-            setattr(self, "m_" + name, new)
+        specs = {name: (shape, np.dtype(dtype), fill) for name, shape, dtype, fill in spec}
+        packs = []
+        for group in _DRIVE_PACKS + (("tr_id",),):
+            shape, dtype, _ = specs[group[0]]
+            new = np.zeros((len(group), cap) + shape, dtype=dtype)
+            for k, name in enumerate(group):
+                if specs[name][:2] != (shape, dtype):  # (a group is of one shape and dtype)
+                    raise TypeError(f"_DRIVE_PACKS: {name} is not of {group[0]}'s shape and dtype")
+                view = new[k]  # C-contiguous: the type the kernel's functions are compiled for
+                fill = specs[name][2]
+                if fill:
+                    view.fill(fill)
+                if self.cap:
+                    view[: self.cap] = getattr(self, "m_" + name)
+                setattr(self, "m_" + name, view)
+            packs.append(new if len(group) > 1 else new[0])
         self.cap = cap
         self.mode_args = tuple(getattr(self, "m_" + name) for name, *_ in spec[:-1])
+        #: the driver's table arguments of the rows (kernel.drive): each group of _DRIVE_PACKS one array
+        self.drive_rows = tuple(packs[:-1])
         self._args = None
 
     def _grow_tr(self, cap):
@@ -534,7 +555,7 @@ class _Table:
     def args(self):
         """The table's arguments of the driver (mode rows, then switchings)."""
         if self._args is None:
-            self._args = self.mode_args + (self.m_tr_id, self.tr_target, self.tr_kind, self.tr_snap, self.tr_side)
+            self._args = self.drive_rows + (self.m_tr_id, self.tr_target, self.tr_kind, self.tr_snap, self.tr_side)
         return self._args
 
     def stop_mask(self, stop_on):

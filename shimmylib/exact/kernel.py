@@ -478,10 +478,8 @@ def _outcome(rule, tau, tau0, level, s_new, gate, unit, A, b, c, q):
 
 
 @_jit
-def drive(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_h, m_grid, m_gexp,
-          m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck,
-          m_rule, m_rtau, m_rtau0, m_rlevel, m_rs, m_rgate, m_runit,
-          m_hassv, m_Ap, m_bp, m_hasdc, m_dcq,
+def drive(m_flags, m_ints, m_reals, m_lam, m_abslam, m_P, m_Pinv, m_vecs, m_fixed, m_grid, m_gexp, m_mats, m_CP,
+          m_surf, m_surf_flags, m_surf_ints, m_surf_vecs, m_rgate,
           tr_id, tr_target, tr_kind, tr_snap, tr_side,
           mode, q, t, t_end, Phi, jac, sv, want_sv, side_cur, pend_k, pend_side, pend_code,
           stop_mask, n_before, max_events, ev_t, ev_q, ev_tr, rec, seg_t, seg_m, seg_q, q_start):
@@ -495,7 +493,19 @@ def drive(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fix
     surface value of a unit surface, the saltation (:func:`saltate`), the record in ``ev_*``) until
     ``t_end``, a stop or a status the caller resolves. ``q``, ``Phi``, ``sv``, ``side_cur`` are updated
     in place. Returns (status, mode, t, events recorded, segments recorded, k, side, outcome, last switching).
+
+    The row arrays of one shape and dtype come as one array, a row each (``flow._DRIVE_PACKS``: fewer
+    arguments to unbox per call); here they are the ``m_*`` arrays again (C-contiguous views).
     """
+    m_py, m_aug, m_stuck, m_hassv = m_flags[0], m_flags[1], m_flags[2], m_flags[3]
+    m_ne, m_ms = m_ints[0], m_ints[1]
+    m_lammax, m_h = m_reals[0], m_reals[1]
+    m_qs, m_b, m_bp = m_vecs[0], m_vecs[1], m_vecs[2]
+    m_A, m_Ap = m_mats[0], m_mats[1]
+    m_S0, m_absS0D, m_fixside, m_rtau0, m_rlevel, m_rs = m_surf[0], m_surf[1], m_surf[2], m_surf[3], m_surf[4], m_surf[5]
+    m_track, m_hasdc = m_surf_flags[0], m_surf_flags[1]
+    m_rule, m_runit = m_surf_ints[0], m_surf_ints[1]
+    m_C, m_rtau, m_dcq = m_surf_vecs[0], m_surf_vecs[1], m_surf_vecs[2]
     n = q.shape[0]
     advance = n >= 0  # True, as a computed bool: segment's one specialization with segment_row's (not a literal)
     n_ev = 0
