@@ -627,7 +627,7 @@ class _Table:
             ints = np.array([[index[key], k, side, code, index[target], kind, snap]
                              for (key, k, side, code), (target, kind, snap, _, _) in sw], dtype=np.int64).reshape(-1, 7)
             sides = np.array([v[3] for _, v in sw]).reshape(-1, S)
-            switches = tuple(np.ascontiguousarray(ints[:, c]) for c in range(7)) + (sides,)
+            switches = (np.ascontiguousarray(ints.T), sides)  # (kernel.fill_rows: a row per column)
             st = self._recipe_stack = (keys, template, pattern, b, C, D, single, rule1, switches,
                                        [v[4] for _, v in sw])
         return st
@@ -745,7 +745,7 @@ class _TableView:
         n_tr = tab.n_tr
         while n_tr + len(py) > tab.tr_cap:
             tab._grow_tr(2 * tab.tr_cap)
-        _kernel.fill_rows(*tab.mode_args[:30], *tab.args()[-5:], rows, template, pattern, lam, abslam, lam_max, P,
+        _kernel.fill_rows(*tab.args(), rows, template, pattern, lam, abslam, lam_max, P,
                           Pinv, h, grid, gexp, A, qs, CP, S0, absS0D, rtau, rtau0, *switches, n_tr)
         tab.n_tr += len(py)
         tab.tr_py += py

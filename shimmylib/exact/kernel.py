@@ -783,18 +783,29 @@ def newton_tail(q, q0, Phi, A, b, have_f, idx, consts, x, shape, S, out):
 
 
 @_jit
-def fill_rows(m_py, m_ne, m_lam, m_abslam, m_lammax, m_P, m_Pinv, m_qs, m_aug, m_fixed, m_h, m_grid, m_gexp,
-              m_A, m_b, m_ms, m_CP, m_S0, m_absS0D, m_fixside, m_track, m_C, m_stuck,
-              m_rule, m_rtau, m_rtau0, m_rlevel, m_rs, m_rgate, m_runit,
+def fill_rows(m_flags, m_ints, m_reals, m_lam, m_abslam, m_P, m_Pinv, m_vecs, m_fixed, m_grid, m_gexp, m_mats, m_CP,
+              m_surf, m_surf_flags, m_surf_ints, m_surf_vecs, m_rgate,
               tr_id, tr_target, tr_kind, tr_snap, tr_side,
               rows, template, pattern, lam, abslam, lam_max, P, Pinv, h, grid, gexp, A, qs, CP, S0, absS0D,
-              rtau, rtau0, sw_from, sw_k, sw_s, sw_code, sw_to, sw_kind, sw_snap, sw_side, n_tr):
+              rtau, rtau0, sw_ints, sw_side, n_tr):
     """New rows ``rows`` of modes off the sticking at a new speed, as their rows ``template`` at another
     speed (what does not depend on the speed: b, the surfaces, the outcome rules) with this speed's
     spring patterns' eigendecompositions (row r: pattern ``pattern[r]``'s lam, P, P^-1, h, grid, A), q*,
     surface products and static forces (``rtau``, ``rtau0``; zero off rule 1); then the switchings
     between them (switching e: from ``rows[sw_from[e]]`` on surface ``sw_k[e]`` to ``rows[sw_to[e]]``)
-    as new switchings from ``n_tr`` on."""
+    as new switchings from ``n_tr`` on. The table's row arrays come as :func:`drive` takes them; the
+    switchings' integers as the rows of ``sw_ints`` (from, k, side, outcome, to, kind, snap)."""
+    m_py, m_aug, m_stuck = m_flags[0], m_flags[1], m_flags[2]
+    m_ne, m_ms = m_ints[0], m_ints[1]
+    m_lammax, m_h = m_reals[0], m_reals[1]
+    m_qs, m_b = m_vecs[0], m_vecs[1]
+    m_A = m_mats[0]
+    m_S0, m_absS0D, m_fixside, m_rtau0, m_rlevel, m_rs = m_surf[0], m_surf[1], m_surf[2], m_surf[3], m_surf[4], m_surf[5]
+    m_track = m_surf_flags[0]
+    m_rule, m_runit = m_surf_ints[0], m_surf_ints[1]
+    m_C, m_rtau = m_surf_vecs[0], m_surf_vecs[1]
+    sw_from, sw_k, sw_s, sw_code, sw_to, sw_kind, sw_snap = (sw_ints[0], sw_ints[1], sw_ints[2], sw_ints[3], sw_ints[4],
+                                                             sw_ints[5], sw_ints[6])
     n = qs.shape[1]
     S = m_S0.shape[1]
     for r in range(rows.shape[0]):
