@@ -982,8 +982,13 @@ def _pattern_eigs(patterns, lams, Ps):
     flow's sampling step h = SAMPLE_FRACTION / max |lam|)."""
     L = lams.astype(complex)
     AL = np.abs(L)
-    amax = AL.max(axis=1).tolist()
-    amin = AL.min(axis=1).tolist()
+    rows = AL.tolist()  # the largest and smallest |lam| of each pattern, as AL.max(axis=1), AL.min(axis=1) give
+    if math.isfinite(sum(map(sum, rows))):  # (exact on finite numbers; numpy's reductions propagate a NaN)
+        amax = [max(r) for r in rows]
+        amin = [min(r) for r in rows]
+    else:
+        amax = AL.max(axis=1).tolist()
+        amin = AL.min(axis=1).tolist()
     h = SAMPLE_FRACTION / max(amax)
     ok = [k for k in range(len(patterns)) if not amin[k] <= amax[k] / SINGULAR_COND]
     every = len(ok) == len(patterns)
