@@ -129,7 +129,7 @@ def _newton(problem, x, tol=NEWTON_TOL, max_iter=40):
 
 def floquet_multipliers(monodromy):
     """Eigenvalues of the monodromy matrix, ordered by distance from 1 (the trivial one first)."""
-    mu = eigvals(monodromy).tolist()  # (numpy.linalg.eigvals, bit for bit) Python numbers: the same values, faster arithmetic
+    mu = eigvals(monodromy).tolist()  # numpy.linalg.eigvals bit for bit; Python numbers: faster arithmetic
     mu.sort(key=_distance_from_1)
     return tuple(map(complex, mu))
 
