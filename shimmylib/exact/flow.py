@@ -1020,6 +1020,14 @@ class _PatternEigs(dict):
         self._pos = {k: j for j, k in enumerate(ok)}
         self._parts = (lams, Ps, data)
 
+    def eig_of(self, pattern):
+        """(lam, P) of a pattern: ``self[pattern][:2]``, without making its other data."""
+        e = self.get(pattern)
+        if e is not None:
+            return e[0], e[1]
+        k = self._index[pattern]
+        return self._parts[0][k], self._parts[1][k]
+
     def __missing__(self, pattern):
         k = self._index[pattern]
         j = self._pos.get(k)
@@ -1107,7 +1115,7 @@ class PiecewiseAffineFlow:
 
     def linear_eig(self):
         """``numpy.linalg.eig`` (eigenvalues, eigenvectors) of :meth:`linear_state_matrix` (computed once per speed)."""
-        return tuple(self._eig_engaged[self._all_engaged][:2])
+        return self._eig_engaged.eig_of(self._all_engaged)
 
     # ---- modes ------------------------------------------------------------------------
     def active(self, mode, i):
