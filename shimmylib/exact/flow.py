@@ -50,6 +50,7 @@ import scipy.linalg
 from ..errors import ShimmyInputError
 from ..system.nonlinearities import STUCK, CoulombFriction, FreeplaySpring
 from ..system.system import as_system
+from . import common as _la
 from . import kernel as _kernel
 from .kernel import drive, fill_row, saltate, segment, segment_row, speed_step, speed_step_row
 from .tolerances import (
@@ -300,10 +301,10 @@ class _Mode:
         if shared is not None:
             self.augmented = False
         elif eig is None:  # a stuck mode: singular (its pinned rows are 0), so augmented; the eigenvalues decide
-            la = np.abs(np.linalg.eigvals(A))
+            la = np.abs(_la.eigvals(A))
             self.augmented = bool(la.min() <= la.max() / SINGULAR_COND)
             if not self.augmented:
-                lam, P = np.linalg.eig(A)
+                lam, P = _la.eig(A)
         else:
             lam, P = eig[:2]
             la = np.abs(lam)
@@ -311,7 +312,7 @@ class _Mode:
         #: the eigendecomposition is its spring pattern's (shared by the modes of one A)
         self.shared_eig = shared is not None
         if shared is not None:
-            self.qs = -np.linalg.solve(A, b)
+            self.qs = -_la.solve1(A, b)
             self.lam, self.P, self.Pinv, self.abslam, self.lam_max, self.abs_max = shared
             self.Pin = self.Pinv
             self.defective = False
@@ -321,13 +322,13 @@ class _Mode:
             self.h = None
             return
         if not self.augmented:
-            self.qs = -np.linalg.solve(A, b)
+            self.qs = -_la.solve1(A, b)
             self.lam = lam.astype(complex)
             self.P = P.astype(complex)
             if eig is not None and eig[2] is not None:
                 self.Pinv = eig[2]
             else:
-                self.Pinv = np.linalg.inv(self.P)
+                self.Pinv = _la.inv(self.P)
                 if eig is not None:
                     eig[2] = self.Pinv
             self.Pin = self.Pinv
@@ -440,6 +441,16 @@ _KIND_CODES = (REVERSAL, STICK, UNSTICK, EXTREMUM, GRAZE, BAND_EXIT, BAND_ENTRY,
 _KIND_INDEX = {k: i for i, k in enumerate(_KIND_CODES)}
 
 
+#: The row arrays of a :class:`_Table` the compiled driver (:func:`shimmylib.exact.kernel.drive`) takes, in
+#: its order: each group (of one shape and dtype) is one array whose rows are the group's ``m_*`` arrays
+#: (views of it), so that the driver unboxes 18 arrays per call instead of 35 (the numba dispatcher
+#: takes about 50 ns an array); the other functions of the kernel take the ``m_*`` views themselves.
+_DRIVE_PACKS = (("py", "aug", "stuck", "hassv"), ("ne", "ms"), ("lammax", "h"), ("lam",), ("abslam",), ("P",),
+                ("Pinv",), ("qs", "b", "bp"), ("fixed",), ("grid",), ("gexp",), ("A", "Ap"), ("CP",),
+                ("S0", "absS0D", "fixside", "rtau0", "rlevel", "rs"), ("track", "hasdc"), ("rule", "runit"),
+                ("C", "rtau", "dcq"), ("rgate",))
+
+
 class _Table:
     """The modes and switchings of one system's flows (with or without the zero of the output) as
     the arrays of the compiled driver :func:`shimmylib.exact.kernel.drive`, filled on first sight.
@@ -507,15 +518,26 @@ class _Table:
                 ("hassv", (), bool, False), ("Ap", (n, n), float, 0), ("bp", (n,), float, 0),
                 ("hasdc", (S,), bool, False), ("dcq", (S, n), float, 0),
                 ("tr_id", (S, 2, self.O), np.int64, -1)]
-        for name, shape, dtype, fill in spec:
-            new = np.zeros((cap,) + shape, dtype=dtype)
-            if fill:
-                new.fill(fill)
-            if self.cap:
-                new[: self.cap] = getattr(self, "m_" + name)
-            setattr(self, "m_" + name, new)
+        specs = {name: (shape, np.dtype(dtype), fill) for name, shape, dtype, fill in spec}
+        packs = []
+        for group in _DRIVE_PACKS + (("tr_id",),):
+            shape, dtype, _ = specs[group[0]]
+            new = np.zeros((len(group), cap) + shape, dtype=dtype)
+            for k, name in enumerate(group):
+                if specs[name][:2] != (shape, dtype):  # (a group is of one shape and dtype)
+                    raise TypeError(f"_DRIVE_PACKS: {name} is not of {group[0]}'s shape and dtype")
+                view = new[k]  # C-contiguous: the type the kernel's functions are compiled for
+                fill = specs[name][2]
+                if fill:
+                    view.fill(fill)
+                if self.cap:
+                    view[: self.cap] = getattr(self, "m_" + name)
+                setattr(self, "m_" + name, view)
+            packs.append(new if len(group) > 1 else new[0])
         self.cap = cap
         self.mode_args = tuple(getattr(self, "m_" + name) for name, *_ in spec[:-1])
+        #: the driver's table arguments of the rows (kernel.drive): each group of _DRIVE_PACKS one array
+        self.drive_rows = tuple(packs[:-1])
         self._args = None
 
     def _grow_tr(self, cap):
@@ -533,7 +555,7 @@ class _Table:
     def args(self):
         """The table's arguments of the driver (mode rows, then switchings)."""
         if self._args is None:
-            self._args = self.mode_args + (self.m_tr_id, self.tr_target, self.tr_kind, self.tr_snap, self.tr_side)
+            self._args = self.drive_rows + (self.m_tr_id, self.tr_target, self.tr_kind, self.tr_snap, self.tr_side)
         return self._args
 
     def stop_mask(self, stop_on):
@@ -605,7 +627,7 @@ class _Table:
             ints = np.array([[index[key], k, side, code, index[target], kind, snap]
                              for (key, k, side, code), (target, kind, snap, _, _) in sw], dtype=np.int64).reshape(-1, 7)
             sides = np.array([v[3] for _, v in sw]).reshape(-1, S)
-            switches = tuple(np.ascontiguousarray(ints[:, c]) for c in range(7)) + (sides,)
+            switches = (np.ascontiguousarray(ints.T), sides)  # (kernel.fill_rows: a row per column)
             st = self._recipe_stack = (keys, template, pattern, b, C, D, single, rule1, switches,
                                        [v[4] for _, v in sw])
         return st
@@ -703,7 +725,7 @@ class _TableView:
         # every pattern has its eigendecomposition: every row in batched calls (equal to one at a time)
         keys, template, pattern, b, C, D, single, rule1, switches, py = tab.recipe_stack(flow)
         A, lam, P, Pinv, abslam, lam_max, h, grid, gexp = stacks
-        qs = np.ascontiguousarray(-np.linalg.solve(A[pattern], b[:, :, None])[:, :, 0])
+        qs = np.ascontiguousarray(-_la.solve(A[pattern], b[:, :, None])[:, :, 0])
         CP = C @ P[pattern]
         S0 = (C @ qs[:, :, None])[:, :, 0] - D
         g, C1, D1 = single
@@ -723,7 +745,7 @@ class _TableView:
         n_tr = tab.n_tr
         while n_tr + len(py) > tab.tr_cap:
             tab._grow_tr(2 * tab.tr_cap)
-        _kernel.fill_rows(*tab.mode_args[:30], *tab.args()[-5:], rows, template, pattern, lam, abslam, lam_max, P,
+        _kernel.fill_rows(*tab.args(), rows, template, pattern, lam, abslam, lam_max, P,
                           Pinv, h, grid, gexp, A, qs, CP, S0, absS0D, rtau, rtau0, *switches, n_tr)
         tab.n_tr += len(py)
         tab.tr_py += py
@@ -819,9 +841,10 @@ def stuck_field(M, K, b, stuck):
     pinned, free, aug = parts
     rhs = np.empty((n, n + 1))
     rhs[:, :n] = K
-    rhs[:, pinned] = 0.0
     rhs[:, n] = b
-    A, bs, tau, tau0 = _kernel.stuck_split(np.linalg.solve(aug, rhs), free, PARALLEL_TOL)
+    for k in pinned:  # (a column at a time: faster than an index list on these sizes)
+        rhs[:, k] = 0.0
+    A, bs, tau, tau0 = _kernel.stuck_split(_la.solve(aug, rhs), free, PARALLEL_TOL)
     return A, bs, list(zip(tau, tau0.tolist()))
 
 
@@ -959,8 +982,13 @@ def _pattern_eigs(patterns, lams, Ps):
     flow's sampling step h = SAMPLE_FRACTION / max |lam|)."""
     L = lams.astype(complex)
     AL = np.abs(L)
-    amax = AL.max(axis=1).tolist()
-    amin = AL.min(axis=1).tolist()
+    rows = AL.tolist()  # the largest and smallest |lam| of each pattern, as AL.max(axis=1), AL.min(axis=1) give
+    if math.isfinite(sum(map(sum, rows))):  # (exact on finite numbers; numpy's reductions propagate a NaN)
+        amax = [max(r) for r in rows]
+        amin = [min(r) for r in rows]
+    else:
+        amax = AL.max(axis=1).tolist()
+        amin = AL.min(axis=1).tolist()
     h = SAMPLE_FRACTION / max(amax)
     ok = [k for k in range(len(patterns)) if not amin[k] <= amax[k] / SINGULAR_COND]
     every = len(ok) == len(patterns)
@@ -968,7 +996,7 @@ def _pattern_eigs(patterns, lams, Ps):
     if ok:
         Pc = (Ps if every else Ps[ok]).astype(complex)
         try:
-            Pinv = np.linalg.inv(Pc)
+            Pinv = _la.inv(Pc)
         except np.linalg.LinAlgError:
             ok, every = [], False
     if ok:
@@ -991,6 +1019,14 @@ class _PatternEigs(dict):
         self._index = {e: k for k, e in enumerate(patterns)}
         self._pos = {k: j for j, k in enumerate(ok)}
         self._parts = (lams, Ps, data)
+
+    def eig_of(self, pattern):
+        """(lam, P) of a pattern: ``self[pattern][:2]``, without making its other data."""
+        e = self.get(pattern)
+        if e is not None:
+            return e[0], e[1]
+        k = self._index[pattern]
+        return self._parts[0][k], self._parts[1][k]
 
     def __missing__(self, pattern):
         k = self._index[pattern]
@@ -1041,12 +1077,14 @@ class PiecewiseAffineFlow:
         self._eye = st["eye"]
         self._watch_rows = st["watch_rows"]
         self.speed_independent_watch = st["speed_independent_watch"]
+        #: what initial_mode reads of the terms (:meth:`_mode_plan`; None: made on first use, or the general path)
+        self._plan = st.get(("mode_plan", type(self))) or None
         key = (type(self), system, self.speed)
         tables = _SPEED_CACHE.get(key)
         if tables is None:
             patterns = st["patterns"]
             stack = st["A0_stack"] + self.speed * self._dA_dV
-            lams, Ps = np.linalg.eig(stack)  # every pattern's eigendecomposition in one call
+            lams, Ps = _la.eig(stack)  # every pattern's eigendecomposition in one call
             A_engaged = {e: stack[k] for k, e in enumerate(patterns)}
             eig_engaged, stacks, h = _pattern_eigs(patterns, lams, Ps)
             if stacks is not None:
@@ -1077,7 +1115,7 @@ class PiecewiseAffineFlow:
 
     def linear_eig(self):
         """``numpy.linalg.eig`` (eigenvalues, eigenvectors) of :meth:`linear_state_matrix` (computed once per speed)."""
-        return tuple(self._eig_engaged[self._all_engaged][:2])
+        return self._eig_engaged.eig_of(self._all_engaged)
 
     # ---- modes ------------------------------------------------------------------------
     def active(self, mode, i):
@@ -1239,7 +1277,79 @@ class PiecewiseAffineFlow:
         return st[i]
 
     def initial_mode(self, q):
-        """The mode of a state q (Filippov convention where a Coulomb state is 0)."""
+        """The mode of a state q (Filippov convention where a Coulomb state is 0).
+
+        Off the band edges, what :meth:`_initial_mode_general` computes, from the terms' numbers read
+        once per system (:meth:`_mode_plan`): each freeplay region by value (the band edges and their
+        tolerances as :meth:`FreeplaySpring.region` and :meth:`region_tol` give them), the gating
+        (Eq. 99) and, where a Coulomb state is 0, its static force. On an edge (the direction of the
+        motion decides the region) the general algorithm.
+        """
+        plan = self._plan
+        if plan is None or plan[0] != REGION_TOL:  # (a changed REGION_TOL: made again)
+            plan = self._mode_plan()
+            if plan is None:
+                return self._initial_mode_general(q)
+        _, n_terms, coulomb, freeplay = plan
+        v = np.asarray(q, dtype=float).tolist()  # the same numbers as Python floats (faster to read one by one)
+        mode = [0] * n_terms
+        for i, s, _, _ in coulomb:
+            x = v[s]
+            mode[i] = 1 if x > 0 else (-1 if x < 0 else 0)  # int(_sgn(x))
+        regions = []
+        for j, s, h, tol, up, down in freeplay:
+            x = v[s]
+            mode[j] = 1 if x > h else (-1 if x < -h else 0)  # provisional (regions by value)
+            # region(x, +1, tol), equal to region(x, -1, tol) off the edges; on an edge: the general algorithm
+            if x > up:
+                regions.append(1)
+            elif x < down:
+                regions.append(-1)
+            elif abs(x - h) <= tol or abs(x + h) <= tol:
+                return self._initial_mode_general(q)
+            else:
+                regions.append(0)
+        for i, _, g, _ in coulomb:  # the provisional gating, as the general algorithm's
+            if g is not None and mode[g] == 0:
+                mode[i] = 0
+        for f, r in zip(freeplay, regions):
+            mode[f[0]] = r
+        for i, s, g, t in coulomb:
+            if g is not None and mode[g] == 0:  # not active (Eq. 99)
+                mode[i] = 0
+            elif v[s] == 0.0:
+                mode[i] = 0
+                T = self.static_force(tuple(mode), i, q)
+                mode[i] = STUCK if t.sticks(T) else t.slip_mode(T)
+        return tuple(mode)
+
+    def _mode_plan(self):
+        """What :meth:`initial_mode` reads of the terms, once per system and class: (REGION_TOL, number
+        of terms, [(Coulomb term, its state, its gate's term or None, the term)], [(freeplay term, its
+        state, h, tol, h + tol, -h - tol)]); None where a subclass or a term redefines what it stands for
+        (:meth:`active`, :meth:`region_tol`, :meth:`FreeplaySpring.region`): the general algorithm."""
+        cls = type(self)
+        key = ("mode_plan", cls)
+        st = _structure(self.system)
+        plan = st.get(key)
+        if plan is None or (plan and plan[0] != REGION_TOL):
+            terms = self.terms
+            plan = False
+            if (cls.active is PiecewiseAffineFlow.active and cls.region_tol is PiecewiseAffineFlow.region_tol
+                    and all(type(terms[j]).region is FreeplaySpring.region for j in self.freeplay)):
+                coulomb = [(i, terms[i].state, self.gate.get(i), terms[i]) for i in self.coulomb]
+                freeplay = []
+                for j in self.freeplay:
+                    h = terms[j].half_width
+                    tol = self.region_tol(j)
+                    freeplay.append((j, terms[j].state, h, tol, h + tol, -h - tol))
+                plan = (REGION_TOL, len(terms), coulomb, freeplay)
+            st[key] = plan
+        self._plan = plan or None
+        return self._plan
+
+    def _initial_mode_general(self, q):
+        """The mode of a state q: the algorithm (the provisional mode's field on a band edge)."""
         terms = self.terms
         v = np.asarray(q, dtype=float).tolist()  # the same numbers as Python floats (faster to read one by one)
         mode = [0] * len(terms)
