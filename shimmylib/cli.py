@@ -158,6 +158,12 @@ class _Context:
 
     def __init__(self, args):
         self.file = args.params
+        if args.params is not None:  # a missing, empty-named, unreadable or not-TOML file: one line naming params
+            from .parameters import _read_toml
+
+            if not args.params.strip():
+                raise ShimmyInputError("params: got ''; expected a gear file (omit --params for Appendix B)")
+            _read_toml(args.params)
         self.model, self.sources = api.system_from_file(
             args.params,
             coulomb_friction=getattr(args, "coulomb", None),
@@ -377,12 +383,16 @@ def _branch(args, out):
     _legend(points + turning, args.method, out)
 
 
+#: The methods that run the exact flow in time, bounded by shimmylib.budget.check_exact.
+_EXACT_FLOW_METHODS = ("shooting", "integration")
+
+
 def _budget_and_notes(model, speed, name, V0, method):
     """Refuse a speed the exact methods cannot do within budget (shimmylib.budget, one line naming
     ``name``); return the notes on the speed regime (past the stabilizing critical speed)."""
     from . import budget
 
-    if method != "perturbation":
+    if method in _EXACT_FLOW_METHODS:  # harmonic balance, like perturbation, integrates nothing
         budget.check_exact(model, speed, name, V0, method)
     return budget.speed_notes(model, speed, V0)
 
@@ -411,7 +421,8 @@ def _map(args, out):
     ctx = _Context(args)
     if ctx.v0 is None:
         raise ShimmyInputError(f"params: {ctx.no_v0()}; a map is drawn against V/V0")
-    result = api.stability_map(ctx.model, args.vary, lo, hi, method=args.method)
+    with working(f"map of {args.vary} by {args.method}", enabled=not args.json):
+        result = api.stability_map(ctx.model, args.vary, lo, hi, method=args.method)
     data = result.as_dict(unit)
     if args.json:
         json.dump(data, out, indent=2)
@@ -455,7 +466,8 @@ def _design(args, out):
             raise ShimmyInputError(f"vary: {args.vary} needs --max-speed-ratio/--max-speed, --from and --to")
         vary = {"vary": args.vary, "value_from": args.value_from, "value_to": args.value_to,
                 "unit": _unit_of(args.value_from, "from")}
-    data = api.design(model, speed, vmax, method=args.method, **vary)
+    with working(f"design by {args.method}", enabled=not args.json):
+        data = api.design(model, speed, vmax, method=args.method, **vary)
     if args.json:
         json.dump(data, out, indent=2)
         out.write("\n")

@@ -175,6 +175,7 @@ def nonlinearities_from(coulomb_friction="0 N*m", freeplay="0 rad", *, friction_
 
 
 def _read_toml(path):
+    """The parsed TOML of a gear file; a missing, unreadable, not UTF-8 or not TOML file is one line naming params."""
     path = Path(path)
     if not path.is_file():
         raise ShimmyInputError(f"params: no gear file at '{path}'")
@@ -183,6 +184,11 @@ def _read_toml(path):
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ShimmyInputError(f"params: '{path}' is not valid TOML ({exc})") from None
+    except UnicodeDecodeError as exc:  # TOML is UTF-8
+        raise ShimmyInputError(f"params: '{path}' is not a UTF-8 text file, so not TOML ({exc.reason} at byte "
+                               f"{exc.start})") from None
+    except OSError as exc:  # a file that cannot be read (permissions, I/O)
+        raise ShimmyInputError(f"params: cannot read '{path}' ({exc.strerror or exc})") from None
 
 
 def load_gear(path=APPENDIX_B_FILE):

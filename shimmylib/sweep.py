@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import math
 import os
 import re
@@ -168,6 +169,7 @@ class SweepSpec:
     freeplay: str = None
     turning_range: tuple = (0.5, 2.0)
     ungated_friction: bool = False
+    params_sha256: str = ""  # the gear file's content: a file edited between runs is another sweep
 
     def as_json(self):
         d = asdict(self)
@@ -244,19 +246,35 @@ def analyse_sample(spec, sample, delay=0.0):
 
 
 def _turning_point(model, v0, spec):
+    """V/V0 of the fold that ends the stable branch, if it lies in ``spec.turning_range``; else "".
+
+    Perturbation: the highest turning point of the branch V(A) of Eq. (39) over the range.
+    Shooting: the first fold met by the stable cycle of V0 followed up in speed to the top of
+    the range by continuation (the divergence speed of :mod:`shimmylib.design`). A
+    continuation started at the bottom of the range instead follows whatever cycle is the
+    smallest there: on the Fig. 3 gear (100 lbf*in, 1e-4 rad) at 0.5 V0 that is a stick-slip
+    cycle whose branch grazes the freeplay band at 0.51 V0, and the fold at 1.6867 V0 was missed.
+    """
     from .budget import check_exact
 
     lo, hi = spec.turning_range
     if spec.method == "perturbation":
-        from .multiple_scales import perturbation_branch as brancher
-    else:
-        check_exact(model, hi * v0, "turning-range", v0, spec.method)
-        from .orbits import continue_branch as brancher
-    try:
-        tps = brancher(model, lo * v0, hi * v0).turning_points
-    except ShimmyInputError:  # no branch in the range: no turning point there
+        from .multiple_scales import perturbation_branch
+
+        try:
+            tps = perturbation_branch(model, lo * v0, hi * v0).turning_points
+        except ShimmyInputError:  # no branch in the range: no turning point there
+            return ""
+        return repr(max(t.speed for t in tps) / v0) if tps else ""
+    if hi <= 1.0:  # the stable branch of V0 is followed up from V0: no fold of it below V0
         return ""
-    return repr(max(t.speed for t in tps) / v0) if tps else ""
+    check_exact(model, hi * v0, "turning-range", v0, spec.method)
+    from .design import _first_fold_shooting
+
+    fold = _first_fold_shooting(model, v0, hi * v0)  # inf: none up to hi V0; v0 itself: no stable cycle at V0
+    if fold == v0 or not math.isfinite(fold) or not lo <= fold / v0 <= hi:
+        return ""
+    return repr(fold / v0)
 
 
 # ------------------------------------------------------------------------------------------
@@ -320,31 +338,153 @@ def run_sweep(spec, out, *, client=None, scheduler=None, workers=None, progress=
         A tqdm bar on a terminal.
     delay : float
         Seconds each sample sleeps first (tests: to kill a worker during a sample).
+
+    Raises
+    ------
+    ShimmyInputError
+        Before any sample is computed: ``out`` is a directory or cannot be written, holds
+        another sweep, or ``scheduler`` cannot be reached.
     """
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    if not out.name:
+        raise ShimmyInputError(f"out: got '{out}'; expected the name of a CSV file")
+    if out.is_dir():
+        raise ShimmyInputError(f"out: '{out}' is a directory; expected the name of a CSV file")
     cols = columns(spec)
-    _check_spec_file(out, spec)
-    done = _read_done(out, cols)
+    try:  # the CSV and its arguments' file can be written: said in one line before any work
+        out.parent.mkdir(parents=True, exist_ok=True)
+        _check_spec_file(out, spec)
+        done = _read_done(out, cols)
+    except OSError as exc:
+        raise ShimmyInputError(f"out: cannot write '{out}' ({exc.strerror or exc})") from None
     todo = [i for i in range(spec.samples) if i not in done]
     failed = sum(1 for r in done.values() if r.get("error"))
     summary = {"samples": spec.samples, "completed": len(done) - failed, "failed": failed, "out": str(out)}
     if not todo:
         return summary
+    try:
+        out.open("a", encoding="utf-8").close()
+    except OSError as exc:
+        raise ShimmyInputError(f"out: cannot write '{out}' ({exc.strerror or exc})") from None
     own = None
-    if client is None:
-        from distributed import Client, LocalCluster
+    with _Interrupt() as interrupt:
+        try:
+            if client is None:
+                if scheduler:
+                    from distributed import Client
 
-        if scheduler:
+                    try:
+                        client = own = Client(scheduler, timeout="5s")
+                    except Exception as exc:
+                        raise ShimmyInputError(f"scheduler: cannot reach '{scheduler}' ({_one_line(exc)})") from None
+                else:
+                    client = own = _local_client(workers or max(1, os.cpu_count() or 1))
+            _run(spec, out, cols, todo, client, summary, progress, delay, interrupt)
+        finally:
+            if own is not None:
+                cluster = getattr(own, "cluster", None)
+                own.close()
+                if cluster is not None:
+                    cluster.close()
+    return summary
+
+
+class _Interrupt:
+    """Ctrl-C during a sweep, acted on by the loops of :func:`_run`.
+
+    Python's own handler raises ``KeyboardInterrupt`` wherever the main thread is; inside a gc
+    callback or a ``__del__`` (distributed hooks a callback into every garbage collection of
+    this process) Python prints it as "Exception ignored in ..." with a traceback and drops it,
+    and the sweep ran on as if the key had not been pressed. This handler only records the
+    signal; :meth:`check`, called by the loop that submits the samples and by the one over
+    their results (every 0.05 s at least), raises ``KeyboardInterrupt`` there. Installed only
+    on the main thread and over Python's own handler (else a no-op).
+    """
+
+    def __init__(self):
+        self.pressed = False
+        self._old = None
+
+    def _on_sigint(self, signum, frame):
+        self.pressed = True  # raised by check(): raised here it could land in a gc callback
+
+    def check(self):
+        if self.pressed:
+            raise KeyboardInterrupt
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+            self._old = signal.signal(signal.SIGINT, self._on_sigint)
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        return False
+
+
+#: Log level of the local cluster's loggers: above CRITICAL, so none is printed. Its scheduler logs a
+#: CRITICAL "Closed comm ... while trying to write" with a traceback when the command is
+#: interrupted while results are in flight; what a sample does is in its row, not in the log.
+_QUIET = logging.CRITICAL + 1
+
+
+def _local_client(n):
+    """A client of a new LocalCluster of ``n`` worker processes that a Ctrl-C does not reach.
+
+    A Ctrl-C on a terminal sends SIGINT to the whole foreground process group, the workers
+    too, and each printed a traceback (``KeyboardInterrupt`` in its event loop) before the
+    command's one line. The cluster is started with SIGINT blocked in this thread: the
+    cluster's threads and, through them, every worker process they start (also one started
+    later to replace a dead worker) inherit the blocked signal, and the nanny stops them
+    when the command ends. A Ctrl-C pressed while the cluster starts is delivered here when
+    the signal is unblocked, so none is lost (:class:`_Interrupt` acts on it). Off the main thread (no Ctrl-C there) nothing
+    is blocked.
+    """
+    import signal
+    import threading
+
+    from distributed import Client, LocalCluster
+
+    block = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
+    if block:
+        # multiprocessing starts its resource tracker with the first worker, and unblocks SIGINT in the
+        # thread that starts it (resource_tracker.ensure_running), so that worker would get the Ctrl-C:
+        # started here first, with the signal not yet blocked, it is running and left alone after
+        from multiprocessing import resource_tracker
+
+        resource_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if block else None
+    client = None
+    try:
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               silence_logs=_QUIET)
+        try:
+            client = Client(cluster)
+        finally:
+            if client is None:
+                cluster.close()
+    finally:
+        if block:
             try:
-                client = own = Client(scheduler, timeout="5s")
-            except Exception as exc:
-                raise ShimmyInputError(f"scheduler: cannot reach '{scheduler}' ({_one_line(exc)})") from None
-        else:
-            n = workers or max(1, os.cpu_count() or 1)
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                   silence_logs=50)
-            client = own = Client(cluster)
+                signal.pthread_sigmask(signal.SIG_SETMASK, old)  # a pending Ctrl-C is delivered here
+            except BaseException:
+                if client is not None:
+                    client.close()
+                    cluster.close()
+                raise
+    return client
+
+
+def _run(spec, out, cols, todo, client, summary, progress, delay, interrupt):
+    """Submit the missing samples to ``client`` and append their rows to ``out`` as they finish
+    (polled, so that a Ctrl-C is acted on within 0.05 s: :class:`_Interrupt`)."""
     from distributed import as_completed
 
     from .progress import bar as _bar
@@ -352,38 +492,47 @@ def run_sweep(spec, out, *, client=None, scheduler=None, workers=None, progress=
     pbar = _bar(len(todo), "sweep", enabled=progress, unit="sample")
     write_header = not out.is_file() or out.stat().st_size == 0
     try:
-        futures = [client.submit(analyse_sample, spec, i, delay, key=f"shimmy-sweep-{i}-{os.getpid()}-{time.time_ns()}",
-                                 retries=RETRIES, pure=False) for i in todo]
+        futures = []
+        for i in todo:
+            if not len(futures) % 1000:
+                interrupt.check()
+            futures.append(client.submit(analyse_sample, spec, i, delay, retries=RETRIES, pure=False,
+                                         key=f"shimmy-sweep-{i}-{os.getpid()}-{time.time_ns()}"))
         index = {f.key: i for f, i in zip(futures, todo)}
         with out.open("a", newline="", encoding="utf-8") as fh:
             w = csv.DictWriter(fh, fieldnames=cols)
             if write_header:
                 w.writeheader()
                 fh.flush()
-            for fut in as_completed(futures):
-                try:
-                    row = fut.result()
-                except Exception as exc:  # the sample's worker died RETRIES + 1 times: recorded as failed
-                    row = {c: "" for c in cols}
-                    row.update(sample=index[fut.key], error=f"worker lost: {_one_line(exc)}")
-                    row.update({k: repr(v) for k, v in draw(spec.variations, spec.seed, index[fut.key]).items()})
-                w.writerow(row)
-                fh.flush()
-                if row.get("error"):
-                    summary["failed"] += 1
-                else:
-                    summary["completed"] += 1
-                if pbar is not None:
-                    pbar.update(1)
+            finished = as_completed(futures)
+            while not finished.is_empty():
+                interrupt.check()
+                batch = finished.next_batch(block=False)
+                if not batch:
+                    time.sleep(0.05)
+                for fut in batch:
+                    _write_row(fut, w, fh, cols, index, spec, summary, pbar)
     finally:
         if pbar is not None:
             pbar.close()
-        if own is not None:
-            cluster = getattr(own, "cluster", None)
-            own.close()
-            if cluster is not None:
-                cluster.close()
-    return summary
+
+
+def _write_row(fut, w, fh, cols, index, spec, summary, pbar):
+    """Append the row of the finished future ``fut`` to the CSV (flushed) and count it."""
+    try:
+        row = fut.result()
+    except Exception as exc:  # the sample's worker died RETRIES + 1 times: recorded as failed
+        row = {c: "" for c in cols}
+        row.update(sample=index[fut.key], error=f"worker lost: {_one_line(exc)}")
+        row.update({k: repr(v) for k, v in draw(spec.variations, spec.seed, index[fut.key]).items()})
+    w.writerow(row)
+    fh.flush()
+    if row.get("error"):
+        summary["failed"] += 1
+    else:
+        summary["completed"] += 1
+    if pbar is not None:
+        pbar.update(1)
 
 
 # ------------------------------------------------------------------------------------------
@@ -427,12 +576,25 @@ def command(args, out):
         to_si(args.coulomb, "torque", "coulomb", minimum=0.0)
     if args.freeplay is not None:
         to_si(args.freeplay, "angle", "freeplay", minimum=0.0)
-    if args.params and not Path(args.params).is_file():
-        raise ShimmyInputError(f"params: no gear file at '{args.params}'")
+    if not args.out.strip():
+        raise ShimmyInputError("out: got ''; expected the name of a CSV file")
+    if args.params is not None and not args.params.strip():
+        raise ShimmyInputError("params: got ''; expected a gear file (omit --params for Appendix B)")
+    import hashlib
+
+    from . import api
+    from .parameters import APPENDIX_B_FILE, _read_toml
+
+    gear_file = Path(args.params) if args.params else APPENDIX_B_FILE
+    _read_toml(gear_file)  # a missing, unreadable or not-TOML file: one line naming params
+    # the base gear of every sample, once: a bad value in the file is one line now, not a failed row per sample
+    api.system_from_file(args.params or None, coulomb_friction=args.coulomb, freeplay=args.freeplay,
+                         friction_gated_by_freeplay=not getattr(args, "ungated_friction", False))
     spec = SweepSpec(
         samples=args.samples, seed=args.seed, variations=variations, speed_ratios=tuple(args.speed_ratios),
         method=args.method, params=str(Path(args.params).resolve()) if args.params else "", coulomb=args.coulomb,
         freeplay=args.freeplay, turning_range=(lo, hi), ungated_friction=bool(getattr(args, "ungated_friction", False)),
+        params_sha256=hashlib.sha256(gear_file.read_bytes()).hexdigest(),
     )
     t0 = time.perf_counter()
     from .progress import enabled
