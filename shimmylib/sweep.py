@@ -569,6 +569,13 @@ def command(args, out):
     for r in args.speed_ratios:
         if not (r == r and 0 < r < math.inf):
             raise ShimmyInputError(f"speed-ratio: got {r!r}; expected a speed ratio V/V0 greater than zero")
+    labels = {}
+    for k, r in enumerate(args.speed_ratios):  # one set of columns per ratio, named by its %g label
+        first = labels.setdefault(_ratio_label(r), k)
+        if first != k:
+            raise ShimmyInputError(f"speed-ratio: {args.speed_ratios[first]!r} and {r!r} would share the columns "
+                                   f"n_cycles_{_ratio_label(r)}, ...; give each speed ratio once, distinct to 6 "
+                                   "significant digits")
     lo, hi = args.turning_range
     if not (0 < lo < hi < math.inf):
         raise ShimmyInputError(f"turning-range: got {lo!r} {hi!r}; expected 0 < R1 < R2")

@@ -102,6 +102,10 @@ def to_si(value, kind, name, *, minimum=None, strictly_positive=False):
         One line naming ``name``, what was given and what was expected.
     """
     si_unit, example = DIMENSIONS[kind]
+    if isinstance(value, str) and not value.strip():  # pint's own message for it is empty: "()"
+        what = kind.replace("_", " ")
+        raise ShimmyInputError(f"{name}: got '{value}'; expected {'an' if what[0] in 'aeiou' else 'a'} {what} with "
+                               f"units, such as {example}")
     q = quantity(value, name)
     target = ureg.Unit(si_unit)
     if q.dimensionality != target.dimensionality:

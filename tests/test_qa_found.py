@@ -256,3 +256,30 @@ def test_the_readme_counts_are_the_claims_file_counts():
                                             counts["within_bound"], counts["not_reproduced"]]
     listed = re.search(r"Not reproduced \((\d+)\)", text)
     assert listed and int(listed.group(1)) == counts["not_reproduced"]
+
+
+# ---------------------------------------------------------------------------------------
+# a blank quantity: "freeplay: got ' ', which pint cannot read ()" (pint's message is empty)
+# ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("flag, value, starts", [
+    ("--freeplay", " ", "freeplay: got ' '; expected an angle with units, such as '1e-4 rad'"),
+    ("--coulomb", "", "coulomb_friction: got ''; expected a torque with units, such as '100 lbf*in'"),
+])
+def test_a_blank_quantity_says_what_is_expected(flag, value, starts):
+    code, _, err = _run(["limit-cycles", "--speed-ratio", "1.2", flag, value])
+    assert code == 2
+    _one_error_line(err, starts)
+
+
+@pytest.mark.parametrize("ratios", [("1.2", "1.2"), ("1.2000001", "1.2000002")])
+def test_two_speed_ratios_with_one_column_label_are_refused(tmp_path, ratios):
+    # before: the header held n_cycles_1.2 (and its cycle columns) twice, both filled with the
+    # second ratio's values (the row is a dict keyed by the label)
+    out = tmp_path / "d.csv"
+    argv = _sweep_argv(out)
+    i = argv.index("--speed-ratio")
+    argv[i:i + 2] = ["--speed-ratio", ratios[0], "--speed-ratio", ratios[1]]
+    code, _, err = _run(argv)
+    assert code == 2
+    _one_error_line(err, f"speed-ratio: {float(ratios[0])!r} and {float(ratios[1])!r} would share the columns n_cycles_1.2")
+    assert not out.exists()
