@@ -445,6 +445,13 @@ def render_png(index, target, chromium=CHROMIUM, timeout=120):
     return f"index.png written ({target})" if Path(target).is_file() else "index.png: chromium ran but wrote nothing"
 
 
+def _umask():
+    """The process's umask (read by setting it, and set back at once)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def _swap_in(build, output_dir):
     """Replace ``output_dir`` by ``build`` with two renames; restore the old one on failure."""
     if (output_dir / ".gitkeep").exists():
@@ -646,6 +653,7 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
     claims = _claims.load_claims()
     output_dir.parent.mkdir(parents=True, exist_ok=True)
     build = Path(tempfile.mkdtemp(prefix=f".{output_dir.name}-build-", dir=output_dir.parent))
+    os.chmod(build, 0o777 & ~_umask())  # mkdtemp's 0700 would become the report's: a directory as mkdir makes it
     timings = {}
     jobs = _default_jobs(len(notebooks)) if jobs is None else max(1, int(jobs))
     previous = _previous_seconds(output_dir)

@@ -1,5 +1,8 @@
 """The report: papermill runs, the scorecard is collected, and the write is atomic."""
 
+import os
+import stat
+
 import nbformat
 import pytest
 
@@ -57,6 +60,10 @@ def test_a_report_is_written(built):
     assert "01_good.html" in index and "Errata" in index and "not evaluated" in index
     assert result["counts"]["reproduced"] == 1
     assert not [p for p in root.iterdir() if p.name.startswith(".reports-")]  # no temporary left
+    # the swapped-in directory has the mode mkdir gives (the umask's), not mkdtemp's 0700
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o777 & ~mask
 
 
 def test_a_failing_notebook_leaves_the_last_good_report(built, capsys):

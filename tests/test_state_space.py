@@ -129,6 +129,13 @@ BASE = FILE.read_text()
         (('speed_unit = "in/s"', 'speed_unit = "in"'), r"^params 'gear.toml': \[state_space\] speed_unit:"),
         (('output     = "theta"', 'output     = "psi"'), r"^params 'gear.toml': \[state_space\] output:"),
         (('gated_by = "torque_link"', 'gated_by = "strut"'), r"^params 'gear.toml': nonlinearity 'strut' gated_by:"),
+        # a table beside [state_space] is not ignored: a [nonlinear] table, a misspelt [[nonlinearity]]
+        (("[state_space]\n", '[nonlinear]\nfreeplay = "1 rad"\n\n[state_space]\n'),
+         r"^params 'gear.toml': \[nonlinear\]: not read beside \[state_space\]"),
+        (("[[nonlinearity]]\n", "[[nonlinearty]]\n"), r"^params 'gear.toml': \[nonlinearty\]: not read beside"),
+        # the output is the angle every answer reports in rad: not the tyre's deflection (in mm here)
+        (('output     = "theta"', 'output     = "y"'), r"^params 'gear.toml': \[state_space\] output: 'y' is in mm; "
+                                                       r"expected an angle"),
     ],
 )
 def test_bad_files_are_one_line_errors_naming_the_field(tmp_path, edit, message):

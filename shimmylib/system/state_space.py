@@ -172,6 +172,10 @@ def state_space_system(doc, source="gear file"):
     """
     table = doc["state_space"]
     where = f"params '{source}': [state_space]"
+    stray = sorted(set(doc) - {"state_space", "nonlinearity"})
+    if stray:  # nothing in a gear file is ignored (a [nonlinear] table or a misspelt [[nonlinearity]] would be)
+        raise ShimmyInputError(f"params '{source}': [{stray[0]}]: not read beside [state_space]; a state-space gear "
+                               f"file holds [state_space] and its [[nonlinearity]] entries only")
     if not isinstance(table, dict):
         raise ShimmyInputError(f"{where}: expected a table")
     unknown = sorted(set(table) - _KEYS)
@@ -193,6 +197,9 @@ def state_space_system(doc, source="gear file"):
     output = table.get("output")
     if output not in states:
         raise ShimmyInputError(f"{where} output: got {output!r}; expected one of the states ({', '.join(states)})")
+    if su[states.index(output)] != "rad":  # the angle whose peak every answer reports, in rad
+        raise ShimmyInputError(f"{where} output: '{output}' is in {units[states.index(output)] or 'no unit'}; "
+                               f"expected an angle (a state in rad, deg, ...)")
     scale = np.array(rf)[:, None] / np.array(sf)[None, :]
     M = _matrix(table, "mass", n, where) * scale
     K0 = _matrix(table, "stiffness", n, where) * scale
