@@ -283,3 +283,17 @@ def test_two_speed_ratios_with_one_column_label_are_refused(tmp_path, ratios):
     assert code == 2
     _one_error_line(err, f"speed-ratio: {float(ratios[0])!r} and {float(ratios[1])!r} would share the columns n_cycles_1.2")
     assert not out.exists()
+
+
+def test_a_gear_value_that_overflows_the_equations_is_one_line_naming_it(tmp_path):
+    """contact_half_length = "1e300 cm" is a length pint reads, but the matrices of Eqs. (A19, A29)
+    overflow with it (numpy's LinAlgError "Array must not contain infs or NaNs", not naming anything);
+    the line names the field, found by putting each back at Appendix B's value."""
+    text = APPENDIX_B.read_text()
+    lines = [ln for ln in text.splitlines() if ln.startswith("contact_half_length")]
+    assert lines  # the [gear] entry (and the [paper_si] one)
+    gear = tmp_path / "huge.toml"
+    gear.write_text(text.replace(lines[0], 'contact_half_length = "1e300 cm"', 1))
+    code, out, err = _run(["critical", "--params", str(gear)])
+    assert code == 2 and out == ""
+    _one_error_line(err, "contact_half_length = 1e+298 m: the equations of motion (Eqs. A19, A29) overflow")

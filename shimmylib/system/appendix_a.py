@@ -15,6 +15,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from ..errors import ShimmyInputError
 from ..parameters import _SI_UNITS, GearParameters, Nonlinearities
 from ..units import to_si
 from .nonlinearities import CoulombFriction, FreeplaySpring
@@ -137,6 +138,20 @@ class _AppendixASource:
         return rebuilt.with_nonlinearities(rebuilt.nonlinearities + extra) if extra else rebuilt
 
 
+def _overflowing(gear):
+    """The gear field whose value makes the matrices overflow: the first that, set to Appendix B's
+    value, makes them finite (else the largest in size)."""
+    from ..parameters import appendix_b
+
+    paper = appendix_b()
+    for f in fields(gear):
+        a = AppendixA(replace(gear, **{f.name: getattr(paper, f.name)}))
+        if all(np.all(np.isfinite(m)) for m in (a.mass_matrix(), *a.stiffness_parts(engaged_torsion=True))):
+            return f"{f.name} = {getattr(gear, f.name):.6g} {_SI_UNITS[f.name]}"
+    f = max(fields(gear), key=lambda f: abs(getattr(gear, f.name)))
+    return f"{f.name} = {getattr(gear, f.name):.6g} {_SI_UNITS[f.name]}"
+
+
 def appendix_a_system(gear, coulomb_friction=0.0, freeplay=0.0, *, friction_gated_by_freeplay=True):
     """The Appendix A gear with Coulomb friction and freeplay as one :class:`ShimmySystem`.
 
@@ -164,10 +179,14 @@ def appendix_a_system(gear, coulomb_friction=0.0, freeplay=0.0, *, friction_gate
         terms.append(FreeplaySpring(FREEPLAY_ENTRY, 1, 0, stiffness=gear.torsional_stiffness,
                                     half_width=float(freeplay)))
     K0, K1 = a.stiffness_parts(engaged_torsion=not freeplay > 0)
+    M = a.mass_matrix()
+    if not all(np.all(np.isfinite(m)) for m in (M, K0, K1)):
+        raise ShimmyInputError(f"{_overflowing(gear)}: the equations of motion (Eqs. A19, A29) overflow with "
+                               f"this value; expected the size of a real gear")
     return ShimmySystem(
         states=STATES,
         state_units=STATE_UNITS,
-        mass=a.mass_matrix(),
+        mass=M,
         stiffness=K0,
         stiffness_per_speed=K1,
         nonlinearities=tuple(terms),
