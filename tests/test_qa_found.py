@@ -293,7 +293,9 @@ def test_a_gear_value_that_overflows_the_equations_is_one_line_naming_it(tmp_pat
     lines = [ln for ln in text.splitlines() if ln.startswith("contact_half_length")]
     assert lines  # the [gear] entry (and the [paper_si] one)
     gear = tmp_path / "huge.toml"
-    gear.write_text(text.replace(lines[0], 'contact_half_length = "1e300 cm"', 1))
+    for line in lines:  # both, or the [paper_si] check refuses the file first
+        text = text.replace(line, 'contact_half_length = "1e300 cm"')
+    gear.write_text(text)
     code, out, err = _run(["critical", "--params", str(gear)])
     assert code == 2 and out == ""
     _one_error_line(err, "contact_half_length = 1e+298 m: the equations of motion (Eqs. A19, A29) overflow")
