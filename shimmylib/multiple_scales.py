@@ -89,6 +89,12 @@ class NonlinearTerm:
     coefficient: str = "delta"
 
 
+def _opposite(a, b):
+    """a and b are of opposite signs (a product would overflow or underflow at the extremes:
+    1e200 * -1e200 is -inf, 1e-200 * -1e-200 is -0.0, a sign change missed)."""
+    return (a < 0 < b) or (b < 0 < a)
+
+
 def model_terms(model):
     """The system's nonlinearities as NonlinearTerms: Coulomb friction enters gamma, the others delta.
 
@@ -314,7 +320,7 @@ class MultipleScales:
         for i in range(len(grid) - 1):
             if g[i] == 0.0:
                 brackets.append((grid[i], grid[i]))
-            elif g[i] * g[i + 1] < 0:
+            elif _opposite(g[i], g[i + 1]):
                 brackets.append((grid[i], grid[i + 1]))
         for i in range(1, len(grid) - 1):  # an extremum that keeps the grid sign may hide two roots
             lower, upper = g[i] <= min(g[i - 1], g[i + 1]), g[i] >= max(g[i - 1], g[i + 1])
@@ -327,7 +333,7 @@ class MultipleScales:
                 method="bounded",
                 options={"xatol": EXTREMUM_XTOL * grid[i]},
             )
-            if sign * res.fun * g[i] < 0:  # G changes sign twice between grid[i-1] and grid[i+1]
+            if _opposite(sign * res.fun, g[i]):  # G changes sign twice between grid[i-1] and grid[i+1]
                 brackets += [(grid[i - 1], res.x), (res.x, grid[i + 1])]
         roots = []
         for a, b in brackets:

@@ -299,3 +299,22 @@ def test_a_gear_value_that_overflows_the_equations_is_one_line_naming_it(tmp_pat
     code, out, err = _run(["critical", "--params", str(gear)])
     assert code == 2 and out == ""
     _one_error_line(err, "contact_half_length = 1e+298 m: the equations of motion (Eqs. A19, A29) overflow")
+
+
+@pytest.mark.parametrize("argv", [["--speed-ratio", "1e300", "--coulomb", "100 lbf*in"],
+                                  ["--speed-ratio", "1.2", "--coulomb", "1e300 N*m"]])
+def test_extreme_inputs_answer_without_numpy_warnings(argv):
+    """G's sign changes were found by the sign of a product, which overflows at these sizes (numpy's
+    RuntimeWarning on stderr beside the answer; and an underflow, 1e-200 * -1e-200 = -0.0, would miss
+    a sign change): the signs are compared instead."""
+    import warnings
+
+    from shimmylib.multiple_scales import _opposite
+
+    assert _opposite(1e-200, -1e-200) and _opposite(-1e200, 1e200) and not _opposite(1e200, 1e200)
+    assert not _opposite(0.0, -1.0) and not _opposite(float("nan"), 1.0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        code, out, err = _run(["limit-cycles", *argv, "--method", "perturbation"])
+    assert code == 0 and err == "" and "no limit cycle" in out
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], [str(w.message) for w in caught]
