@@ -135,6 +135,15 @@ _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(24)  # as multipl
 #: values is a pole of 1/G (a zero of the transfer function on the axis), not a root.
 _POLE_TOL = 1e-6
 
+#: Re D(X, i omega) at a point is rounding (unresolved) when ``|Re D| <= _RESOLUTION |D|``.
+#: The first harmonic of a term in phase with theta_dot (an orifice damper: N = i (8/3 pi) c X omega**2
+#: exactly) is computed by quadrature with a real part of rounding: at most 2.7e-13 of |N| on the
+#: damper gear (X from 1e-9 to 1 rad, omega from 1 to 1e4 rad/s, any coefficient c: the force is
+#: linear in c). At every sign change of Re D on the paper's gears and the damper gear at
+#: c = 50 and 1e4 lbf*in*s**2/rad**2 the grid values are above 1e-5 |D| (tests/test_hb_absurd.py).
+#: The bound sits between the two, 370x above the rounding and 1e5x below those.
+_RESOLUTION = 1e-10
+
 
 # ------------------------------------------------------------------------------------------
 # the adapter to the one gear definition (switching to ShimmySystem: change these two)
@@ -425,25 +434,32 @@ class HarmonicBalance:
     def frequency_roots(self, amplitude, speed, grid=None):
         """Every omega in the scanned range with Re D(X, i omega) = 0 (ascending)."""
         grid = self.frequency_grid(speed) if grid is None else grid
-        re = self.axis_balance(amplitude, grid, speed).real
+        d = self.axis_balance(amplitude, grid, speed)
+        re = d.real
+        rounding = _rounding_points(d)
         roots = []
         for i in range(len(grid) - 1):
+            if rounding[i] and rounding[i + 1]:
+                continue  # D has no zero in this cell, whatever the sign of its rounding Re D
             if re[i] == 0.0:
                 roots.append(grid[i])
             elif re[i] * re[i + 1] < 0:
                 roots.append(self._omega_in(amplitude, speed, grid[i], grid[i + 1]))
-        roots += self._hidden_pairs(amplitude, speed, grid, re)
+        roots += self._hidden_pairs(amplitude, speed, grid, re, rounding)
         return np.array(sorted(r for r in roots if r is not None))
 
-    def _hidden_pairs(self, amplitude, speed, grid, re):
+    def _hidden_pairs(self, amplitude, speed, grid, re, rounding):
         """Two close roots of Re D between grid points: an extremum that keeps the grid sign but
-        dips through zero (found by minimising |Re D| there, then Brent on each side)."""
+        dips through zero (found by minimising |Re D| there, then Brent on each side). None is
+        sought around a point whose neighbourhood is rounding (:func:`_rounding_points`)."""
         found = []
         noise = FLAT_NOISE * np.max(np.abs(re))
         for j in range(1, len(grid) - 1):
             lower = re[j] < min(re[j - 1], re[j + 1]) - noise
             upper = re[j] > max(re[j - 1], re[j + 1]) + noise
             if not ((lower and re[j] > 0) or (upper and re[j] < 0)):
+                continue
+            if rounding[j - 1] and rounding[j] and rounding[j + 1]:
                 continue
             sign = 1.0 if lower else -1.0
             res = minimize_scalar(
@@ -516,12 +532,15 @@ class HarmonicBalance:
         """
         fgrid = self.frequency_grid(speed)
         response = self.linear_response(1j * fgrid, speed)  # the linear part once for every X
-        re = np.empty((len(grid), len(fgrid)))
+        d = np.empty((len(grid), len(fgrid)), dtype=complex)
         for k in range(0, len(grid), chunk):
             xs = grid[k : k + chunk]
-            re[k : k + chunk] = self.axis_balance(xs[:, None], fgrid[None, :], speed, response).real
-        ix, jw = np.nonzero(re[:, :-1] * re[:, 1:] < 0)
-        exact = [np.flatnonzero(re[i, :-1] == 0.0) for i in range(len(grid))]
+            d[k : k + chunk] = self.axis_balance(xs[:, None], fgrid[None, :], speed, response)
+        re = np.ascontiguousarray(d.real)
+        rounding = _rounding_points(d)
+        resolved = ~(rounding[:, :-1] & rounding[:, 1:])  # cells where D may vanish
+        ix, jw = np.nonzero((re[:, :-1] * re[:, 1:] < 0) & resolved)
+        exact = [np.flatnonzero((re[i, :-1] == 0.0) & resolved[i]) for i in range(len(grid))]
         a, b = fgrid[jw].copy(), fgrid[jw + 1].copy()
         fa, fb = re[ix, jw].copy(), re[ix, jw + 1].copy()
         xs = grid[ix]
@@ -551,8 +570,9 @@ class HarmonicBalance:
         noise = FLAT_NOISE * np.max(np.abs(re), axis=1, keepdims=True)
         lower = (inner < np.minimum(re[:, :-2], re[:, 2:]) - noise) & (inner > 0)
         upper = (inner > np.maximum(re[:, :-2], re[:, 2:]) + noise) & (inner < 0)
-        for i in np.flatnonzero(np.any(lower | upper, axis=1)):
-            out[i] += self._hidden_pairs(float(grid[i]), speed, fgrid, re[i])
+        seek = (lower | upper) & ~(rounding[:, :-2] & rounding[:, 1:-1] & rounding[:, 2:])
+        for i in np.flatnonzero(np.any(seek, axis=1)):
+            out[i] += self._hidden_pairs(float(grid[i]), speed, fgrid, re[i], rounding[i])
         return [np.array(sorted(o)) for o in out]
 
     def _re_d(self, xs, ws, speed):
@@ -734,6 +754,27 @@ def harmonic_balance(system, frequency_range=None):
     """The :class:`HarmonicBalance` of a system of the one gear definition (built-in terms in closed form)."""
     terms = system_terms(system)
     return HarmonicBalance(system, terms, output_index(system), frequency_range, closed_forms=term_closed_forms(system, terms))
+
+
+def _rounding_points(d):
+    """Where the balance D(X, i omega) cannot vanish and its real part is rounding (bool, shape of ``d``).
+
+    A point is rounding when ``|Re D| <= _RESOLUTION |D|`` and ``Im D != 0``: Re D is then below
+    the rounding of the quadrature of a term much larger than the balance's real part (an
+    orifice damper of 1e30 lbf*in*s**2/rad**2: Im N ~ 1e20 lbf*in/rad at X = 1e-9 rad, Re D ~ 1e5),
+    so its sign says nothing, while ``|Im D| >= (1 - _RESOLUTION) |D| > 0``. In a grid cell
+    whose two ends are rounding points with Im D of one sign, D has no zero (as everywhere in the
+    scan, between grid points Im D is taken not to turn back across zero unseen), so no
+    frequency root is sought there: a sign change of a rounding Re D is no root of the balance.
+    """
+    im_sign = np.sign(d.imag)
+    rounding = (np.abs(d.real) <= _RESOLUTION * np.abs(d)) & (im_sign != 0)
+    # a cell counts as rounding only with one sign of Im D at both ends: mark the points where
+    # Im D changes sign against either neighbour as not rounding
+    flips = im_sign[..., :-1] * im_sign[..., 1:] < 0
+    rounding[..., :-1] &= ~flips
+    rounding[..., 1:] &= ~flips
+    return rounding
 
 
 def _unique_surfaces(terms):
