@@ -135,13 +135,13 @@ _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(24)  # as multipl
 #: values is a pole of 1/G (a zero of the transfer function on the axis), not a root.
 _POLE_TOL = 1e-6
 
-#: Re D(X, i omega) at a point is rounding (unresolved) when ``|Re D| <= _RESOLUTION |D|``.
-#: The first harmonic of a term in phase with theta_dot (an orifice damper: N = i (8/3 pi) c X omega**2
-#: exactly) is computed by quadrature with a real part of rounding: at most 2.7e-13 of |N| on the
-#: damper gear (X from 1e-9 to 1 rad, omega from 1 to 1e4 rad/s, any coefficient c: the force is
-#: linear in c). At every sign change of Re D on the paper's gears and the damper gear at
-#: c = 50 and 1e4 lbf*in*s**2/rad**2 the grid values are above 1e-5 |D| (tests/test_hb_absurd.py).
-#: The bound sits between the two, 370x above the rounding and 1e5x below those.
+#: Re D(X, i omega) at a point is rounding (unresolved) when ``|Re D| < _RESOLUTION |N_q|``, N_q the
+#: part of N integrated by quadrature (:func:`_rounding_points`). The first harmonic of a term in
+#: phase with theta_dot (an orifice damper: N = i (8/3 pi) c X omega**2, no real part) comes out of
+#: the quadrature with a real part of rounding of at most 2.7e-13 |N_q| on the damper gear (X from
+#: 1e-9 to 1 rad, omega from 1 to 1e4 rad/s; any coefficient c: the force is linear in c). At every
+#: sign change of Re D on the scan grid of the damper gear at c = 50 and 1e4 lbf*in*s**2/rad**2 the
+#: larger end value is above 7.8e-3 |N_q| (tests/test_hb_absurd.py). The bound sits between the two.
 _RESOLUTION = 1e-10
 
 
@@ -367,19 +367,22 @@ class HarmonicBalance:
         inv_g, u = self.linear_response(s, speed)
         return inv_g + self._df(amplitude, u)
 
-    def axis_balance(self, amplitude, omega, speed, response=None):
+    def axis_balance(self, amplitude, omega, speed, response=None, quadrature_size=False):
         """D(X, i omega) on the imaginary axis, as :meth:`balance`, the terms' closed forms used where given.
 
         ``amplitude`` and ``omega`` broadcast; ``response`` is ``linear_response(1j * omega,
         speed)`` if already computed (omega 1-d). The terms without a closed form are
-        integrated by :func:`first_harmonics`.
+        integrated by :func:`first_harmonics`. With ``quadrature_size``, also ``|N_q|``, the
+        modulus of the part of N so integrated (0 where every term has a closed form): the
+        scale of the rounding of D (:func:`_rounding_points`).
         """
         omega = np.asarray(omega, dtype=float)
         inv_g, u = self.linear_response(1j * omega.ravel(), speed) if response is None else response
         inv_g, u = inv_g.reshape(omega.shape), u.reshape(omega.shape + (self.n,))
-        return inv_g + self._axis_df(amplitude, omega, u)
+        N, size = self._axis_df(amplitude, omega, u, quadrature_size=True)
+        return (inv_g + N, size) if quadrature_size else inv_g + N
 
-    def _axis_df(self, amplitude, omega, u):
+    def _axis_df(self, amplitude, omega, u, quadrature_size=False):
         X = np.asarray(amplitude, dtype=float)
         shape = np.broadcast_shapes(X.shape, omega.shape)
         N = np.zeros(shape, dtype=complex)
@@ -390,7 +393,10 @@ class HarmonicBalance:
             Q = Xb[:, None] * np.broadcast_to(u, shape + (self.n,)).reshape(-1, self.n)
             force = lambda q: sum(t.force(q) for t in self._generic)  # noqa: E731
             F1 = first_harmonics(force, Q, self._generic_surfaces)[:, self.input_row]
-            N = N - (F1 / Xb).reshape(shape)
+            N_q = (F1 / Xb).reshape(shape)
+            N = N - N_q
+        if quadrature_size:
+            return N, (np.abs(N_q) if self._generic else np.zeros(shape))
         return N
 
     def _d(self, amplitude, omega, speed):
@@ -434,9 +440,9 @@ class HarmonicBalance:
     def frequency_roots(self, amplitude, speed, grid=None):
         """Every omega in the scanned range with Re D(X, i omega) = 0 (ascending)."""
         grid = self.frequency_grid(speed) if grid is None else grid
-        d = self.axis_balance(amplitude, grid, speed)
+        d, size = self.axis_balance(amplitude, grid, speed, quadrature_size=True)
         re = d.real
-        rounding = _rounding_points(d)
+        rounding = _rounding_points(d, size)
         roots = []
         for i in range(len(grid) - 1):
             if rounding[i] and rounding[i + 1]:
@@ -533,11 +539,13 @@ class HarmonicBalance:
         fgrid = self.frequency_grid(speed)
         response = self.linear_response(1j * fgrid, speed)  # the linear part once for every X
         d = np.empty((len(grid), len(fgrid)), dtype=complex)
+        size = np.empty((len(grid), len(fgrid)))
         for k in range(0, len(grid), chunk):
             xs = grid[k : k + chunk]
-            d[k : k + chunk] = self.axis_balance(xs[:, None], fgrid[None, :], speed, response)
+            d[k : k + chunk], size[k : k + chunk] = self.axis_balance(xs[:, None], fgrid[None, :], speed, response,
+                                                                      quadrature_size=True)
         re = np.ascontiguousarray(d.real)
-        rounding = _rounding_points(d)
+        rounding = _rounding_points(d, size)
         resolved = ~(rounding[:, :-1] & rounding[:, 1:])  # cells where D may vanish
         ix, jw = np.nonzero((re[:, :-1] * re[:, 1:] < 0) & resolved)
         exact = [np.flatnonzero((re[i, :-1] == 0.0) & resolved[i]) for i in range(len(grid))]
@@ -756,21 +764,30 @@ def harmonic_balance(system, frequency_range=None):
     return HarmonicBalance(system, terms, output_index(system), frequency_range, closed_forms=term_closed_forms(system, terms))
 
 
-def _rounding_points(d):
-    """Where the balance D(X, i omega) cannot vanish and its real part is rounding (bool, shape of ``d``).
+def _rounding_points(d, quadrature_size):
+    """Where the real part of the balance D(X, i omega) is rounding and its imaginary part is not (bool, shape of ``d``).
 
-    A point is rounding when ``|Re D| <= _RESOLUTION |D|`` and ``Im D != 0``: Re D is then below
-    the rounding of the quadrature of a term much larger than the balance's real part (an
-    orifice damper of 1e30 lbf*in*s**2/rad**2: Im N ~ 1e20 lbf*in/rad at X = 1e-9 rad, Re D ~ 1e5),
-    so its sign says nothing, while ``|Im D| >= (1 - _RESOLUTION) |D| > 0``. In a grid cell
-    whose two ends are rounding points with Im D of one sign, D has no zero (as everywhere in the
-    scan, between grid points Im D is taken not to turn back across zero unseen), so no
-    frequency root is sought there: a sign change of a rounding Re D is no root of the balance.
+    ``N_q`` (``quadrature_size`` is ``|N_q|``) is the part of the describing function integrated
+    by quadrature (:meth:`HarmonicBalance.axis_balance`); its computed value carries a rounding
+    error of order 1e-13 |N_q| (:data:`_RESOLUTION`). A point is rounding when
+
+        |Re D| < _RESOLUTION |N_q|   and   |Im D| >= _RESOLUTION |N_q|:
+
+    the sign of the computed Re D says nothing there, while D certainly does not vanish. A
+    term much larger than the balance's real part does this (an orifice damper of 1e30
+    lbf*in*s**2/rad**2: |N_q| ~ 1e20 N*m/rad at X = 1e-9 rad, omega = 1 rad/s, Re D ~ 1e5
+    N*m/rad). The closed forms (:func:`term_closed_forms`) have no such error (the Coulomb
+    term's is exactly imaginary), so a gear without a quadrature term has no rounding point.
+    In a grid cell whose two ends are rounding points with Im D of one sign, D has no zero (as
+    everywhere in the scan, Im D is taken not to turn back across zero between grid points
+    unseen), so no frequency root is sought there: a sign change of a rounding Re D is no
+    root of the balance.
     """
+    floor = _RESOLUTION * quadrature_size
     im_sign = np.sign(d.imag)
-    rounding = (np.abs(d.real) <= _RESOLUTION * np.abs(d)) & (im_sign != 0)
-    # a cell counts as rounding only with one sign of Im D at both ends: mark the points where
-    # Im D changes sign against either neighbour as not rounding
+    rounding = (np.abs(d.real) < floor) & (np.abs(d.imag) >= floor) & (im_sign != 0)
+    # a cell is rounding only with one sign of Im D at its ends: a point where Im D changes sign
+    # against a neighbour is not rounding
     flips = im_sign[..., :-1] * im_sign[..., 1:] < 0
     rounding[..., :-1] &= ~flips
     rounding[..., 1:] &= ~flips
