@@ -37,7 +37,11 @@ is bracketed in X by sign changes and by its extrema between grid points, as
 omega_k(X) of the frequency equation is followed over the runs of grid points with the same
 number of frequency roots; in a grid cell where that number changes (a fold of the
 frequency curve) no root is sought. The Appendix A gear has one frequency root at every X
-(Re D = k1 - I omega^2 + ... falls monotonically with omega; tested).
+(Re D = k1 - I omega^2 + ... falls monotonically with omega; tested). Nor is a root sought
+in a frequency cell where the computed Re D is rounding at both ends and Im D is not
+(:func:`_rounding_points`: a term integrated by quadrature far larger than Re D, such as
+an orifice damper of 1e30 lbf*in*s**2/rad**2): D has no zero there whatever the sign of
+that rounding.
 
 Cost: the root search evaluates D on the imaginary axis only (:meth:`HarmonicBalance.axis_balance`),
 where a term may supply its describing function in closed form (:func:`term_closed_forms`:
