@@ -141,12 +141,15 @@ _POLE_TOL = 1e-6
 
 #: Re D(X, i omega) at a point is rounding (unresolved) when ``|Re D| < _RESOLUTION |N_q|``, N_q the
 #: part of N integrated by quadrature (:func:`_rounding_points`). The first harmonic of a term in
-#: phase with theta_dot (an orifice damper: N = i (8/3 pi) c X omega**2, no real part) comes out of
-#: the quadrature with a real part of rounding of at most 2.7e-13 |N_q| on the damper gear (X from
-#: 1e-9 to 1 rad, omega from 1 to 1e4 rad/s; any coefficient c: the force is linear in c). At every
-#: sign change of Re D on the scan grid of the damper gear at c = 50 and 1e4 lbf*in*s**2/rad**2 the
-#: larger end value is above 7.8e-3 |N_q| (tests/test_hb_absurd.py). The bound sits between the two.
-_RESOLUTION = 1e-10
+#: phase with theta_dot (an orifice damper: N = i (8/3 pi) c X omega**2, no real part) comes out
+#: with a real part of rounding: the quadrature's (at most 2.7e-13 |N_q| on the damper gear, X
+#: from 1e-9 to 1 rad, omega from 1 to 1e4 rad/s) plus the phase error of the computed phasor
+#: u(i omega), which grows with the speed (|u_theta_dot / (i omega) - 1| = 9e-14 at V/V0 = 1.2,
+#: 2e-11 at 1e3, 1.9e-8 at 1e6); any coefficient c (the force is linear in c). On the damper gear
+#: at c = 50 and 1e4 lbf*in*s**2/rad**2 every point of the scan grid has |Re D| above 5.7e-3 |N_q|
+#: (V/V0 = 0.5 to 31; tests/test_hb_absurd.py). The bound sits between the two: 50x above the
+#: largest rounding, 5700x below the smallest real value.
+_RESOLUTION = 1e-6
 
 
 # ------------------------------------------------------------------------------------------
@@ -773,7 +776,8 @@ def _rounding_points(d, quadrature_size):
 
     ``N_q`` (``quadrature_size`` is ``|N_q|``) is the part of the describing function integrated
     by quadrature (:meth:`HarmonicBalance.axis_balance`); its computed value carries a rounding
-    error of order 1e-13 |N_q| (:data:`_RESOLUTION`). A point is rounding when
+    error of 1e-13 |N_q| (the quadrature) to 2e-8 |N_q| (the phasor at V/V0 = 1e6; see
+    :data:`_RESOLUTION`). A point is rounding when
 
         |Re D| < _RESOLUTION |N_q|   and   |Im D| >= _RESOLUTION |N_q|:
 

@@ -139,10 +139,10 @@ def test_huge_damper_branch_is_empty(huge_damper):
 
 @pytest.mark.parametrize("coefficient", ["50 lbf*in*s**2/rad**2", "1e4 lbf*in*s**2/rad**2"])
 def test_ordinary_dampers_have_no_rounding_point(coefficient):
-    """The floor sits far from every real sign change: on the damper gear at c = 50 and 1e4
+    """The floor sits far from every real value: on the damper gear at c = 50 and 1e4
     lbf*in*s**2/rad**2 no point of the scan grid is rounding (the scan is the one without the
-    guard), and at every sign change of Re D the larger end value is above 1e3 times the floor
-    (7.8e-3 |N_q| is the closest, c = 1e4 at V/V0 = 2)."""
+    guard): |Re D| is above 1e3 times the floor everywhere on the grid (5.7e-3 |N_q| is the
+    smallest, c = 1e4 at V/V0 = 0.5), at the sign changes of Re D included."""
     system = _damper_gear(coefficient)
     hb = hbm.harmonic_balance(system)
     v0 = reference_speed(system).speed
@@ -151,24 +151,26 @@ def test_ordinary_dampers_have_no_rounding_point(coefficient):
         omega = hb.frequency_grid(ratio * v0)
         d, quadrature = hb.axis_balance(X[:, None], omega[None, :], ratio * v0, quadrature_size=True)
         assert not np.any(hbm._rounding_points(d, quadrature))
-        cells = d.real[:, :-1] * d.real[:, 1:] < 0
-        ends = np.maximum(np.abs(d.real[:, :-1]), np.abs(d.real[:, 1:])) / np.maximum(quadrature[:, :-1], quadrature[:, 1:])
-        assert cells.any()
-        assert np.all(ends[cells] > 1e3 * hbm._RESOLUTION)
+        assert np.count_nonzero(d.real[:, :-1] * d.real[:, 1:] < 0) >= len(X)  # a root of Re D at every X
+        assert np.all(np.abs(d.real) > 1e3 * hbm._RESOLUTION * quadrature)
 
 
-def test_quadrature_rounding_is_below_the_floor(huge_damper):
-    """The rounding the floor stands for: the damper's first harmonic has no real part, the
-    quadrature gives one of at most 2.7e-13 of its modulus over the whole scan grid; the floor
-    (1e-10) is more than 100 times that."""
-    _, hb, speed, _ = huge_damper
+@pytest.mark.parametrize("ratio", [1.2, 1e6])
+def test_rounding_is_below_the_floor(huge_damper, ratio):
+    """The rounding the floor stands for: the damper's first harmonic has no real part; the code
+    gives one of at most 2.7e-13 of its modulus at V/V0 = 1.2 (the quadrature) and 1.9e-8 at
+    V/V0 = 1e6 (the phasor u of the linear solve), over the whole scan grid. The floor is more
+    than 10 times the larger."""
+    system, hb, speed, _ = huge_damper
+    speed = ratio * speed / 1.2
     X = hb._amplitude_grid(hbm.DEFAULT_AMPLITUDE_RANGE, 60)
     omega = hb.frequency_grid(speed)
-    _, u = hb.linear_response(1j * omega, speed)
-    Q = (X[:, None, None] * u[None, :, :]).reshape(-1, hb.n)
-    damper = [t for t in hb.terms if t.name == "damper"]
-    F1 = hbm.first_harmonics(lambda q: damper[0].force(q), Q, hb._generic_surfaces)[:, hb.input_row]
-    assert np.max(np.abs(F1.real) / np.abs(F1)) < hbm._RESOLUTION / 100
+    d, quadrature = hb.axis_balance(X[:, None], omega[None, :], speed, quadrature_size=True)
+    true_re = hb.linear_response(1j * omega, speed)[0].real + sum(f(X[:, None], omega) for f in hb._closed).real
+    assert np.max(np.abs(d.real - true_re) / quadrature) < hbm._RESOLUTION / 10
+    # and so at 1e6 V0 too the gear answers at once, with no cycle: Im D > 0 on the whole grid
+    assert np.all(d.imag > 0)
+    assert hbm.limit_cycles(system, speed) == []
 
 
 def test_vanishing_damper_gives_the_cycles_of_the_gear_without_it():
