@@ -37,7 +37,11 @@ is bracketed in X by sign changes and by its extrema between grid points, as
 omega_k(X) of the frequency equation is followed over the runs of grid points with the same
 number of frequency roots; in a grid cell where that number changes (a fold of the
 frequency curve) no root is sought. The Appendix A gear has one frequency root at every X
-(Re D = k1 - I omega^2 + ... falls monotonically with omega; tested).
+(Re D = k1 - I omega^2 + ... falls monotonically with omega; tested). Nor is a root sought
+in a frequency cell where the computed Re D is rounding at both ends and Im D is not
+(:func:`_rounding_points`: a term integrated by quadrature far larger than Re D, such as
+an orifice damper of 1e30 lbf*in*s**2/rad**2): D has no zero there whatever the sign of
+that rounding.
 
 Cost: the root search evaluates D on the imaginary axis only (:meth:`HarmonicBalance.axis_balance`),
 where a term may supply its describing function in closed form (:func:`term_closed_forms`:
@@ -134,6 +138,18 @@ _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(24)  # as multipl
 #: A sign change of Re D whose converged |Re D| is above this fraction of the bracket's end
 #: values is a pole of 1/G (a zero of the transfer function on the axis), not a root.
 _POLE_TOL = 1e-6
+
+#: Re D(X, i omega) at a point is rounding (unresolved) when ``|Re D| < _RESOLUTION |N_q|``, N_q the
+#: part of N integrated by quadrature (:func:`_rounding_points`). The first harmonic of a term in
+#: phase with theta_dot (an orifice damper: N = i (8/3 pi) c X omega**2, no real part) comes out
+#: with a real part of rounding: the quadrature's (at most 2.7e-13 |N_q| on the damper gear, X
+#: from 1e-9 to 1 rad, omega from 1 to 1e4 rad/s) plus the phase error of the computed phasor
+#: u(i omega), which grows with the speed (|u_theta_dot / (i omega) - 1| = 9e-14 at V/V0 = 1.2,
+#: 2e-11 at 1e3, 1.9e-8 at 1e6); any coefficient c (the force is linear in c). On the damper gear
+#: at c = 50 and 1e4 lbf*in*s**2/rad**2 every point of the scan grid has |Re D| above 5.7e-3 |N_q|
+#: (V/V0 = 0.5 to 31; tests/test_hb_absurd.py). The bound sits between the two: 50x above the
+#: largest rounding, 5700x below the smallest real value.
+_RESOLUTION = 1e-6
 
 
 # ------------------------------------------------------------------------------------------
@@ -358,19 +374,22 @@ class HarmonicBalance:
         inv_g, u = self.linear_response(s, speed)
         return inv_g + self._df(amplitude, u)
 
-    def axis_balance(self, amplitude, omega, speed, response=None):
+    def axis_balance(self, amplitude, omega, speed, response=None, quadrature_size=False):
         """D(X, i omega) on the imaginary axis, as :meth:`balance`, the terms' closed forms used where given.
 
         ``amplitude`` and ``omega`` broadcast; ``response`` is ``linear_response(1j * omega,
         speed)`` if already computed (omega 1-d). The terms without a closed form are
-        integrated by :func:`first_harmonics`.
+        integrated by :func:`first_harmonics`. With ``quadrature_size``, also ``|N_q|``, the
+        modulus of the part of N so integrated (0 where every term has a closed form): the
+        scale of the rounding of D (:func:`_rounding_points`).
         """
         omega = np.asarray(omega, dtype=float)
         inv_g, u = self.linear_response(1j * omega.ravel(), speed) if response is None else response
         inv_g, u = inv_g.reshape(omega.shape), u.reshape(omega.shape + (self.n,))
-        return inv_g + self._axis_df(amplitude, omega, u)
+        N, size = self._axis_df(amplitude, omega, u, quadrature_size=True)
+        return (inv_g + N, size) if quadrature_size else inv_g + N
 
-    def _axis_df(self, amplitude, omega, u):
+    def _axis_df(self, amplitude, omega, u, quadrature_size=False):
         X = np.asarray(amplitude, dtype=float)
         shape = np.broadcast_shapes(X.shape, omega.shape)
         N = np.zeros(shape, dtype=complex)
@@ -381,7 +400,10 @@ class HarmonicBalance:
             Q = Xb[:, None] * np.broadcast_to(u, shape + (self.n,)).reshape(-1, self.n)
             force = lambda q: sum(t.force(q) for t in self._generic)  # noqa: E731
             F1 = first_harmonics(force, Q, self._generic_surfaces)[:, self.input_row]
-            N = N - (F1 / Xb).reshape(shape)
+            N_q = (F1 / Xb).reshape(shape)
+            N = N - N_q
+        if quadrature_size:
+            return N, (np.abs(N_q) if self._generic else np.zeros(shape))
         return N
 
     def _d(self, amplitude, omega, speed):
@@ -425,25 +447,32 @@ class HarmonicBalance:
     def frequency_roots(self, amplitude, speed, grid=None):
         """Every omega in the scanned range with Re D(X, i omega) = 0 (ascending)."""
         grid = self.frequency_grid(speed) if grid is None else grid
-        re = self.axis_balance(amplitude, grid, speed).real
+        d, size = self.axis_balance(amplitude, grid, speed, quadrature_size=True)
+        re = d.real
+        rounding = _rounding_points(d, size)
         roots = []
         for i in range(len(grid) - 1):
+            if rounding[i] and rounding[i + 1]:
+                continue  # D has no zero in this cell, whatever the sign of its rounding Re D
             if re[i] == 0.0:
                 roots.append(grid[i])
             elif re[i] * re[i + 1] < 0:
                 roots.append(self._omega_in(amplitude, speed, grid[i], grid[i + 1]))
-        roots += self._hidden_pairs(amplitude, speed, grid, re)
+        roots += self._hidden_pairs(amplitude, speed, grid, re, rounding)
         return np.array(sorted(r for r in roots if r is not None))
 
-    def _hidden_pairs(self, amplitude, speed, grid, re):
+    def _hidden_pairs(self, amplitude, speed, grid, re, rounding):
         """Two close roots of Re D between grid points: an extremum that keeps the grid sign but
-        dips through zero (found by minimising |Re D| there, then Brent on each side)."""
+        dips through zero (found by minimising |Re D| there, then Brent on each side). None is
+        sought around a point whose neighbourhood is rounding (:func:`_rounding_points`)."""
         found = []
         noise = FLAT_NOISE * np.max(np.abs(re))
         for j in range(1, len(grid) - 1):
             lower = re[j] < min(re[j - 1], re[j + 1]) - noise
             upper = re[j] > max(re[j - 1], re[j + 1]) + noise
             if not ((lower and re[j] > 0) or (upper and re[j] < 0)):
+                continue
+            if rounding[j - 1] and rounding[j] and rounding[j + 1]:
                 continue
             sign = 1.0 if lower else -1.0
             res = minimize_scalar(
@@ -516,12 +545,17 @@ class HarmonicBalance:
         """
         fgrid = self.frequency_grid(speed)
         response = self.linear_response(1j * fgrid, speed)  # the linear part once for every X
-        re = np.empty((len(grid), len(fgrid)))
+        d = np.empty((len(grid), len(fgrid)), dtype=complex)
+        size = np.empty((len(grid), len(fgrid)))
         for k in range(0, len(grid), chunk):
             xs = grid[k : k + chunk]
-            re[k : k + chunk] = self.axis_balance(xs[:, None], fgrid[None, :], speed, response).real
-        ix, jw = np.nonzero(re[:, :-1] * re[:, 1:] < 0)
-        exact = [np.flatnonzero(re[i, :-1] == 0.0) for i in range(len(grid))]
+            d[k : k + chunk], size[k : k + chunk] = self.axis_balance(xs[:, None], fgrid[None, :], speed, response,
+                                                                      quadrature_size=True)
+        re = np.ascontiguousarray(d.real)
+        rounding = _rounding_points(d, size)
+        resolved = ~(rounding[:, :-1] & rounding[:, 1:])  # cells where D may vanish
+        ix, jw = np.nonzero((re[:, :-1] * re[:, 1:] < 0) & resolved)
+        exact = [np.flatnonzero((re[i, :-1] == 0.0) & resolved[i]) for i in range(len(grid))]
         a, b = fgrid[jw].copy(), fgrid[jw + 1].copy()
         fa, fb = re[ix, jw].copy(), re[ix, jw + 1].copy()
         xs = grid[ix]
@@ -551,8 +585,9 @@ class HarmonicBalance:
         noise = FLAT_NOISE * np.max(np.abs(re), axis=1, keepdims=True)
         lower = (inner < np.minimum(re[:, :-2], re[:, 2:]) - noise) & (inner > 0)
         upper = (inner > np.maximum(re[:, :-2], re[:, 2:]) + noise) & (inner < 0)
-        for i in np.flatnonzero(np.any(lower | upper, axis=1)):
-            out[i] += self._hidden_pairs(float(grid[i]), speed, fgrid, re[i])
+        seek = (lower | upper) & ~(rounding[:, :-2] & rounding[:, 1:-1] & rounding[:, 2:])
+        for i in np.flatnonzero(np.any(seek, axis=1)):
+            out[i] += self._hidden_pairs(float(grid[i]), speed, fgrid, re[i], rounding[i])
         return [np.array(sorted(o)) for o in out]
 
     def _re_d(self, xs, ws, speed):
@@ -734,6 +769,37 @@ def harmonic_balance(system, frequency_range=None):
     """The :class:`HarmonicBalance` of a system of the one gear definition (built-in terms in closed form)."""
     terms = system_terms(system)
     return HarmonicBalance(system, terms, output_index(system), frequency_range, closed_forms=term_closed_forms(system, terms))
+
+
+def _rounding_points(d, quadrature_size):
+    """Where the real part of the balance D(X, i omega) is rounding and its imaginary part is not (bool, shape of ``d``).
+
+    ``N_q`` (``quadrature_size`` is ``|N_q|``) is the part of the describing function integrated
+    by quadrature (:meth:`HarmonicBalance.axis_balance`); its computed value carries a rounding
+    error of 1e-13 |N_q| (the quadrature) to 2e-8 |N_q| (the phasor at V/V0 = 1e6; see
+    :data:`_RESOLUTION`). A point is rounding when
+
+        |Re D| < _RESOLUTION |N_q|   and   |Im D| >= _RESOLUTION |N_q|:
+
+    the sign of the computed Re D says nothing there, while D certainly does not vanish. A
+    term much larger than the balance's real part does this (an orifice damper of 1e30
+    lbf*in*s**2/rad**2: |N_q| ~ 1e20 N*m/rad at X = 1e-9 rad, omega = 1 rad/s, Re D ~ 1e5
+    N*m/rad). The closed forms (:func:`term_closed_forms`) have no such error (the Coulomb
+    term's is exactly imaginary), so a gear without a quadrature term has no rounding point.
+    In a grid cell whose two ends are rounding points with Im D of one sign, D has no zero (as
+    everywhere in the scan, Im D is taken not to turn back across zero between grid points
+    unseen), so no frequency root is sought there: a sign change of a rounding Re D is no
+    root of the balance.
+    """
+    floor = _RESOLUTION * quadrature_size
+    im_sign = np.sign(d.imag)
+    rounding = (np.abs(d.real) < floor) & (np.abs(d.imag) >= floor) & (im_sign != 0)
+    # a cell is rounding only with one sign of Im D at its ends: a point where Im D changes sign
+    # against a neighbour is not rounding
+    flips = im_sign[..., :-1] * im_sign[..., 1:] < 0
+    rounding[..., :-1] &= ~flips
+    rounding[..., 1:] &= ~flips
+    return rounding
 
 
 def _unique_surfaces(terms):
