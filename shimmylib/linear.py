@@ -79,8 +79,26 @@ def eigenvalues(model, speed):
 
 
 def _unstable_oscillatory(model, speed):
-    lam = eigenvalues(model, speed)
-    return int(np.sum((lam.real > 0) & (lam.imag > 0)))
+    """The count of oscillatory eigenvalues (omega > 0) in the right half-plane at ``speed``."""
+    return _unstable_state(model, speed)[1]
+
+
+def _unstable_oscillatory_on(model, speeds):
+    """:func:`_unstable_oscillatory` at each of ``speeds`` (a list of int)."""
+    return [n_osc for _, n_osc in _unstable_states_on(model, speeds)]
+
+
+def _unstable_counts(lam):
+    """(every eigenvalue, oscillatory eigenvalues with omega > 0) in the right half-plane, for
+    eigenvalues ``lam`` (the last axis)."""
+    right = lam.real > 0
+    return np.sum(right, axis=-1), np.sum(right & (lam.imag > 0), axis=-1)
+
+
+def _unstable_state(model, speed):
+    """:func:`_unstable_counts` at one speed, as a tuple of int."""
+    n_right, n_osc = _unstable_counts(eigenvalues(model, speed))
+    return int(n_right), int(n_osc)
 
 
 def _eigenvalues_on(model, speeds):
@@ -90,26 +108,47 @@ def _eigenvalues_on(model, speeds):
     return np.linalg.eigvals(-np.linalg.solve(model.mass_matrix(), K))
 
 
-def _unstable_oscillatory_on(model, speeds):
-    """:func:`_unstable_oscillatory` at each of ``speeds`` (a list of int)."""
-    lam = _eigenvalues_on(model, speeds)
-    return np.sum((lam.real > 0) & (lam.imag > 0), axis=1).tolist()
+def _unstable_states_on(model, speeds):
+    """:func:`_unstable_state` at each of ``speeds`` (a list of (int, int))."""
+    n_right, n_osc = _unstable_counts(_eigenvalues_on(model, speeds))
+    return list(zip(n_right.tolist(), n_osc.tolist()))
+
+
+def _oscillatory(lam):
+    """The eigenvalues of ``lam`` with omega > 0 (one of each complex pair)."""
+    return lam[lam.imag > 0]
 
 
 def _critical_pair_real_part(model, speed, omega_guess):
-    lam = eigenvalues(model, speed)
-    lam = lam[lam.imag > 0]
+    lam = _oscillatory(eigenvalues(model, speed))
     return lam[np.argmin(abs(lam.imag - omega_guess))].real
+
+
+def _is_pair_crossing(state_a, state_b):
+    """Whether the change of :func:`_unstable_state` from ``state_a`` to ``state_b`` (across a
+    bracket narrower than 1e-9 V) is a complex pair crossing the imaginary axis.
+
+    A pair crossing changes the count of right-half-plane eigenvalues by 2 and that of the
+    oscillatory ones by 1, in the same direction. The other changes are not critical speeds:
+    a real eigenvalue through s = 0 (det K(V) = 0, a static divergence) changes only the
+    first count, by 1; two real right-half-plane eigenvalues merging into a complex pair
+    (or a pair splitting onto the real axis) changes only the second, with no crossing.
+    """
+    d_right, d_osc = state_b[0] - state_a[0], state_b[1] - state_a[1]
+    return abs(d_osc) == 1 and d_right == 2 * d_osc
 
 
 def critical_speeds(model, speed_range=DEFAULT_SPEED_RANGE, samples=600):
     """Every critical speed of the linear system in ``speed_range``, from the eigenvalues.
 
     A critical speed is a root in V of the real part of a complex pair of eigenvalues
-    of ``-M^-1 K(V)`` (the condition det L0 = 0 of Eq. 23). The speeds are bracketed by a
-    change in the number of oscillatory eigenvalues in the right half-plane on a
-    logarithmic grid, bisected on that count, and polished by Brent's method on the
-    real part of the crossing pair.
+    of ``-M^-1 K(V)`` (the condition det L0 = 0 of Eq. 23, with omega_0 > 0): a pair
+    crossing the imaginary axis. The speeds are bracketed on a logarithmic grid by a change
+    in the counts of eigenvalues in the right half-plane (all, and the oscillatory ones),
+    each change is isolated by bisection on those counts, kept only if it is a pair
+    crossing (:func:`_is_pair_crossing`: not a real eigenvalue through 0, nor two real
+    unstable eigenvalues merging into an unstable complex pair), and polished by Brent's
+    method on the real part of the crossing pair.
 
     Parameters
     ----------
@@ -122,42 +161,48 @@ def critical_speeds(model, speed_range=DEFAULT_SPEED_RANGE, samples=600):
     Returns
     -------
     list of CriticalSpeed
-        Sorted by speed.
+        Sorted by speed; empty if no pair crosses in ``speed_range``.
     """
     model = as_system(model)
     lo, hi = speed_range
     if not (0 < lo < hi):
         raise ShimmyInputError(f"speed_range: got {speed_range!r}; expected 0 < low < high (m/s)")
     grid = np.geomspace(lo, hi, samples)
-    counts = _unstable_oscillatory_on(model, grid)
+    states = _unstable_states_on(model, grid)
     found = []
-    for a, b, ca, cb in zip(grid[:-1], grid[1:], counts[:-1], counts[1:]):
-        if ca == cb:
-            continue
-        for _ in range(60):  # bisect on the count to isolate the crossing
-            mid = 0.5 * (a + b)
-            if _unstable_oscillatory(model, mid) == ca:
-                a = mid
-            else:
-                b = mid
-            if b - a < 1e-9 * b:
-                break
-        v_mid = 0.5 * (a + b)
-        lam = eigenvalues(model, v_mid)
-        lam = lam[lam.imag > 0]
-        omega_guess = lam[np.argmin(abs(lam.real))].imag
-        fa = _critical_pair_real_part(model, a, omega_guess)
-        fb = _critical_pair_real_part(model, b, omega_guess)
-        v = (
-            brentq(lambda s: _critical_pair_real_part(model, s, omega_guess), a, b, xtol=1e-14, rtol=1e-15)
-            if fa * fb < 0
-            else v_mid
-        )
-        lam = eigenvalues(model, v)
-        lam = lam[lam.imag > 0]
-        omega = float(lam[np.argmin(abs(lam.real))].imag)
-        found.append(CriticalSpeed(float(v), omega, "destabilizing" if cb > ca else "stabilizing"))
+    for a, b_end, sa, sb_end in zip(grid[:-1], grid[1:], states[:-1], states[1:]):
+        while sa != sb_end:  # every change of the counts within (a, b_end), in turn
+            b, sb = b_end, sb_end
+            for _ in range(60):  # bisect on the counts to isolate a change
+                mid = 0.5 * (a + b)
+                s_mid = _unstable_state(model, mid)
+                if s_mid == sa:
+                    a = mid
+                else:
+                    b, sb = mid, s_mid
+                if b - a < 1e-9 * b:
+                    break
+            if _is_pair_crossing(sa, sb):
+                found.append(_polished(model, a, b, "destabilizing" if sb[1] > sa[1] else "stabilizing"))
+            a, sa = b, sb
     return found
+
+
+def _polished(model, a, b, crossing):
+    """The critical speed in the bracket [a, b] of a pair crossing, by Brent's method."""
+    v_mid = 0.5 * (a + b)
+    lam = _oscillatory(eigenvalues(model, v_mid))
+    omega_guess = lam[np.argmin(abs(lam.real))].imag
+    fa = _critical_pair_real_part(model, a, omega_guess)
+    fb = _critical_pair_real_part(model, b, omega_guess)
+    v = (
+        brentq(lambda s: _critical_pair_real_part(model, s, omega_guess), a, b, xtol=1e-14, rtol=1e-15)
+        if fa * fb < 0
+        else v_mid
+    )
+    lam = _oscillatory(eigenvalues(model, v))
+    omega = float(lam[np.argmin(abs(lam.real))].imag)
+    return CriticalSpeed(float(v), omega, crossing)
 
 
 def speed_range_stability(model, speed_range=DEFAULT_SPEED_RANGE, samples=600):
