@@ -10,6 +10,7 @@ import numpy as np
 
 from ..cycles import LimitCycle
 from ..errors import ShimmyInputError
+from ..system.nonlinearities import CoulombFriction, FreeplaySpring
 from ..system.system import as_system
 from .common import amplitude_scale, check_speed, converged, oscillatory_eigenvector
 from .flow import STOP_REST, ZERO_UP, PiecewiseAffineFlow
@@ -88,6 +89,66 @@ class Trajectory:
             t0, mode, q0 = self._segments[k]
             out[j] = self._flow.state_in_mode(mode, q0, tj - t0)
         return out
+
+
+#: Largest condition number of the in-band eigenvector matrix for which :func:`in_band_for_ever`
+#: trusts its bound (past it the eigenvectors are nearly parallel and the modal bound is not computed).
+IN_BAND_MAX_CONDITION = 1e8
+
+
+def in_band_for_ever(system, speed):
+    """A test that the motion from a state stays inside every freeplay band for ever, and decays to rest.
+
+    Inside the bands (every freeplay spring disengaged, ``|q_j| < h_j``, and every friction
+    term gated off by its freeplay spring: Eq. 99) the equations are linear and homogeneous,
+    M q' + K(V) q = 0 with K(V) the system's stiffness without the freeplay springs. If
+    A = -M^-1 K(V) = P diag(lam) P^-1 has every Re lam < 0, then while the motion stays inside,
+    q(t) = sum_i c_i exp(lam_i t) p_i with c = P^-1 q(0), so that for every t >= 0
+
+        |q_j(t)| <= B_j = sum_i |c_i| |P_ji|        (|exp(lam_i t)| <= 1).
+
+    If B_j < h_j for each band coordinate j, the motion cannot reach a band edge (at the first
+    time it did, |q_j| = h_j > B_j), so it stays inside for ever and decays exponentially to
+    q = 0: the gear comes to rest, and no limit cycle is reached from there. The test asks
+    B_j <= h_j / 2, a margin far above the rounding of c (cond(P) eps, with cond(P) below
+    :data:`IN_BAND_MAX_CONDITION`). No assumption on amplitudes or a decay fraction is made.
+
+    Returns
+    -------
+    callable or None
+        ``q -> bool`` (True: the motion from q stays in the bands and decays to rest); None when
+        the test does not apply: a linear gear, a nonlinearity other than a freeplay spring with a
+        band (h > 0) or a friction term gated by one (an ungated friction acts at rest and sticks:
+        :data:`~shimmylib.exact.flow.STOP_REST`), in-band eigenvalues not all in the left
+        half-plane, or an ill-conditioned eigenvector matrix.
+    """
+    terms = system.nonlinearities
+    springs = [t for t in terms if isinstance(t, FreeplaySpring)]
+    if not springs or any(t.half_width <= 0 for t in springs):
+        return None
+    for t in terms:
+        if isinstance(t, CoulombFriction):
+            if not t.gate and t.level != 0:
+                return None
+        elif not isinstance(t, FreeplaySpring):
+            return None
+    bands = [(t.state, t.half_width) for t in springs] + [t.gate for t in terms if isinstance(t, CoulombFriction) and t.gate]
+    A = -np.linalg.solve(system.mass_matrix(), system.stiffness_matrix(speed))
+    lam, P = np.linalg.eig(A)
+    if not (np.all(np.isfinite(lam)) and np.all(lam.real < 0)):
+        return None
+    if not np.linalg.cond(P) < IN_BAND_MAX_CONDITION:
+        return None
+    P_inv = np.linalg.inv(P)
+    states = np.array([j for j, _ in bands])
+    half_widths = np.array([h for _, h in bands])
+    P_abs = np.abs(P[states, :])
+
+    def decays_in_band(q):
+        bound = P_abs @ np.abs(P_inv @ np.asarray(q, dtype=float))
+        return bool(np.all(bound <= 0.5 * half_widths))
+
+    return decays_in_band
 
 
 def simulate(model, speed, q0, t_end, *, method="exact", dt=PAPER_TIME_STEP, observe_zero=True,
@@ -224,6 +285,7 @@ def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", 
     period0 = 2 * np.pi / abs(lam.imag)
     chunk = 20 * period0
     big = growth_factor * max(a0, scale)
+    stays_at_rest = in_band_for_ever(system, speed)
     extrema = []  # (time, output) of every extremum of the output
     zeros = []  # times of its upward crossings of 0
     t_off = 0.0
@@ -270,6 +332,8 @@ def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", 
         if recent and max(recent) > big:
             return done(None, "grew")
         if recent and max(recent) < 1e-9 * a0 and scale == 0:
+            return done(None, "decayed")
+        if stays_at_rest is not None and stays_at_rest(q):  # inside the bands for ever, decaying
             return done(None, "decayed")
         if len(zeros) > n_cycles + 3:
             z = np.array(zeros[-(n_cycles + 3):])
