@@ -182,3 +182,13 @@ def test_in_band_test_does_not_apply_to_the_paper_gear_below_its_second_crossing
     # in the band (k_theta disengaged) the paper gear is unstable up to about 157 m/s
     system = appendix_a_system(appendix_b(), "100 lbf*in", "1e-4 rad")
     assert all(in_band_for_ever(system, v) is None for v in (1.0, 4.985, 10.0, 100.0, 150.0))
+
+
+def test_in_band_test_does_not_apply_when_friction_acts_in_the_band(tmp_path):
+    # ungated friction acts inside the band (the gear sticks: outcome "rest", STOP_REST), so the
+    # in-band equations are not linear and the test must not apply
+    path = _gear_file(tmp_path, "stiff.toml", torsional_damping="5000 N*m*s/rad", torsional_stiffness="5e4 N*m/rad")
+    system = as_system(api.system_from_file(path, freeplay="1e-4 rad", friction_gated_by_freeplay=False)[0])
+    assert in_band_for_ever(system, 5.0) is None
+    cycle, info = stable_limit_cycle(system, 5.0, full_output=True)
+    assert cycle is None and info["outcome"] == "rest"
