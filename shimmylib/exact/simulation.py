@@ -251,7 +251,9 @@ def stable_limit_cycle(model, speed, *, initial_amplitude=None, method="exact", 
         initial amplitude and the amplitude scale.
     full_output : bool
         Also return a dict saying what was tried and what happened (issue 12):
-        ``outcome`` (``"cycle"``, ``"rest"`` (came to rest, stuck), ``"decayed"`` (to zero),
+        ``outcome`` (``"cycle"``, ``"rest"`` (came to rest, stuck), ``"decayed"`` (to zero: a
+        linear gear's peaks below 1e-9 of the start, or a state the in-band flow keeps inside
+        every freeplay band for ever, :func:`in_band_for_ever`),
         ``"grew"`` (past ``bound``) or ``"unsettled"`` (no convergence within ``max_periods``;
         then no ConvergenceError is raised)), ``initial_amplitude`` (rad), ``time`` (s
         integrated), ``bound`` (rad), ``last_peak`` (rad), ``max_time`` (s), ``rtol``.
