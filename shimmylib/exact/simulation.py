@@ -17,7 +17,7 @@ from .flow import STOP_REST, ZERO_UP, PiecewiseAffineFlow
 from .paper import PAPER_TIME_STEP, paper_events, rk4_paper, sampled_extrema
 from .tolerances import CYCLE_RTOL_EXACT, CYCLE_RTOL_PAPER
 
-__all__ = ["Trajectory", "ConvergenceError", "simulate", "stable_limit_cycle", "METHODS"]
+__all__ = ["Trajectory", "ConvergenceError", "simulate", "stable_limit_cycle", "in_band_for_ever", "METHODS"]
 
 #: Integrators of :func:`simulate`.
 METHODS = ("exact", "paper")
