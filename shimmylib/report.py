@@ -445,6 +445,46 @@ def render_png(index, target, chromium=CHROMIUM, timeout=120):
     return f"index.png written ({target})" if Path(target).is_file() else "index.png: chromium ran but wrote nothing"
 
 
+def _ignore_ctrl_c():
+    """A notebook worker's initializer: a Ctrl-C on the terminal (SIGINT to the whole foreground
+    process group) is the command's, not the workers' (each printed a traceback of nbclient's, and
+    the command waited some 45 s for them); the command stops them (:func:`_stop_workers`). Their
+    kernels run in sessions of their own (jupyter_client) and never saw it."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop_workers(pool):
+    """Stop a pool's notebook workers and their kernels at once (SIGTERM) and drop the notebooks not
+    started. A kernel would exit by itself a second after its worker (ipykernel's parent poller),
+    saying so on stderr; where Linux lists a process's children, it is stopped with its worker."""
+    import glob
+    import multiprocessing
+    import signal
+
+    workers = multiprocessing.active_children()
+    kernels = []
+    for p in workers:
+        for listing in glob.glob(f"/proc/{p.pid}/task/*/children"):
+            try:
+                with open(listing) as f:
+                    kernels += [int(k) for k in f.read().split()]
+            except (OSError, ValueError):
+                pass
+    for p in workers:
+        p.terminate()
+    for pid in kernels:  # a kernel leads a process group of its own (jupyter_client starts it in a new
+        try:             # session): with it go the processes its notebook started (shimmylib.cache pools)
+            if os.getpgid(pid) == pid:
+                os.killpg(pid, signal.SIGTERM)
+            else:
+                os.kill(pid, signal.SIGTERM)
+        except OSError:
+            pass
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
 def _umask():
     """The process's umask (read by setting it, and set back at once)."""
     mask = os.umask(0o022)
@@ -695,19 +735,23 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
                     else:
                         os.environ[k] = v
         else:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
+            with ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_ctrl_c) as pool:
                 futures = {pool.submit(_execute_timed, *tasks[nb]): nb for nb in order}
                 pending = set(futures)
-                while pending:
-                    # each notebook as it finishes (FIRST_EXCEPTION alone would wait for all of them
-                    # unless one failed, and report progress only at the end)
-                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for f in finished:
-                        if f.exception() is not None:
-                            for p_ in pending:
-                                p_.cancel()
-                            raise f.exception()
-                        done(futures[f], f.result())
+                try:
+                    while pending:
+                        # each notebook as it finishes (FIRST_EXCEPTION alone would wait for all of them
+                        # unless one failed, and report progress only at the end)
+                        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                        for f in finished:
+                            if f.exception() is not None:
+                                for p_ in pending:
+                                    p_.cancel()
+                                raise f.exception()
+                            done(futures[f], f.result())
+                except KeyboardInterrupt:
+                    _stop_workers(pool)
+                    raise
         rows, not_compared, missing = _collect_scorecard(build, notebooks, claims)
         _claims.write_scorecard(rows, build / "scorecard.csv")
         (build / "index.html").write_text(

@@ -75,3 +75,40 @@ def test_the_kernels_are_shut_down_without_an_interrupt(tmp_path, monkeypatch):
     report._run_notebook(nb, tmp_path / "out.ipynb", {"output_dir": ""}, None, 120)
     assert nbformat.read(str(tmp_path / "out.ipynb"), as_version=4).cells[1].outputs == []  # it ran, no error
     assert sent == []  # the stock AsyncKernelManager sends [SIGINT] here
+
+
+def test_a_ctrl_c_stops_the_report_at_once_with_one_line(tmp_path):
+    """A Ctrl-C on a terminal is SIGINT to the foreground process group. Before, each notebook
+    worker printed nbclient's tracebacks ("Kernel died", "Task exception was never retrieved"; 31
+    lines) and the command took 44 s to exit. Now the workers leave the Ctrl-C to the command, which
+    stops them and their kernels (with the processes the notebooks started): one line, exit 130, in
+    seconds, and no build directory left."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "reports"
+    code = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler)\n"  # as on a terminal
+            "from shimmylib.cli import main\n"
+            f"sys.exit(main(['report', '--output', {str(out)!r}]))\n")
+    env = dict(os.environ, SHIMMY_CACHE_DIR=str(tmp_path / "cache"))
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True, cwd=tmp_path, env=env)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not any(tmp_path.glob(".reports-build-*/*/")):
+            time.sleep(0.1)  # the notebooks' directories: the workers are starting them
+        time.sleep(3.0)  # and running them
+        assert proc.poll() is None, proc.communicate()
+        t0 = time.monotonic()
+        os.killpg(proc.pid, signal.SIGINT)
+        _, stderr = proc.communicate(timeout=60)
+        seconds = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130 and stderr.decode() == "shimmy: interrupted\n", stderr.decode()
+    assert seconds < 15, seconds  # it was 44 s
+    assert not out.exists() and not list(tmp_path.glob(".reports-build-*"))
