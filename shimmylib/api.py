@@ -295,7 +295,7 @@ def integration_note(info):
 STABILITY_WORDS = {
     "stable": "stable at every speed scanned",
     "unstable": "unstable at every speed scanned",
-    "mixed": "stable at some speeds and unstable at others, without an oscillatory pair crossing",
+    "mixed": "stable at some speeds and unstable at others, with no oscillatory pair crossing into instability",
 }
 
 

@@ -12,6 +12,7 @@ import json
 import math
 import os
 import sys
+import warnings
 
 from . import api
 from .errors import ShimmyInputError
@@ -563,7 +564,13 @@ def main(argv=None, out=None):
         if args.command is None:
             parser.print_help(out)
             return 2
-        with _time_budget(getattr(args, "time_limit", None), untimed=args.command in _UNTIMED):
+        with _time_budget(getattr(args, "time_limit", None), untimed=args.command in _UNTIMED), \
+                warnings.catch_warnings():
+            if not os.environ.get("SHIMMY_DEBUG"):
+                # numpy's overflow and invalid-value warnings at extreme inputs (C_cf = 1e300 N*m: the
+                # equivalent damping is inf) are not the command's answer, which judges its own numbers;
+                # stderr holds one line at most (SHIMMY_DEBUG=1 shows them)
+                warnings.simplefilter("ignore", RuntimeWarning)
             _COMMANDS[args.command](args, out)
     except ShimmyInputError as exc:
         print(f"shimmy: error: {exc}", file=sys.stderr)

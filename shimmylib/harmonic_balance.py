@@ -107,6 +107,7 @@ from .exact.tolerances import (
     SLOPE_STEP,
     TURNING_XTOL,
 )
+from .multiple_scales import _opposite
 
 __all__ = [
     "METHOD",
@@ -658,7 +659,7 @@ class HarmonicBalance:
         for i in range(len(xs) - 1):
             if g[i] == 0.0:
                 brackets.append((xs[i], xs[i]))
-            elif g[i] * g[i + 1] < 0:
+            elif _opposite(g[i], g[i + 1]):
                 brackets.append((xs[i], xs[i + 1]))
         noise = FLAT_NOISE * np.max(np.abs(g))  # where N does not depend on X (e.g. inside the freeplay band) g is flat
         for i in range(1, len(xs) - 1):  # an extremum that keeps the grid sign may hide two roots
@@ -670,7 +671,7 @@ class HarmonicBalance:
             res = minimize_scalar(
                 lambda x: sign * gfun(x), bounds=(xs[i - 1], xs[i + 1]), method="bounded", options={"xatol": EXTREMUM_XTOL * xs[i]}
             )
-            if sign * res.fun * g[i] < 0:
+            if _opposite(sign * res.fun, g[i]):
                 brackets += [(xs[i - 1], res.x), (res.x, xs[i + 1])]
         out = []
         for a, b in brackets:

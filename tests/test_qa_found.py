@@ -301,20 +301,27 @@ def test_a_gear_value_that_overflows_the_equations_is_one_line_naming_it(tmp_pat
     _one_error_line(err, "contact_half_length = 1e+298 m: the equations of motion (Eqs. A19, A29) overflow")
 
 
-@pytest.mark.parametrize("argv", [["--speed-ratio", "1e300", "--coulomb", "100 lbf*in"],
-                                  ["--speed-ratio", "1.2", "--coulomb", "1e300 N*m"]])
-def test_extreme_inputs_answer_without_numpy_warnings(argv):
+@pytest.mark.parametrize("ratio, friction", [(1e300, "100 lbf*in"), (1.2, "1e300 N*m")])
+def test_extreme_inputs_answer_without_numpy_warnings(ratio, friction):
     """G's sign changes were found by the sign of a product, which overflows at these sizes (numpy's
     RuntimeWarning on stderr beside the answer; and an underflow, 1e-200 * -1e-200 = -0.0, would miss
-    a sign change): the signs are compared instead."""
+    a sign change): the signs are compared instead (checked on the API: the command line also keeps
+    numpy's warnings off stderr, for the overflows that are arithmetic, e.g. harmonic balance's
+    equivalent damping 4 C_cf / (pi X omega) = inf at 1e300 N*m)."""
     import warnings
 
+    from shimmylib import ShimmyModel, appendix_b, nonlinearities_from
+    from shimmylib import multiple_scales as ms
     from shimmylib.multiple_scales import _opposite
 
     assert _opposite(1e-200, -1e-200) and _opposite(-1e200, 1e200) and not _opposite(1e200, 1e200)
     assert not _opposite(0.0, -1.0) and not _opposite(float("nan"), 1.0)
+    model = ShimmyModel(appendix_b(), nonlinearities_from(friction, "0 rad"))
+    v0 = 4.985013233598139
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        code, out, err = _run(["limit-cycles", *argv, "--method", "perturbation"])
-    assert code == 0 and err == "" and "no limit cycle" in out
+        assert ms.limit_cycles(model, ratio * v0) == []
     assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], [str(w.message) for w in caught]
+    for method in ("perturbation", "harmonic-balance"):
+        code, out, err = _run(["limit-cycles", "--speed-ratio", repr(ratio), "--coulomb", friction, "--method", method])
+        assert code == 0 and err == "" and "no limit cycle" in out, (method, err)
