@@ -384,8 +384,9 @@ def _branch(args, out):
     _legend(points + turning, args.method, out)
 
 
-#: The methods that run the exact flow in time, bounded by shimmylib.budget.check_exact.
-_EXACT_FLOW_METHODS = ("shooting", "integration")
+#: The methods that integrate nothing in time, so are not bounded by shimmylib.budget.check_exact
+#: (any other, a registered one too, is).
+_NO_FLOW_METHODS = ("perturbation", "harmonic-balance")
 
 
 def _budget_and_notes(model, speed, name, V0, method):
@@ -393,7 +394,7 @@ def _budget_and_notes(model, speed, name, V0, method):
     ``name``); return the notes on the speed regime (past the stabilizing critical speed)."""
     from . import budget
 
-    if method in _EXACT_FLOW_METHODS:  # harmonic balance, like perturbation, integrates nothing
+    if method not in _NO_FLOW_METHODS:  # harmonic balance, like perturbation, integrates nothing
         budget.check_exact(model, speed, name, V0, method)
     return budget.speed_notes(model, speed, V0)
 
@@ -538,12 +539,15 @@ def _time_budget(seconds, untimed=False):
         signal.setitimer(signal.ITIMER_REAL, 1.0)
         raise _TimeBudget(message)
 
+    late = (f"time-limit: the answer above came after the {seconds:g} s limit, which rang while Python "
+            f"ignored it (raise it with --time-limit S)")
+
     old = signal.signal(signal.SIGALRM, on_alarm)
     signal.setitimer(signal.ITIMER_REAL, min(seconds, 1e9))
     try:
         yield
-        if rang:  # the ring was swallowed on the way: the answer came after the budget
-            raise _TimeBudget(message)
+        if rang:  # the ring was swallowed on the way: the answer came after the budget (and is printed)
+            raise _TimeBudget(late)
     finally:
         while True:  # the alarm off, even if it rings while it is being turned off
             try:

@@ -486,7 +486,15 @@ def _stop_workers(pool):
 
 
 def _umask():
-    """The process's umask (read by setting it, and set back at once)."""
+    """The process's umask: Linux's /proc/self/status, else read by setting it and setting it back
+    (a moment in which another thread's new file would get 022)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
@@ -736,9 +744,9 @@ def build_report(output_dir="reports", notebooks=None, parameters=None, *, kerne
                         os.environ[k] = v
         else:
             with ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_ctrl_c) as pool:
-                futures = {pool.submit(_execute_timed, *tasks[nb]): nb for nb in order}
-                pending = set(futures)
                 try:
+                    futures = {pool.submit(_execute_timed, *tasks[nb]): nb for nb in order}
+                    pending = set(futures)
                     while pending:
                         # each notebook as it finishes (FIRST_EXCEPTION alone would wait for all of them
                         # unless one failed, and report progress only at the end)

@@ -56,7 +56,11 @@ def test_beyond_the_stabilizing_speed_is_analysed_with_a_note():
 def test_the_time_limit_stops_a_command_with_one_line():
     code, out, err, seconds = _run(["branch", "--coulomb", "100 lbf*in", "--freeplay", "1e-4 rad", "--from", "0.9",
                                     "--to", "2", "--method", "shooting", "--time-limit", "0.05"])
-    assert code == 1 and err.strip() == "shimmy: error: time-limit: stopped after 0.05 s without an answer (raise it with --time-limit S)"
+    # stopped, or (the ring swallowed in a gc callback, as in the CI run of 2026-12-15) ended late: one line either way
+    assert code == 1 and err.strip() in (
+        "shimmy: error: time-limit: stopped after 0.05 s without an answer (raise it with --time-limit S)",
+        "shimmy: error: time-limit: the answer above came after the 0.05 s limit, which rang while Python ignored it "
+        "(raise it with --time-limit S)"), err
     assert seconds < 5
 
 
@@ -94,7 +98,7 @@ def test_a_command_that_ends_after_a_swallowed_ring_still_ends_with_the_time_lim
                 pass
 
     t0 = time.monotonic()
-    with pytest.raises(_TimeBudget, match="stopped after 0.1 s"), _time_budget(0.1):
+    with pytest.raises(_TimeBudget, match="the answer above came after the 0.1 s limit"), _time_budget(0.1):
         SlowToDelete()
         while time.monotonic() - t0 < 0.5:  # the rest of the work ends before the ring 1 s later
             pass

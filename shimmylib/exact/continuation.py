@@ -18,7 +18,7 @@ from .flow import _structure
 from .section import ShootingProblem
 from .shooting import finish, grazing_margins, limit_cycles, periodic_orbit
 from .simulation import ConvergenceError
-from .tolerances import BRANCH_TOL, SYMMETRIC_RTOL
+from .tolerances import BRANCH_TOL, BRANCH_TOL_SMOOTH_MAX, SYMMETRIC_RTOL
 
 __all__ = [
     "continue_branch",
@@ -117,7 +117,8 @@ class _Continuation:
         # local errors add up over the steps), not to BRANCH_TOL (the damper gear at c = 5-20
         # lbf*in*s^2/rad^2 stalled at 2e-11 to 1.4e-10 and the continuation failed at 0.90 V0);
         # the exact flow's R is exact to rounding (0)
-        self.accuracy = 0.0 if steps is None else p.flow.accuracy(p.flow.steps_taken - steps)
+        self.accuracy = 0.0 if steps is None else min(p.flow.accuracy(p.flow.steps_taken - steps),
+                                                      BRANCH_TOL_SMOOTH_MAX)
         c = self.rscale(w)
         Rs = R / c
         if not jacobian:

@@ -3,7 +3,7 @@
 import numpy as np
 
 __all__ = ["EPS", "REGION_TOL", "SIDE_TOL", "ROOT_NOISE", "PARALLEL_TOL", "CONSTANT_TOL", "DEFECTIVE_COND",
-           "SINGULAR_COND", "SAMPLE_FRACTION", "SAMPLES_PER_CHUNK", "NEWTON_TOL", "STALL_TOL", "BRANCH_TOL",
+           "SINGULAR_COND", "SAMPLE_FRACTION", "SAMPLES_PER_CHUNK", "NEWTON_TOL", "STALL_TOL", "BRANCH_TOL", "BRANCH_TOL_SMOOTH_MAX",
            "SAME_CYCLE_RTOL", "SYMMETRIC_RTOL", "SMOOTH_RTOL", "SMOOTH_ATOL", "CYCLE_RTOL_EXACT", "CYCLE_RTOL_PAPER", "ROUNDING_NOISE",
            "BAND_EDGE_RTOL", "ARC_MIN", "KINK_SIDE", "KINK_GRID_START", "ROOT_XTOL", "ROOT_RTOL",
            "EXTREMUM_XTOL", "TURNING_XTOL", "SAME_ROOT_RTOL", "SLOPE_STEP", "FLAT_NOISE"]
@@ -34,6 +34,9 @@ NEWTON_TOL = 1e-12
 STALL_TOL = 1e-10
 #: Corrector tolerance of the continuation.
 BRANCH_TOL = 1e-11
+#: The most the corrector allows for a smooth (DOP853) flow's own accuracy (its steps times its
+#: tolerances): the numbers are held to 1e-9; a flow less accurate than that fails the corrector.
+BRANCH_TOL_SMOOTH_MAX = 1e-9
 #: Cycles closer than this (relative, amplitude and frequency) are the same.
 SAME_CYCLE_RTOL = 1e-6
 #: A start cycle whose half-period residual is below this is symmetric.

@@ -80,7 +80,7 @@ class FoldShooting:
         #: the places in z of V / V0 and of p / ps
         self.kv, self.kp = self.n, self.n + 1
         #: each state's size relative to the pivot on the linear mode at V0 (the residual's scale)
-        self.rel = p0.shape / p0.shape[p0.pivot]
+        self.rel = np.maximum(p0.shape / p0.shape[p0.pivot], 1e-300)  # (a state the mode leaves at 0: as scales())
         self.srest = self.rel[[p0.others[k] for k in self.rest]]
         self.tau_unit = math.pi / self.omega0
         self.fd = fd_rel
@@ -302,7 +302,8 @@ def exact_fold_curves(model, name, value_from, value_to, *, seeds=None, ds=0.05,
     base = parameter_value(model, name)
     ps = max(abs(p_lo), abs(p_hi), abs(base)) or 1.0
     fs = FoldShooting(model, name, ps)
-    fp = max((t.half_width for t in as_system(model).terms_of(FreeplaySpring)), default=0.0)
+    system = as_system(model)  # the freeplay of the output angle (amplitudes are of it, in rad)
+    fp = max((t.half_width for t in system.terms_of(FreeplaySpring) if t.state == system.output), default=0.0)
     amp_max = amplitude_max if amplitude_max is not None else (300 * fp if fp > 0 else 1.0)
     if seeds is None:  # from the middle outward
         grid = np.linspace(p_lo, p_hi, 5)
