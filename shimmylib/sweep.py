@@ -317,6 +317,12 @@ def _check_spec_file(out, spec):
         old = json.loads(meta.read_text(encoding="utf-8"))
         if old != doc:
             diff = sorted(k for k in set(old) | set(doc) if old.get(k) != doc.get(k))
+            if diff == ["params_sha256"] and "params_sha256" not in old:  # started before the hash was kept
+                raise ShimmyInputError(
+                    f"out: {out} was started by an earlier shimmylib, which kept no hash of the gear file "
+                    f"(params_sha256), so a changed gear file cannot be told; if it is unchanged, delete "
+                    f"{meta.name} to resume, or choose another --out"
+                )
             raise ShimmyInputError(
                 f"out: {out} holds a sweep with other arguments ({', '.join(diff)}); run it with the same "
                 "arguments to resume it, or choose another --out"

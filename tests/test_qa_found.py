@@ -325,3 +325,21 @@ def test_extreme_inputs_answer_without_numpy_warnings(ratio, friction):
     for method in ("perturbation", "harmonic-balance"):
         code, out, err = _run(["limit-cycles", "--speed-ratio", repr(ratio), "--coulomb", friction, "--method", method])
         assert code == 0 and err == "" and "no limit cycle" in out, (method, err)
+
+
+def test_a_sweep_started_before_the_gear_hash_was_kept_says_how_to_resume(tmp_path, threads_cluster):
+    """A sweep's .json from before params_sha256 (the review of 2026-12-24): the refusal says why and
+    how to go on, rather than 'other arguments'."""
+    out = tmp_path / "s.csv"
+    argv = _sweep_argv(out, scheduler=threads_cluster.scheduler_address)
+    code, first, err = _run(argv)
+    assert code == 0, err
+    meta = out.with_name(out.name + ".json")
+    doc = json.loads(meta.read_text())
+    assert "params_sha256" in doc
+    del doc["params_sha256"]  # as an earlier shimmylib wrote it
+    meta.write_text(json.dumps(doc))
+    code, _, err = _run(argv)
+    assert code == 2
+    _one_error_line(err, f"out: {out} was started by an earlier shimmylib, which kept no hash of the gear file")
+    assert f"delete {meta.name} to resume" in err
