@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 import pytest
+from band_edge_states import state_near_band_edge
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -336,12 +337,7 @@ def test_initial_mode_equals_the_algorithm_with_the_provisional_field(case, V, e
     """States on, next to (a few ulps, a tolerance) and off the band edges, with the rate 0 (a
     Coulomb state at 0: the static force decides) or not."""
     flow = _flow(case, V)
-    h = max([flow.terms[j].half_width for j in flow.freeplay] + [1e-4])
-    tol = flow.region_tol(flow.freeplay[0]) if flow.freeplay else 1e-12
-    x = edge * h + tol_mult * tol * (1.0 if ulps >= 0 else -1.0)
-    for _ in range(abs(ulps)):
-        x = np.nextafter(x, np.inf if ulps > 0 else -np.inf)
-    q = np.array([rate, x, y])  # (theta_dot, theta, y) of the Appendix A gear
+    q = state_near_band_edge(flow, edge, ulps, tol_mult, rate, y)  # (theta_dot, theta, y) of the Appendix A gear
     assert flow.initial_mode(q) == _initial_mode_reference(flow, q)
 
 

@@ -14,6 +14,7 @@ import warnings
 
 import numpy as np
 import pytest
+from band_edge_states import state_near_band_edge
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -53,12 +54,7 @@ def test_initial_mode_plan_equals_the_general_algorithm(case, ratio, edge, ulps,
     """States (theta_dot, theta, y) on a band edge, a tolerance or a few ulps off it, inside or far
     outside the band, with theta_dot = 0 (stuck or slipping by the static force) or not."""
     flow = _flow(case, ratio)
-    h = max([flow.terms[j].half_width for j in flow.freeplay] + [1e-4])
-    tol = flow.region_tol(flow.freeplay[0]) if flow.freeplay else 1e-12
-    x = edge * h + tol_mult * tol * (1.0 if ulps >= 0 else -1.0)
-    for _ in range(abs(ulps)):
-        x = np.nextafter(x, np.inf if ulps > 0 else -np.inf)
-    q = np.array([rate, x, y])
+    q = state_near_band_edge(flow, edge, ulps, tol_mult, rate, y)
     assert flow._mode_plan() is not None  # the plan is what initial_mode reads here
     # expected: the general algorithm's mode (a tuple of regions and signs: equal or not, no tolerance)
     assert flow.initial_mode(q) == flow._initial_mode_general(q)

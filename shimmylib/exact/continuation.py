@@ -41,6 +41,67 @@ END_FAILED = "continuation failed"
 END_STICKING = "onset of sticking"
 
 
+class ScaledSection:
+    """The scaled unknowns of a shooting section's x (its layout: :class:`ShootingProblem`), shared
+    by the branch continuation and the fold curves: z = (ln w, each other state / (w s), tau /
+    tau_unit) in x's places (w: the pivot; s: a state's size relative to the pivot on a linear
+    mode), the residual scaled by w * rel (rel: every state's such size).
+
+    Parameters
+    ----------
+    ref : ShootingProblem
+        The layout (pivot, other states, n unknowns).
+    shape : numpy.ndarray
+        The linear mode's magnitudes, one per state.
+    tau_unit : float
+        The unit of the (half) period.
+    """
+
+    def __init__(self, ref, shape, tau_unit):
+        self.ip, self.rest, self.others, self.n = ref.ip, list(ref.rest), ref.others, ref.n
+        #: size of each state relative to the pivot on the linear mode (a state the mode leaves at 0:
+        #: the floor of ShootingProblem.scales)
+        self.rel = np.maximum(shape / shape[ref.pivot], 1e-300)
+        self.srest = self.rel[[self.others[p] for p in self.rest]]
+        self.tau_unit = tau_unit
+
+    def x_of(self, z):
+        """x of z[:n]."""
+        w = math.exp(z[self.ip])
+        x = np.empty(self.n)
+        x[self.ip] = w
+        x[self.rest] = z[self.rest] * w * self.srest
+        x[-1] = z[self.n - 1] * self.tau_unit
+        return x
+
+    def z_of(self, x, extra):
+        """z: x's n scaled unknowns, then the scaled parameters ``extra``."""
+        w = x[self.ip]
+        z = np.empty(self.n + len(extra))
+        z[self.ip] = math.log(w)
+        z[self.rest] = x[self.rest] / (w * self.srest)
+        z[self.n - 1] = x[-1] / self.tau_unit
+        z[self.n:] = extra
+        return z
+
+    def scale(self, w):
+        """The residual's scale at pivot value w."""
+        return w * self.rel
+
+    def scaled_jacobian(self, J, x, Rs, c):
+        """d(R / c)/dz[:n] of dR/dx = J at x (Rs = R / c, c = scale(w))."""
+        w = x[self.ip]
+        dx_dz = np.zeros((self.n, self.n))
+        dx_dz[self.ip, self.ip] = w
+        for p_, s in zip(self.rest, self.srest):
+            dx_dz[p_, self.ip] = x[p_]
+            dx_dz[p_, p_] = w * s
+        dx_dz[-1, -1] = self.tau_unit
+        Jz = (J @ dx_dz) / c[:, None]
+        Jz[:, self.ip] -= Rs  # d(1/w)/d ln w
+        return Jz
+
+
 class _Continuation:
     """Scaled unknowns z = (ln w, other states / (w s), tau omega0 / pi, p / p0) and residual R(z).
 
@@ -63,10 +124,9 @@ class _Continuation:
         self.fixed_speed = speed
         self._problems = {}
         ref = ShootingProblem(system, v0, half=half)
+        #: the scaled unknowns (sizes of the states on the linear mode at V0)
+        self.section = ScaledSection(ref, shape0, (1.0 if half else 2.0) * math.pi / omega0)
         self.ip, self.rest, self.others, self.n = ref.ip, ref.rest, ref.others, ref.n
-        #: size of each state relative to the pivot on the linear mode at V0
-        self.rel = shape0 / shape0[ref.pivot]
-        self.srest = self.rel[[self.others[p] for p in self.rest]]
 
     def problem(self, v):
         p = self._problems.get(v)
@@ -81,29 +141,14 @@ class _Continuation:
             self._problems[v] = p
         return p
 
-    @property
-    def _tau_unit(self):
-        return (1.0 if self.half else 2.0) * math.pi / self.omega0
-
     def x_of(self, z):
-        w = math.exp(z[self.ip])
-        x = np.empty(self.n)
-        x[self.ip] = w
-        x[self.rest] = z[self.rest] * w * self.srest
-        x[-1] = z[self.n - 1] * self._tau_unit
-        return x
+        return self.section.x_of(z)
 
     def z_of(self, x, value):
-        w = x[self.ip]
-        z = np.empty(self.n + 1)
-        z[self.ip] = math.log(w)
-        z[self.rest] = x[self.rest] / (w * self.srest)
-        z[self.n - 1] = x[-1] / self._tau_unit
-        z[self.n] = value / self.p0
-        return z
+        return self.section.z_of(x, (value / self.p0,))
 
     def rscale(self, w):
-        return w * self.rel
+        return self.section.scale(w)
 
     def residual(self, z, jacobian=True):
         """R(z) (n,) and dR/dz (n, n + 1)."""
@@ -123,14 +168,7 @@ class _Continuation:
         Rs = R / c
         if not jacobian:
             return Rs, None, res
-        dx_dz = np.zeros((self.n, self.n))
-        dx_dz[self.ip, self.ip] = w
-        for p_, s in zip(self.rest, self.srest):
-            dx_dz[p_, self.ip] = x[p_]
-            dx_dz[p_, p_] = w * s
-        dx_dz[-1, -1] = self._tau_unit
-        Jz = (J @ dx_dz) / c[:, None]
-        Jz[:, self.ip] -= Rs  # d(1/w)/d ln w
+        Jz = self.section.scaled_jacobian(J, x, Rs, c)
         if variational:  # dR/dV by the variational equations; z[n] = V / p0
             Jv = res.dq_dspeed * self.p0 / c
         else:  # another parameter, or a smooth term: central difference on two more flows

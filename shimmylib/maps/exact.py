@@ -38,6 +38,7 @@ import math
 import numpy as np
 
 from ..errors import ShimmyInputError
+from ..exact.continuation import ScaledSection
 from ..exact.section import ShootingProblem
 from ..exact.shooting import finish
 from ..integration import ConvergenceError
@@ -75,14 +76,11 @@ class FoldShooting:
         crit = linear_shimmy_speed(model)
         self.v0, self.omega0 = crit.speed, crit.omega
         p0 = self.reference = ShootingProblem(model, self.v0, half=True)
-        #: the layout of x (the section's): the pivot's place, the other states' places, n unknowns
-        self.ip, self.rest, self.n = p0.ip, list(p0.rest), p0.n
+        #: the scaled unknowns of x (the section's layout; sizes on the linear mode at V0), as the branch's
+        self.section = ScaledSection(p0, p0.shape, math.pi / self.omega0)
+        self.ip, self.n = p0.ip, p0.n
         #: the places in z of V / V0 and of p / ps
         self.kv, self.kp = self.n, self.n + 1
-        #: each state's size relative to the pivot on the linear mode at V0 (the residual's scale)
-        self.rel = np.maximum(p0.shape / p0.shape[p0.pivot], 1e-300)  # (a state the mode leaves at 0: as scales())
-        self.srest = self.rel[[p0.others[k] for k in self.rest]]
-        self.tau_unit = math.pi / self.omega0
         self.fd = fd_rel
         self._models = {}
         self._problems = {}
@@ -108,45 +106,25 @@ class FoldShooting:
 
     # ---- scaled residual --------------------------------------------------------------
     def x_of(self, z):
-        w = math.exp(z[self.ip])
-        x = np.empty(self.n)
-        x[self.ip] = w
-        x[self.rest] = z[self.rest] * w * self.srest
-        x[-1] = z[self.n - 1] * self.tau_unit
-        return x
+        return self.section.x_of(z)
 
     def z_of(self, x, speed, p):
-        w = x[self.ip]
-        z = np.empty(self.n + 2)
-        z[self.ip] = math.log(w)
-        z[self.rest] = x[self.rest] / (w * self.srest)
-        z[self.n - 1] = x[-1] / self.tau_unit
-        z[self.kv], z[self.kp] = speed / self.v0, p / self.ps
-        return z
+        return self.section.z_of(x, (speed / self.v0, p / self.ps))
 
     def x_from_state(self, q0, half_period):
         """x of a state on the section and the half period (the section's layout)."""
         return self.reference.x_of(q0, half_period)
 
     def _scale(self, w):
-        return w * self.rel
+        return self.section.scale(w)
 
     def R_Jx(self, z):
         """Scaled R (n,) and its exact Jacobian in z[:n] (n, n)."""
         x = self.x_of(z)
-        w = x[self.ip]
         R, J, _ = self.problem(z[self.kv], z[self.kp]).residual(x, jacobian=True)
-        c = self._scale(w)
+        c = self._scale(x[self.ip])
         Rs = R / c
-        dx_dz = np.zeros((self.n, self.n))
-        dx_dz[self.ip, self.ip] = w
-        for k, s_k in zip(self.rest, self.srest):
-            dx_dz[k, self.ip] = x[k]
-            dx_dz[k, k] = w * s_k
-        dx_dz[-1, -1] = self.tau_unit
-        Jz = (J @ dx_dz) / c[:, None]
-        Jz[:, self.ip] -= Rs
-        return Rs, Jz
+        return Rs, self.section.scaled_jacobian(J, x, Rs, c)
 
     def R_only(self, z):
         x = self.x_of(z)
