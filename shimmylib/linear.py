@@ -78,16 +78,6 @@ def eigenvalues(model, speed):
     return np.linalg.eigvals(-np.linalg.solve(model.mass_matrix(), linear_stiffness(model, speed)))
 
 
-def _unstable_oscillatory(model, speed):
-    """The count of oscillatory eigenvalues (omega > 0) in the right half-plane at ``speed``."""
-    return _unstable_state(model, speed)[1]
-
-
-def _unstable_oscillatory_on(model, speeds):
-    """:func:`_unstable_oscillatory` at each of ``speeds`` (a list of int)."""
-    return [n_osc for _, n_osc in _unstable_states_on(model, speeds)]
-
-
 def _unstable_counts(lam):
     """(every eigenvalue, oscillatory eigenvalues with omega > 0) in the right half-plane, for
     eigenvalues ``lam`` (the last axis)."""

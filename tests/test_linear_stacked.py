@@ -28,7 +28,7 @@ GEARS = list(_gears())
 
 
 def _per_speed_counts(model, speeds):
-    return [linear._unstable_oscillatory(model, v) for v in speeds]
+    return [linear._unstable_state(model, v) for v in speeds]
 
 
 @pytest.mark.parametrize("name,system", GEARS, ids=[g[0] for g in GEARS])
@@ -37,10 +37,10 @@ def test_stacked_eigenvalues_are_the_per_speed_ones(name, system, monkeypatch):
     stacked = linear._eigenvalues_on(system, grid)
     for k in range(0, 600, 7):
         assert np.array_equal(stacked[k], linear.eigenvalues(system, grid[k]).astype(stacked.dtype))
-    assert linear._unstable_oscillatory_on(system, grid) == _per_speed_counts(system, grid)
+    assert linear._unstable_states_on(system, grid) == _per_speed_counts(system, grid)
     fast = linear.critical_speeds(system)
     verdict = linear.speed_range_stability(system)
-    monkeypatch.setattr(linear, "_unstable_oscillatory_on", _per_speed_counts)
+    monkeypatch.setattr(linear, "_unstable_states_on", _per_speed_counts)
     monkeypatch.setattr(linear, "_eigenvalues_on", lambda m, vs: np.array([linear.eigenvalues(m, v) for v in vs]))
     assert fast == linear.critical_speeds(system)
     assert verdict == linear.speed_range_stability(system)
