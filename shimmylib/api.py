@@ -211,13 +211,11 @@ def system_from_file(path=None, *, coulomb_friction=None, freeplay=None, frictio
 
 
 def _has_state_space(path):
-    import tomllib
+    """Whether the gear file holds a [state_space] table (a file that cannot be read or parsed: the
+    one line of :func:`shimmylib.parameters._read_toml` naming params)."""
+    from .parameters import _read_toml
 
-    try:
-        with Path(path).open("rb") as fh:
-            return "state_space" in tomllib.load(fh)
-    except (OSError, tomllib.TOMLDecodeError):
-        return False  # read_gear_file names the problem
+    return "state_space" in _read_toml(path)
 
 
 def reference_speed(system, speed_range=None):

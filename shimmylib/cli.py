@@ -159,12 +159,9 @@ class _Context:
 
     def __init__(self, args):
         self.file = args.params
-        if args.params is not None:  # a missing, empty-named, unreadable or not-TOML file: one line naming params
-            from .parameters import _read_toml
-
-            if not args.params.strip():
-                raise ShimmyInputError("params: got ''; expected a gear file (omit --params for Appendix B)")
-            _read_toml(args.params)
+        if args.params is not None and not args.params.strip():  # (a missing, unreadable or not-TOML file:
+            # system_from_file's one line naming params)
+            raise ShimmyInputError("params: got ''; expected a gear file (omit --params for Appendix B)")
         self.model, self.sources = api.system_from_file(
             args.params,
             coulomb_friction=getattr(args, "coulomb", None),
