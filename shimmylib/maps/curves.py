@@ -100,16 +100,9 @@ def parameter_to_si(name, value, model=None):
     if kind is not None:
         positive, minimum = _RANGE[name] if name in _RANGE else (False, None)
         return to_si(value, kind, name, minimum=minimum, strictly_positive=positive)
-    from ..units import quantity
+    from ..system.system import as_system
 
-    unit = parameter_unit(name, model)
-    try:
-        v = float(quantity(value, name).to(unit).magnitude)
-    except ShimmyInputError:
-        raise
-    except Exception:
-        raise ShimmyInputError(f"{name}: got '{value}'; expected a quantity in units of "
-                               f"{format(Q_(1.0, unit).units, '~C')}") from None
+    v = as_system(model).parameter_si(name, value)
     if not (math.isfinite(v) and v >= 0):
         raise ShimmyInputError(f"{name}: got '{value}'; expected a finite value of at least 0")
     return v

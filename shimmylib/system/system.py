@@ -216,6 +216,21 @@ class ShimmySystem:
             raise ShimmyInputError(f"{name}: '{entry}' has no field '{f}'; expected one of {', '.join(t.fields)}")
         return t, f
 
+    def parameter_si(self, name, value):
+        """The SI float of a value (a number, taken as SI, or a pint string or Quantity) of a named
+        parameter; a unit of another dimension is one line naming it."""
+        if isinstance(value, (int, float, np.floating)) and not isinstance(value, bool):
+            return float(value)
+        from ..units import Q_, quantity
+
+        q = quantity(value, name)
+        unit = self.parameter_unit(name)
+        try:
+            return float(q.to(unit).magnitude)
+        except Exception:
+            raise ShimmyInputError(f"{name}: got '{value}'; expected a quantity in units of "
+                                   f"{format(Q_(1.0, unit).units, '~C')}") from None
+
     def parameter_unit(self, name):
         """The SI unit of a named parameter (for pint input)."""
         if self.source is not None and name in self.source.units():
@@ -241,16 +256,7 @@ class ShimmySystem:
         clips a term's field at 0: finite differences just past a bound such as zero damping,
         inside the numerics only.
         """
-        from ..units import quantity
-
-        if not isinstance(value, (int, float, np.floating)) or isinstance(value, bool):
-            q = quantity(value, name)
-            unit = self.parameter_unit(name)
-            try:
-                value = float(q.to(unit).magnitude)
-            except Exception:
-                raise ShimmyInputError(f"{name}: got '{value}'; expected a quantity in units of {unit}") from None
-        value = float(value)
+        value = self.parameter_si(name, value)
         if not np.isfinite(value):
             raise ShimmyInputError(f"{name}: got {value!r}; expected a finite value")
         if self.source is not None and name in self.source.units():
