@@ -387,8 +387,10 @@ class HarmonicBalance:
         omega = np.asarray(omega, dtype=float)
         inv_g, u = self.linear_response(1j * omega.ravel(), speed) if response is None else response
         inv_g, u = inv_g.reshape(omega.shape), u.reshape(omega.shape + (self.n,))
-        N, size = self._axis_df(amplitude, omega, u, quadrature_size=True)
-        return (inv_g + N, size) if quadrature_size else inv_g + N
+        if quadrature_size:
+            N, size = self._axis_df(amplitude, omega, u, quadrature_size=True)
+            return inv_g + N, size
+        return inv_g + self._axis_df(amplitude, omega, u)
 
     def _axis_df(self, amplitude, omega, u, quadrature_size=False):
         X = np.asarray(amplitude, dtype=float)
@@ -457,7 +459,7 @@ class HarmonicBalance:
                 continue  # D has no zero in this cell, whatever the sign of its rounding Re D
             if re[i] == 0.0:
                 roots.append(grid[i])
-            elif re[i] * re[i + 1] < 0:
+            elif _opposite(re[i], re[i + 1]):
                 roots.append(self._omega_in(amplitude, speed, grid[i], grid[i + 1]))
         roots += self._hidden_pairs(amplitude, speed, grid, re, rounding)
         return np.array(sorted(r for r in roots if r is not None))
@@ -555,7 +557,8 @@ class HarmonicBalance:
         re = np.ascontiguousarray(d.real)
         rounding = _rounding_points(d, size)
         resolved = ~(rounding[:, :-1] & rounding[:, 1:])  # cells where D may vanish
-        ix, jw = np.nonzero((re[:, :-1] * re[:, 1:] < 0) & resolved)
+        a_, b_ = re[:, :-1], re[:, 1:]  # opposite signs (as _opposite: a product can overflow or underflow)
+        ix, jw = np.nonzero((((a_ < 0) & (b_ > 0)) | ((a_ > 0) & (b_ < 0))) & resolved)
         exact = [np.flatnonzero((re[i, :-1] == 0.0) & resolved[i]) for i in range(len(grid))]
         a, b = fgrid[jw].copy(), fgrid[jw + 1].copy()
         fa, fb = re[ix, jw].copy(), re[ix, jw + 1].copy()
